@@ -1,0 +1,24 @@
+"""FRSNet: fast, memory-lean, scalable deep stereo matching (iCFR, Raza et al., CSCS 2021).
+
+Public surface::
+
+    import frsnet
+    model = frsnet.create_model("frsnet_aa", weights="default").eval()
+    disp = model(left, right)          # (B, 3, H, W) in [0, 1] or uint8 -> (B, 1, H, W) pixels
+    frsnet.list_models()
+"""
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from .registry import create_model, list_models, register_model  # noqa: E402
+
+
+def predict(*args, **kwargs):
+    """Predict disparity for numpy arrays / PIL images; see :func:`frsnet.api.predict`."""
+    from .api import predict as _predict
+
+    return _predict(*args, **kwargs)
+
+
+__all__ = ["create_model", "list_models", "register_model", "predict", "__version__"]

@@ -1,0 +1,1 @@
+"""Network parts: feature extractor, prediction heads, refinement and the iCFR loop."""

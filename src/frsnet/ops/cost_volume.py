@@ -1,0 +1,96 @@
+"""Cost volumes over a set of integer disparity hypotheses.
+
+The iCFR heads (paper §3.2.1) use a *symmetric* volume whose hypotheses are
+``d ∈ {−D/2, …, D/2 − 1}`` (index ``D/2`` is zero displacement; one candidate is
+dropped on the negative side so that ``D`` stays even). The classic volume
+``d ∈ {0, …, D − 1}`` is kept for the ablation.
+
+Convention: the right view is sampled at ``x − d`` (a left pixel at ``x`` matches
+the right pixel at ``x − d``). Positions that fall outside the right image
+contribute zero.
+"""
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+
+def hypotheses(num: int, symmetric: bool = True, device=None, dtype=torch.float32) -> Tensor:
+    """Disparity hypotheses of a volume with ``num`` candidates, shape ``(num,)``, in pixels."""
+    if num < 1:
+        raise ValueError(f"a cost volume needs at least one hypothesis, got {num}")
+    start = -(num // 2) if symmetric else 0
+    return torch.arange(start, start + num, device=device, dtype=dtype)
+
+
+def _check_pair(left: Tensor, right: Tensor) -> None:
+    if left.dim() != 4 or left.shape != right.shape:
+        raise ValueError(
+            f"left and right features must both be (B, C, H, W) of one shape, got "
+            f"{tuple(left.shape)} and {tuple(right.shape)}"
+        )
+
+
+def _shift_right(right: Tensor, d: int) -> Tensor:
+    """``out[..., x] = right[..., x − d]`` with zeros where ``x − d`` is outside."""
+    w = right.shape[-1]
+    if d == 0:
+        return right
+    out = right.new_zeros(right.shape)
+    if abs(d) >= w:
+        return out
+    if d > 0:
+        out[..., d:] = right[..., : w - d]
+    else:
+        out[..., : w + d] = right[..., -d:]
+    return out
+
+
+def correlation_volume(left: Tensor, right: Tensor, num: int, symmetric: bool = True) -> Tensor:
+    """Correlation (similarity) volume.
+
+    Args:
+        left: ``(B, C, H, W)`` left features.
+        right: ``(B, C, H, W)`` right features (already warped by the prior disparity in iCFR).
+        num: number of hypotheses ``D``.
+        symmetric: hypotheses ``−D/2 … D/2−1`` if True, else ``0 … D−1``.
+
+    Returns:
+        ``(B, D, H, W)``: ``vol[:, i, y, x] = mean_c left[:, c, y, x] · right[:, c, y, x − d_i]``
+        (0 where ``x − d_i`` is outside the image).
+    """
+    _check_pair(left, right)
+    b, c, h, w = left.shape
+    vol = left.new_zeros(b, num, h, w)
+    for i, d in enumerate(hypotheses(num, symmetric).tolist()):
+        d = int(d)
+        if abs(d) >= w:
+            continue
+        # Slice instead of shifting a copy: only the overlapping columns are computed.
+        if d >= 0:
+            vol[:, i, :, d:] = (left[..., d:] * right[..., : w - d]).mean(dim=1)
+        else:
+            vol[:, i, :, : w + d] = (left[..., : w + d] * right[..., -d:]).mean(dim=1)
+    return vol
+
+
+def concat_volume(left: Tensor, right: Tensor, num: int, symmetric: bool = True) -> Tensor:
+    """Concatenation volume (GC-Net / GANet style).
+
+    Args:
+        left, right: ``(B, C, H, W)`` features.
+
+    Returns:
+        ``(B, 2C, D, H, W)``: channels ``[:C]`` hold ``left`` and ``[C:]`` hold
+        ``right[..., x − d_i]``; both halves are zero where ``x − d_i`` is outside.
+    """
+    _check_pair(left, right)
+    b, c, h, w = left.shape
+    ds = hypotheses(num, symmetric).tolist()
+    cols = torch.arange(w, device=left.device)
+    vols = []
+    for d in ds:
+        d = int(d)
+        valid = ((cols - d >= 0) & (cols - d < w)).to(left.dtype).view(1, 1, 1, w)
+        vols.append(torch.cat([left * valid, _shift_right(right, d)], dim=1))
+    return torch.stack(vols, dim=2)

@@ -1,0 +1,40 @@
+"""Backward warping of the right view by a disparity map."""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+
+def warp(right: Tensor, disp: Tensor) -> tuple[Tensor, Tensor]:
+    """Sample ``right`` at ``x − disp(x)`` (bilinear), i.e. warp it into the left view.
+
+    Args:
+        right: ``(B, C, H, W)`` right image or features.
+        disp: ``(B, 1, H, W)`` disparity in pixels of this resolution.
+
+    Returns:
+        ``(warped, valid)``: ``warped`` is ``(B, C, H, W)`` with zeros where the sample
+        falls outside the image; ``valid`` is ``(B, 1, H, W)`` float, 1 where the sample
+        position lies inside ``[0, W−1]``.
+
+    Uses ``align_corners=True`` with the grid normalised as ``2x/(W−1) − 1`` so that
+    integer disparities sample exact pixels (DESIGN.md: no half-pixel shift).
+    """
+    if right.dim() != 4 or disp.dim() != 4 or disp.shape[1] != 1:
+        raise ValueError(f"warp expects right (B, C, H, W) and disp (B, 1, H, W), got "
+                         f"{tuple(right.shape)} and {tuple(disp.shape)}")
+    if right.shape[0] != disp.shape[0] or right.shape[-2:] != disp.shape[-2:]:
+        raise ValueError(f"right {tuple(right.shape)} and disp {tuple(disp.shape)} differ in batch or size")
+    b, _, h, w = right.shape
+    disp = disp.to(right.dtype)
+    xs = torch.arange(w, device=right.device, dtype=right.dtype).view(1, 1, w).expand(b, h, w)
+    ys = torch.arange(h, device=right.device, dtype=right.dtype).view(1, h, 1).expand(b, h, w)
+    x_src = xs - disp[:, 0]
+    # max(W−1, 1): a one-pixel-wide image has a single valid column at 0.
+    gx = 2.0 * x_src / max(w - 1, 1) - 1.0
+    gy = 2.0 * ys / max(h - 1, 1) - 1.0
+    grid = torch.stack([gx, gy], dim=-1)
+    warped = F.grid_sample(right, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    valid = ((x_src >= 0) & (x_src <= w - 1)).to(right.dtype).unsqueeze(1)
+    return warped * valid, valid
