@@ -1,0 +1,174 @@
+"""FRSNet: the iCFR loop (paper Alg. 1, §3.3), generic over prediction heads.
+
+::
+
+    feats_l, feats_r = extractor(left), extractor(right)
+    disp = 0 at the coarsest scale
+    for s in scales (coarse -> fine):
+        disp = upsample(disp) * (s_prev / s)        # values scale with resolution
+        residual = head[s](feats_l[s], warp(feats_r[s], disp))
+        disp = disp + residual
+    disp_full = refinement(disp, left, right)       # 1/3 -> 1/2 -> full
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from frsnet.ops.warp import warp
+
+from .refinement import upsample_disparity
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+class Prediction(NamedTuple):
+    """One training-time output.
+
+    ``disp``: ``(B, 1, ceil(H/factor), ceil(W/factor))`` float32 absolute disparity in pixels of that
+    resolution. ``factor``: down-sampling factor w.r.t. the input. ``kind``: ``"head"``,
+    ``"head_final"`` (the finest iCFR scale's own output) or ``"refine"``. ``tag``: unique label.
+    """
+
+    disp: Tensor
+    factor: int
+    kind: str
+    tag: str
+
+
+def _resize_disparity(disp: Tensor, size: tuple[int, int]) -> Tensor:
+    """Resize a disparity map to ``size`` (area when shrinking), values scaled with the width."""
+    if tuple(disp.shape[-2:]) == tuple(size):
+        return disp
+    if size[0] <= disp.shape[-2] and size[1] <= disp.shape[-1]:
+        out = F.adaptive_avg_pool2d(disp, size)
+        return out * (size[1] / disp.shape[-1])
+    return upsample_disparity(disp, size)
+
+
+class FRSNet(nn.Module):
+    """Multi-scale iterative residual stereo network.
+
+    Args:
+        extractor: module mapping a normalised image ``(B, 3, H, W)`` to ``{factor: (B, C_s, H/s, W/s)}``.
+        heads: ``{factor: head}`` for each iCFR scale; the loop runs coarse → fine.
+        refinement: module ``(disp (B,1,H/3,W/3), left, right) -> [per-stage disparities]`` with a
+            ``factors`` attribute (e.g. ``(2, 1)``), or None to up-sample the 1/3 result bilinearly.
+        config: the builder's name and keyword arguments (stored with weights).
+
+    ``max_disparity = Σ_s reach(D_s) · s`` px at full resolution, with ``reach = D/2`` for the
+    symmetric volume (paper Eq. 2) and ``D − 1`` for the plain ``0 … D−1`` volume.
+    """
+
+    def __init__(self, extractor: nn.Module, heads: dict[int, nn.Module], refinement: nn.Module | None = None,
+                 config: dict | None = None) -> None:
+        super().__init__()
+        if not heads:
+            raise ValueError("FRSNet needs at least one prediction head")
+        self.extractor = extractor
+        self.scales = tuple(sorted(heads, reverse=True))  # coarse -> fine
+        self.heads = nn.ModuleDict({str(s): heads[s] for s in self.scales})
+        self.refinement = refinement
+        self.config = dict(config or {})
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        deepest = max(s * max(h.level_factors) for s, h in zip(self.scales, self.heads.values()))
+        self.pad_multiple = math.lcm(48, deepest, 32 if refinement is not None else 1)
+
+    @property
+    def max_disparity(self) -> float:
+        total = 0.0
+        for s, head in zip(self.scales, self.heads.values()):
+            reach = head.num_disp / 2 if head.symmetric else head.num_disp - 1
+            total += reach * s
+        return total
+
+    # ------------------------------------------------------------------ input handling
+    def _prepare(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
+        for name, x in (("left", left), ("right", right)):
+            if not isinstance(x, Tensor):
+                raise ValueError(f"{name} image must be a torch.Tensor, got {type(x).__name__}")
+            if x.dim() != 4:
+                raise ValueError(f"{name} image must be (B, 3, H, W), got shape {tuple(x.shape)}")
+            if x.shape[1] != 3:
+                raise ValueError(f"{name} image must have 3 channels, got {x.shape[1]} (shape {tuple(x.shape)})")
+            if x.numel() == 0:
+                raise ValueError(f"{name} image is empty (shape {tuple(x.shape)})")
+        if left.shape != right.shape:
+            raise ValueError(f"left and right images differ in shape: {tuple(left.shape)} vs {tuple(right.shape)}")
+        out = []
+        for name, x in (("left", left), ("right", right)):
+            if x.dtype == torch.uint8:
+                x = x.float() / 255.0
+            elif x.is_floating_point():
+                x = x.float()
+                if not torch.isfinite(x).all():
+                    raise ValueError(f"{name} image contains NaN or inf values")
+                lo, hi = float(x.min()), float(x.max())
+                if lo < -1e-3 or hi > 1 + 1e-3:
+                    raise ValueError(f"{name} float image must be in [0, 1], got range [{lo:.3g}, {hi:.3g}] "
+                                     "(pass uint8 or divide by 255)")
+            else:
+                raise ValueError(f"{name} image must be uint8 or float, got {x.dtype}")
+            out.append((x - self.mean) / self.std)
+        return out[0], out[1]
+
+    def _pad(self, x: Tensor) -> Tensor:
+        h, w = x.shape[-2:]
+        m = self.pad_multiple
+        ph, pw = (-h) % m, (-w) % m
+        if ph == 0 and pw == 0:
+            return x
+        # Replicate at bottom/right keeps the top-left pixel grid of every scale aligned with the input.
+        return F.pad(x, (0, pw, 0, ph), mode="replicate")
+
+    # ------------------------------------------------------------------ forward
+    def forward(self, left: Tensor, right: Tensor):
+        """``(B, 3, H, W)`` pair → eval: ``(B, 1, H, W)`` px; train: ``list[Prediction]`` coarse → fine."""
+        left, right = self._prepare(left, right)
+        h, w = left.shape[-2:]
+        lp, rp = self._pad(left), self._pad(right)
+        b = lp.shape[0]
+        feats = self.extractor(torch.cat([lp, rp], dim=0))  # both views in one pass
+        preds: list[Prediction] = []
+        disp = None
+        for s in self.scales:
+            f = feats[s]
+            fl, fr = f[:b], f[b:]
+            if disp is None:
+                disp = fl.new_zeros(b, 1, *fl.shape[-2:], dtype=torch.float32)
+                fr_w = fr
+            else:
+                disp = upsample_disparity(disp, tuple(fl.shape[-2:]))
+                fr_w, _ = warp(fr, disp)
+                fr_w = fr_w.to(fr.dtype)
+            head = self.heads[str(s)]
+            residuals = head(fl, fr_w, image=lp)
+            for lf, r in zip(head.level_factors, residuals):
+                if lf == 1:
+                    continue
+                if self.training:
+                    prior = _resize_disparity(disp, tuple(r.shape[-2:]))
+                    preds.append(Prediction(prior + r.float(), s * lf, "head", f"head@{s}/l{lf}"))
+            disp = disp + residuals[-1].float()
+            last = s == self.scales[-1]
+            if self.training:
+                preds.append(Prediction(disp, s, "head_final" if last else "head", f"head@{s}"))
+        if self.refinement is not None:
+            outs = self.refinement(disp, lp, rp)
+            for factor, d in zip(self.refinement.factors, outs):
+                if self.training:
+                    preds.append(Prediction(d, factor, "refine", f"refine@{factor}"))
+            final = outs[-1]
+        else:
+            final = upsample_disparity(disp, tuple(lp.shape[-2:]))
+            if self.training:
+                preds.append(Prediction(final, 1, "refine", "upsample@1"))
+        if self.training:
+            return [p._replace(disp=p.disp[..., : -(-h // p.factor), : -(-w // p.factor)]) for p in preds]
+        return final[..., :h, :w]

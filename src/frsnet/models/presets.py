@@ -1,0 +1,81 @@
+"""Registered FRSNet-AA presets. Each is a few lines over :func:`build_frsnet_aa`."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from frsnet.registry import register_model
+
+from .features import FeatureExtractor
+from .frsnet import FRSNet
+from .heads.aa import AAHead
+from .refinement import HourglassRefinement
+
+
+def _per_scale(value, scales: Sequence[int], what: str) -> list[int]:
+    if isinstance(value, int):
+        return [value] * len(scales)
+    value = list(value)
+    if len(value) != len(scales):
+        raise ValueError(f"{what} needs one entry per scale {tuple(scales)}, got {value}")
+    return [int(v) for v in value]
+
+
+def build_frsnet_aa(
+    scales: Sequence[int] = (24, 12, 6, 3),
+    num_disp: int | Sequence[int] = 8,
+    symmetric: bool = True,
+    refinement: bool = True,
+    channels: Sequence[int] = (32, 48, 64, 96, 128),
+    pyramid_channels: Sequence[int] = (32, 64, 128),
+    num_modules: int = 6,
+    num_deformable: int = 3,
+    deformable_features: bool = True,
+    deformable_refinement: bool = True,
+    refinement_channels: Sequence[int] = (16, 32, 48, 64, 96),
+    deformable_refinement_start: bool = False,
+) -> FRSNet:
+    """FRSNet with AAHeads (paper §3.6).
+
+    ``scales``: iCFR scales as down-sampling factors (any subset of 3, 6, 12, 24; AA drops 48 because
+    its nested pyramid needs two levels below). ``num_disp``: D_cv per scale (int or one per scale).
+    """
+    scales = sorted({int(s) for s in scales}, reverse=True)
+    bad = [s for s in scales if s not in FeatureExtractor.scales]
+    if bad:
+        raise ValueError(f"scales {bad} are not extractor scales {FeatureExtractor.scales}")
+    ds = _per_scale(num_disp, scales, "num_disp")
+    extractor = FeatureExtractor(tuple(channels), deformable=deformable_features)
+    heads = {
+        s: AAHead(extractor.channels[s], d, pyramid_channels=tuple(pyramid_channels), num_modules=num_modules,
+                  num_deformable=num_deformable, symmetric=symmetric)
+        for s, d in zip(scales, ds)
+    }
+    ref = (
+        HourglassRefinement(tuple(refinement_channels), deformable=deformable_refinement,
+                            deformable_start=deformable_refinement_start)
+        if refinement
+        else None
+    )
+    return FRSNet(extractor, heads, ref)
+
+
+@register_model
+def frsnet_aa(**kwargs) -> FRSNet:
+    """FRSNet-AA, paper Table 3: scales 1/24 … 1/3, D_cv = 8, D_max = 180 px."""
+    return build_frsnet_aa(**kwargs)
+
+
+_TINY = dict(
+    channels=(8, 8, 12, 12, 16),
+    pyramid_channels=(8, 8, 8),
+    num_disp=4,
+    num_modules=2,
+    num_deformable=1,
+    refinement_channels=(8, 8, 8, 8, 8),
+)
+
+
+@register_model(test_only=True)
+def frsnet_aa_tiny(**kwargs) -> FRSNet:
+    """A few-thousand-parameter FRSNet-AA for tests (same structure, tiny widths)."""
+    return build_frsnet_aa(**{**_TINY, **kwargs})

@@ -1,0 +1,104 @@
+"""Model registry: name → builder. Presets are small registered functions (timm/torchvision style)."""
+from __future__ import annotations
+
+import importlib
+from typing import Callable
+
+from torch import nn
+
+_BUILDERS: dict[str, Callable[..., nn.Module]] = {}
+_TEST_ONLY: set[str] = set()
+
+# Modules whose import registers presets. Imported lazily on first registry use.
+_PRESET_MODULES = (
+    "frsnet.models.presets",
+    "frsnet.models.presets_ga",
+    "frsnet.models.baselines",
+)
+_loaded = False
+
+
+def register_model(fn: Callable[..., nn.Module] | None = None, *, name: str | None = None, test_only: bool = False):
+    """Decorator registering a builder ``fn(**kwargs) -> nn.Module`` under ``name`` (default: its name)."""
+
+    def deco(f):
+        key = name or f.__name__
+        if key in _BUILDERS and _BUILDERS[key] is not f:
+            raise ValueError(f"model {key!r} is registered twice")
+        _BUILDERS[key] = f
+        if test_only:
+            _TEST_ONLY.add(key)
+        return f
+
+    return deco(fn) if fn is not None else deco
+
+
+def _load_presets() -> None:
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    for mod in _PRESET_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:  # a real missing dependency inside the module: surface it
+                raise
+
+
+def list_models(include_test: bool = False) -> list[str]:
+    """Registered model names (sorted). ``include_test`` adds the tiny test-only variants."""
+    _load_presets()
+    return sorted(n for n in _BUILDERS if include_test or n not in _TEST_ONLY)
+
+
+def is_test_model(name: str) -> bool:
+    _load_presets()
+    return name in _TEST_ONLY
+
+
+def create_model(name: str | None = None, weights: str | None = None, **overrides) -> nn.Module:
+    """Build a registered model, optionally with weights.
+
+    Args:
+        name: registered name (``frsnet.list_models()``). May be None when ``weights`` is a file whose
+            metadata names the model.
+        weights: None (random initialisation), ``"default"`` (the weights bundled with the package for
+            this model), or a path to a ``.safetensors`` file written by :func:`frsnet.weights_io.save_weights`.
+            The file's stored builder settings are applied before ``overrides``.
+        **overrides: builder keyword arguments (ablation settings, channels, …).
+    """
+    from . import weights_io
+
+    _load_presets()
+    path = None
+    meta: dict = {}
+    if weights is not None:
+        if weights == "default":
+            if name is None:
+                raise ValueError("weights='default' needs a model name")
+            path = weights_io.bundled_weights_path(name)
+            if path is None:
+                raise FileNotFoundError(
+                    f"no bundled default weights for model {name!r} (available: "
+                    f"{weights_io.list_bundled() or 'none'}); use weights=None for random initialisation "
+                    "or pass a .safetensors path"
+                )
+        else:
+            path = weights
+        meta = weights_io.read_metadata(path)
+        stored = meta.get("model")
+        if name is None:
+            name = stored
+        elif stored and stored != name:
+            raise ValueError(f"weights file {path} is for model {stored!r}, not {name!r}")
+    if name not in _BUILDERS:
+        raise ValueError(f"unknown model {name!r}; registered: {', '.join(list_models(include_test=True))}")
+    kwargs = {**meta.get("config", {}), **overrides}
+    model = _BUILDERS[name](**kwargs)
+    if hasattr(model, "config"):
+        model.config = {"name": name, **kwargs}
+    if path is not None:
+        weights_io.load_weights(model, path)
+        model.weights_metadata = meta
+    return model
