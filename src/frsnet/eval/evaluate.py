@@ -1,0 +1,419 @@
+"""Score a disparity source over a data set: predictors, the evaluation loop and its reports.
+
+A *predictor* turns one dataset item (see ``docs/contracts.md``: ``left``/``right`` ``(3, H, W)`` in
+[0, 1], ``disp``/``valid`` ``(1, H, W)``, ``name``) into an ``(H, W)`` float32 disparity in pixels of
+the ground truth's resolution. Three kinds:
+
+* :class:`NetworkPredictor` — any callable ``(B, 3, H, W), (B, 3, H, W) -> (B, 1, H, W)`` px (our
+  models in eval mode, or :class:`frsnet.eval.sgbm.SGBMMatcher`), with optional downscaling
+  (``max_side``), a device and an autocast precision;
+* :class:`SGBMPredictor` — OpenCV SGBM, its disparity range set per pair;
+* :class:`FilePredictor` — disparity files another program saved (16-bit KITTI PNG or PFM).
+
+:func:`evaluate` runs one over a dataset into a :class:`~frsnet.eval.metrics.MetricAccumulator`,
+keeping the worst pairs for error maps; :func:`write_reports` writes the CSV / JSON / Markdown.
+A pair that cannot be scored raises :class:`PairError` (message naming the file), or, with
+``keep_going``, is recorded as failed.
+"""
+from __future__ import annotations
+
+import csv
+import heapq
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .metrics import METRIC_LABELS, METRICS, MetricAccumulator
+
+
+class PairError(Exception):
+    """One stereo pair cannot be scored (missing / unreadable / mis-sized file). Message names it."""
+
+
+def safe_stem(name: str) -> str:
+    """A file-name stem for a pair name (path separators become ``_``)."""
+    return str(name).replace("\\", "/").strip("/").replace("/", "_") or "pair"
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def scaled_size(h: int, w: int, max_side: int | None) -> tuple[int, int]:
+    """``(h', w')`` with the longer side at most ``max_side`` (aspect kept; unchanged if it fits)."""
+    if max_side is None or max(h, w) <= max_side:
+        return h, w
+    s = max_side / max(h, w)
+    return max(1, round(h * s)), max(1, round(w * s))
+
+
+def resize_disparity(disp: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """``(B, 1, h, w)`` px at that width -> ``(B, 1, H, W)`` px at the new width (values scaled by W/w)."""
+    h, w = disp.shape[-2:]
+    if (h, w) == tuple(size):
+        return disp
+    out = F.interpolate(disp, size=size, mode="bilinear", align_corners=False)
+    return out * (size[1] / w)
+
+
+class NetworkPredictor:
+    """Run a ``(B,3,H,W) x2 -> (B,1,H,W)`` px callable on one item at a time.
+
+    Args:
+        net: the model (put into eval mode here) or any callable with that convention.
+        device: where to run.
+        dtype: autocast dtype (``None`` = fp32).
+        max_side: downscale inputs whose longer side exceeds it, then scale the disparity back
+            (bilinear, values times the width ratio) to the ground truth's resolution.
+    """
+
+    def __init__(self, net, device: torch.device | str = "cpu", dtype: torch.dtype | None = None,
+                 max_side: int | None = None) -> None:
+        self.device = torch.device(device)
+        self.net = net.to(self.device).eval() if hasattr(net, "eval") else net
+        self.dtype = dtype
+        self.max_side = max_side
+
+    def _forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
+        with torch.inference_mode():
+            if self.dtype is not None:
+                with torch.autocast(device_type=self.device.type, dtype=self.dtype):
+                    return self.net(left, right)
+            return self.net(left, right)
+
+    def __call__(self, item: dict) -> np.ndarray:
+        left = item["left"].unsqueeze(0).to(self.device, torch.float32)
+        right = item["right"].unsqueeze(0).to(self.device, torch.float32)
+        h, w = left.shape[-2:]
+        small = scaled_size(h, w, self.max_side)
+        if small != (h, w):
+            left = F.interpolate(left, size=small, mode="bilinear", align_corners=False, antialias=True)
+            right = F.interpolate(right, size=small, mode="bilinear", align_corners=False, antialias=True)
+        disp = self._forward(left, right).float()
+        disp = resize_disparity(disp, (h, w))
+        _sync(self.device)
+        return disp[0, 0].cpu().numpy().astype(np.float32)
+
+
+class SGBMPredictor:
+    """OpenCV SGBM with a per-pair disparity range.
+
+    Args:
+        max_disparity: fixed range in px at the pair's full resolution, or a callable ``item -> px``.
+        max_side: as in :class:`NetworkPredictor` (the range is scaled with the image).
+        sgbm_kwargs: passed to :class:`~frsnet.eval.sgbm.SGBMMatcher`.
+    """
+
+    def __init__(self, max_disparity: float | Callable[[dict], float] = 192, max_side: int | None = None,
+                 **sgbm_kwargs) -> None:
+        self.max_disparity = max_disparity
+        self.max_side = max_side
+        self.sgbm_kwargs = sgbm_kwargs
+        self._matchers: dict[int, object] = {}
+        self.used_ranges: set[int] = set()
+
+    def matcher(self, max_disparity: float):
+        from .sgbm import SGBMMatcher
+
+        n = int(-(-math.ceil(max_disparity) // 16) * 16)
+        if n not in self._matchers:
+            self._matchers[n] = SGBMMatcher(max_disparity=n, **self.sgbm_kwargs)
+        self.used_ranges.add(n)
+        return self._matchers[n]
+
+    def params(self) -> dict:
+        from .sgbm import SGBMMatcher
+
+        p = SGBMMatcher(max_disparity=16, **self.sgbm_kwargs).params
+        p["numDisparities"] = sorted(self.used_ranges) or "per pair"
+        return p
+
+    def __call__(self, item: dict) -> np.ndarray:
+        dmax = self.max_disparity(item) if callable(self.max_disparity) else self.max_disparity
+        h, w = item["left"].shape[-2:]
+        small = scaled_size(h, w, self.max_side)
+        pred = NetworkPredictor(self.matcher(max(1.0, dmax * small[1] / w)), "cpu", None, self.max_side)
+        return pred(item)
+
+
+PREDICTION_PATTERNS = ("{}_disp.pfm", "{}_disp.png", "{}.pfm", "{}.png")
+"""Names tried in ``--predictions DIR`` for a pair, in order (PFM first: it is lossless)."""
+
+
+class FilePredictor:
+    """Read another method's saved disparities, matched to pairs by the left image's name stem.
+
+    For a pair named ``name`` the files ``PREDICTION_PATTERNS`` are tried with the stem ``name``
+    (which may contain sub-folders), ``name`` with ``/`` -> ``_``, and ``name``'s last component.
+    KITTI PNGs store 0 where the method gave no value, PFMs non-finite values; such holes are filled
+    row-wise with the background neighbour (:func:`~frsnet.eval.sgbm.fill_invalid_background`), as the
+    KITTI devkit interpolates sparse submissions; the fraction that was filled is reported as
+    ``pred_holes``.
+    """
+
+    def __init__(self, directory: str | os.PathLike) -> None:
+        self.directory = Path(directory)
+        if not self.directory.is_dir():
+            raise PairError(f"predictions directory {self.directory} does not exist")
+        self.last_holes = 0.0
+        self.last_path: Path | None = None
+
+    def find(self, name: str) -> Path | None:
+        stems = []
+        for s in (str(name).replace("\\", "/").strip("/"), safe_stem(name), Path(str(name)).name):
+            if s and s not in stems:
+                stems.append(s)
+        for s in stems:
+            for pattern in PREDICTION_PATTERNS:
+                p = self.directory / pattern.format(s)
+                if p.is_file():
+                    return p
+        return None
+
+    def read(self, path: Path) -> np.ndarray:
+        from ..io.pfm import read_pfm
+        from ..io.png16 import read_disparity_png
+        from .sgbm import fill_invalid_background
+
+        try:
+            if path.suffix.lower() == ".pfm":
+                disp = read_pfm(path)
+                if disp.ndim == 3:
+                    raise ValueError(f"{path}: a 3-channel PFM is not a disparity map")
+                holes = ~np.isfinite(disp)
+            else:
+                disp, valid = read_disparity_png(path)
+                holes = ~valid
+        except (OSError, ValueError) as exc:
+            msg = str(exc)
+            raise PairError(msg if str(path) in msg else f"{path}: unreadable prediction ({msg})") from None
+        self.last_holes = float(holes.mean())
+        if holes.any():
+            disp = fill_invalid_background(np.where(holes, 0, disp), holes)
+        return disp.astype(np.float32)
+
+    def __call__(self, item: dict) -> np.ndarray:
+        path = self.find(item["name"])
+        self.last_path = path
+        if path is None:
+            tried = ", ".join(p.format(safe_stem(item["name"])) for p in PREDICTION_PATTERNS)
+            raise PairError(f"no prediction for pair {item['name']!r} in {self.directory} (tried {tried})")
+        return self.read(path)
+
+
+def _np2d(t) -> np.ndarray:
+    a = t.detach().cpu().numpy() if isinstance(t, torch.Tensor) else np.asarray(t)
+    return a.reshape(a.shape[-2:])
+
+
+def machine_info(device: torch.device | str | None = None) -> dict:
+    info = {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+        "cpu_count": os.cpu_count(),
+    }
+    if device is not None and torch.device(device).type == "cuda":
+        info["gpu"] = torch.cuda.get_device_name(torch.device(device))
+    try:
+        import cv2
+
+        info["opencv"] = cv2.__version__
+    except ImportError:
+        pass
+    return info
+
+
+def evaluate(
+    dataset,
+    predictor: Callable[[dict], np.ndarray],
+    *,
+    limit: int | None = None,
+    keep_going: bool = False,
+    keep_worst: int = 0,
+    rank_by: str = "epe",
+    on_prediction: Callable[[str, np.ndarray], None] | None = None,
+    progress: bool = True,
+) -> tuple[MetricAccumulator, list[dict]]:
+    """Score ``predictor`` on ``dataset`` (indexable, ``len``-able, items per the data contract).
+
+    Args:
+        limit: score only the first ``limit`` pairs.
+        keep_going: record failing pairs instead of raising :class:`PairError`.
+        keep_worst: keep prediction + GT of this many worst pairs (by ``rank_by``, ``"all"`` mask).
+        on_prediction: called as ``on_prediction(name, disp (H, W) px)`` for each scored pair.
+    Returns:
+        the accumulator (rows carry ``time_s``, the predictor's seconds for that pair) and the
+        worst pairs, worst first, each ``{"name", "score", "pred", "gt", "valid", "valid_noc"}``.
+    """
+    from tqdm import tqdm
+
+    if rank_by not in METRICS:
+        raise ValueError(f"rank_by must be one of {METRICS}, got {rank_by!r}")
+    n = len(dataset) if limit is None else min(limit, len(dataset))
+    acc = MetricAccumulator()
+    heap: list = []  # min-heap of (score, index, record): the worst `keep_worst` so far
+    bar = tqdm(range(n), desc="evaluate", unit="pair", disable=not progress, file=sys.stderr)
+    for i in bar:
+        name = f"pair#{i}"
+        try:
+            try:
+                item = dataset[i]
+            except (OSError, ValueError) as exc:
+                raise PairError(f"cannot load {name}: {exc}") from None
+            name = str(item.get("name", name))
+            bar.set_postfix_str(name[-30:], refresh=False)
+            t0 = time.perf_counter()
+            pred = predictor(item)
+            dt = time.perf_counter() - t0
+            gt, valid = _np2d(item["disp"]), _np2d(item["valid"]).astype(bool)
+            if pred.shape != gt.shape:
+                src = getattr(predictor, "last_path", None) or "the prediction"
+                raise PairError(
+                    f"{src}: prediction is {pred.shape[1]}x{pred.shape[0]} (WxH) but the ground truth of "
+                    f"{name!r} is {gt.shape[1]}x{gt.shape[0]}"
+                )
+            gt_noc = _np2d(item["disp_noc"]) if item.get("disp_noc") is not None else None
+            valid_noc = _np2d(item["valid_noc"]).astype(bool) if item.get("valid_noc") is not None else None
+            extra = {"time_s": dt}
+            if hasattr(predictor, "last_holes"):
+                extra["pred_holes"] = predictor.last_holes
+            row = acc.add(name, pred, gt, valid, gt_noc=gt_noc, valid_noc=valid_noc, **extra)
+        except (PairError, OSError, ValueError, RuntimeError) as exc:
+            msg = str(exc) if isinstance(exc, PairError) else f"{name}: {type(exc).__name__}: {exc}"
+            if not keep_going:
+                raise PairError(msg) from exc
+            acc.add_failure(name, msg)
+            continue
+        if on_prediction is not None:
+            on_prediction(name, pred)
+        score = row[f"{rank_by}_all"]
+        if keep_worst > 0 and not math.isnan(score):
+            rec = {"name": name, "score": score, "pred": pred, "gt": gt, "valid": valid, "valid_noc": valid_noc}
+            entry = (score, i, rec)
+            if len(heap) < keep_worst:
+                heapq.heappush(heap, entry)
+            elif score > heap[0][0]:
+                heapq.heapreplace(heap, entry)
+    bar.close()
+    worst = [rec for _, _, rec in sorted(heap, key=lambda e: (-e[0], e[1]))]
+    return acc, worst
+
+
+def _fmt(v, pct: bool) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a" if v is None or math.isnan(v) else "inf"
+    return f"{v:.2f}" if pct else f"{v:.3f}"
+
+
+def markdown_table(summary: dict, title: str = "") -> str:
+    """Markdown table of the summary: one row per (aggregation, mask)."""
+    lines = []
+    if title:
+        lines += [f"**{title}**", ""]
+    head = ["aggregation", "mask"] + [METRIC_LABELS[k] for k in METRICS]
+    lines.append("| " + " | ".join(head) + " |")
+    lines.append("|" + "|".join(["---"] * len(head)) + "|")
+    for agg, label in (("pooled", "pooled over pixels (benchmark)"), ("per_image_mean", "mean over images")):
+        for split, m in summary[agg].items():
+            cells = [_fmt(m.get(k), k != "epe") for k in METRICS]
+            lines.append("| " + " | ".join([label, split] + cells) + " |")
+    lines.append("")
+    lines.append(f"{summary['n_ok']} of {summary['n_pairs']} pairs scored; {summary['n_failed']} failed.")
+    for f in summary["failed"]:
+        lines.append(f"- FAILED {f['name']}: {f['error']}")
+    return "\n".join(lines)
+
+
+def _json_safe(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer)):
+        return _json_safe(obj.item())
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_reports(out_dir: str | os.PathLike, acc: MetricAccumulator, info: dict) -> dict:
+    """Write ``per_image.csv``, ``summary.json`` and ``summary.md`` into ``out_dir``; return the summary.
+
+    ``info`` (method, dataset, settings, machine, …) is merged into the JSON summary, which also gets
+    ``timing`` (per pair seconds, mean, median, total).
+    """
+    from ..io.atomic import atomic_path
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {**info, **acc.summary()}
+    times = [r["time_s"] for r in acc.rows if r["status"] == "ok" and "time_s" in r]
+    summary["timing"] = {
+        "what": info.get("timed", "predictor call per pair"),
+        "per_pair_s": {r["name"]: r["time_s"] for r in acc.rows if "time_s" in r},
+        "mean_s": float(np.mean(times)) if times else None,
+        "median_s": float(np.median(times)) if times else None,
+        "total_s": float(np.sum(times)) if times else None,
+    }
+    splits = acc.splits or ["all"]
+    cols = ["name", "status"]
+    for split in splits:
+        cols += [f"{k}_{split}" for k in METRICS] + [f"n_valid_{split}"]
+    extra = sorted({k for r in acc.rows for k in r} - set(cols) - {"error"})
+    cols += extra + ["error"]
+    with atomic_path(out / "per_image.csv") as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+            w.writeheader()
+            for r in acc.rows:
+                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    with atomic_path(out / "summary.json") as tmp:
+        tmp.write_text(json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n")
+    title = f"{info.get('method', '?')} on {info.get('dataset', '?')}"
+    md = markdown_table(summary, title)
+    with atomic_path(out / "summary.md") as tmp:
+        tmp.write_text(md + "\n")
+    summary["markdown"] = md
+    return summary
+
+
+def save_prediction(out_dir: str | os.PathLike, name: str, disp: np.ndarray) -> None:
+    """Write ``disp`` (H, W) px as ``<stem>_disp.png`` (KITTI 16-bit) and ``<stem>_disp.pfm``."""
+    from ..io.pfm import write_pfm
+    from ..io.png16 import write_disparity_png
+
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    stem = safe_stem(name)
+    write_disparity_png(d / f"{stem}_disp.png", disp)
+    write_pfm(d / f"{stem}_disp.pfm", disp)
+
+
+def save_error_maps(out_dir: str | os.PathLike, worst: Iterable[dict], rank_by: str) -> list[Path]:
+    """Write KITTI-style error maps ``<rank>_<stem>_error.png`` for the kept worst pairs."""
+    from .errormap import save_error_image
+
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    written = []
+    for k, rec in enumerate(worst, 1):
+        p = d / f"{k:03d}_{safe_stem(rec['name'])}_error.png"
+        save_error_image(p, rec["pred"], rec["gt"], rec["valid"], rec["valid_noc"])
+        written.append(p)
+    return written
