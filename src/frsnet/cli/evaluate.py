@@ -1,0 +1,234 @@
+"""``frsnet evaluate``: score a network, OpenCV SGBM, or saved disparity files on a stereo dataset.
+
+Writes ``per_image.csv``, ``summary.json``, ``summary.md`` into ``-o OUT_DIR`` and prints the table.
+Exit status: 0 all pairs scored; 1 some pairs failed under ``--keep-going`` (they are listed);
+2 bad input (message names the file).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .common import (
+    CLIError,
+    add_device_options,
+    add_model_options,
+    add_resize_options,
+    autocast_dtype,
+    fail,
+    resolve_device,
+    resolve_weights,
+)
+
+DATASETS = ("sceneflow", "kitti2012", "kitti2015", "middlebury", "folder", "motorcycle")
+KITTI = ("kitti2012", "kitti2015")
+# Default SGBM search range (px at the pair's resolution) when neither --max-disp nor the pair's
+# calibration (``calib["ndisp"]``) gives one. Motorcycle: Middlebury's calib ndisp = 280 px for the
+# 2964 px wide original; scikit-image ships it at 1/4 width (741 px), hence 70.
+DEFAULT_MAX_DISP = {"motorcycle": 70}
+FALLBACK_MAX_DISP = 192  # the paper's D (and our networks' max_disparity)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="score a model, SGBM or saved predictions on a dataset (EPE, >1/2/3px, D1)",
+        description=(
+            "Score disparity against ground truth: EPE, >1px/>2px/>3px (bad-2.0 = >2px), KITTI D1, "
+            "on all valid pixels and the non-occluded ones where the dataset has both. Metrics are "
+            "reported pooled over all valid pixels of the set (KITTI benchmark style) and as the mean "
+            "over images."
+        ),
+    )
+    p.add_argument("--dataset", required=True, choices=DATASETS)
+    p.add_argument("--data-root", default=None, metavar="DIR", help="dataset root (not needed for motorcycle)")
+    p.add_argument("--split", default=None, help="dataset split (default: the dataset's own default)")
+    src = p.add_argument_group("what to score (default: a network, --model/--weights)")
+    src.add_argument("--method", default="network", choices=["network", "sgbm"],
+                     help="'network' (our models) or 'sgbm' (OpenCV StereoSGBM baseline)")
+    src.add_argument("--predictions", default=None, metavar="DIR",
+                     help="score saved disparities (<stem>_disp.pfm|<stem>_disp.png|<stem>.pfm|<stem>.png; "
+                          "PNG = KITTI 16-bit, value/256 px, 0 = none)")
+    add_model_options(p, default_weights="default")
+    add_device_options(p)
+    add_resize_options(p)
+    sg = p.add_argument_group("SGBM")
+    sg.add_argument("--max-disp", type=float, default=None, metavar="PX",
+                    help="SGBM search range in px at full resolution (rounded up to 16); default: the "
+                         "pair's calib ndisp, else 70 for motorcycle, else 192")
+    sg.add_argument("--block-size", type=int, default=5, help="SGBM blockSize (odd)")
+    sg.add_argument("--uniqueness", type=int, default=10, help="SGBM uniquenessRatio (%%)")
+    sg.add_argument("--speckle-window", type=int, default=100, help="SGBM speckleWindowSize (0 = off)")
+    sg.add_argument("--speckle-range", type=int, default=2, help="SGBM speckleRange")
+    sg.add_argument("--sgbm-mode", default="sgbm_3way", choices=["sgbm_3way", "sgbm", "hh", "hh4"])
+    o = p.add_argument_group("output")
+    o.add_argument("-o", "--out", required=True, metavar="OUT_DIR", help="output directory")
+    o.add_argument("--limit", type=int, default=None, metavar="N", help="score only the first N pairs")
+    o.add_argument("--keep-going", action="store_true",
+                   help="record pairs that cannot be scored as failed (listed in the summary) and go on")
+    o.add_argument("--save-errors", type=int, default=0, metavar="N",
+                   help="write KITTI-style colour error maps of the N worst pairs to OUT_DIR/errors")
+    o.add_argument("--rank-by", default=None, choices=["epe", "bad1", "bad2", "bad3", "d1"],
+                   help="metric that picks the worst pairs (default: d1 for KITTI, epe otherwise)")
+    o.add_argument("--save-predictions", action="store_true",
+                   help="write each disparity to OUT_DIR/predictions as <stem>_disp.png (KITTI 16-bit) and .pfm")
+    o.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _load_dataset(args):
+    from frsnet.data.datasets import build_dataset
+
+    if args.dataset == "motorcycle":
+        kw = {}
+        root = args.data_root
+    else:
+        if not args.data_root:
+            raise CLIError(f"--data-root DIR is required for --dataset {args.dataset}")
+        root = Path(args.data_root)
+        if not root.is_dir():
+            raise CLIError(f"dataset root {root} does not exist or is not a directory")
+        kw = {}
+    if args.split is not None:
+        kw["split"] = args.split
+    try:
+        ds = build_dataset(args.dataset, root, **kw)
+    except (OSError, ValueError, KeyError) as exc:
+        raise CLIError(f"cannot open {args.dataset} dataset at {root}: {exc}") from None
+    if len(ds) == 0:
+        raise CLIError(f"no stereo pairs with ground truth found in {args.dataset} dataset at {root}")
+    return ds
+
+
+def _max_disp_for(args):
+    fixed = args.max_disp
+    default = DEFAULT_MAX_DISP.get(args.dataset, FALLBACK_MAX_DISP)
+
+    def per_item(item: dict) -> float:
+        if fixed is not None:
+            return fixed
+        calib = item.get("calib") or {}
+        return float(calib.get("ndisp", default))
+
+    return per_item
+
+
+def _build_predictor(args):
+    """Returns (predictor, info dict describing the method)."""
+    from frsnet.eval.evaluate import FilePredictor, NetworkPredictor, PairError, SGBMPredictor
+
+    if args.predictions is not None:
+        if args.method != "network":
+            raise CLIError("--predictions and --method sgbm are exclusive: score one source at a time")
+        try:
+            pred = FilePredictor(args.predictions)
+        except PairError as exc:
+            raise CLIError(str(exc)) from None
+        return pred, {"method": f"predictions:{args.predictions}", "timed": "reading the prediction file"}
+    if args.method == "sgbm":
+        try:
+            import cv2  # noqa: F401
+        except ImportError:
+            raise CLIError("--method sgbm needs OpenCV: pip install opencv-python-headless") from None
+        if args.block_size < 1 or args.block_size % 2 == 0:
+            raise CLIError(f"--block-size must be odd and >= 1, got {args.block_size}")
+        pred = SGBMPredictor(
+            _max_disp_for(args), max_side=args.max_side, block_size=args.block_size,
+            uniqueness_ratio=args.uniqueness, speckle_window=args.speckle_window,
+            speckle_range=args.speckle_range, mode=args.sgbm_mode,
+        )
+        return pred, {"method": "sgbm", "timed": "cv2 StereoSGBM.compute + hole filling (+ resizing)"}
+    import frsnet
+    from frsnet import weights_io
+
+    weights = resolve_weights(args.weights)
+    if weights == "default" and weights_io.bundled_weights_path(args.model) is None:
+        if args.model not in frsnet.list_models(include_test=True):
+            raise CLIError(f"unknown model {args.model!r}; see `frsnet models`")
+        raise CLIError(
+            f"model {args.model!r} has no bundled weights yet: pass --weights PATH.safetensors "
+            "(trained with `frsnet train`), or --weights none to score a randomly initialised network"
+        )
+    if weights not in (None, "default") and not Path(weights).is_file():
+        raise CLIError(f"weights file {weights} does not exist")
+    try:
+        model = frsnet.create_model(args.model, weights=weights)
+    except (OSError, ValueError, KeyError) as exc:
+        raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
+    device = resolve_device(args.device)
+    pred = NetworkPredictor(model, device, autocast_dtype(args.precision), args.max_side)
+    return pred, {
+        "method": args.model,
+        "weights": weights or "none (random init)",
+        "device": str(device),
+        "precision": args.precision,
+        "timed": "model forward incl. resizing and host/device copies (first pair includes warm-up)",
+    }
+
+
+def run(args) -> int:
+    try:
+        return _run(args)
+    except CLIError as exc:
+        return fail(str(exc))
+
+
+def _run(args) -> int:
+    from frsnet.eval.evaluate import (
+        PairError,
+        evaluate,
+        machine_info,
+        save_error_maps,
+        save_prediction,
+        write_reports,
+    )
+
+    if args.limit is not None and args.limit < 1:
+        raise CLIError(f"--limit must be >= 1, got {args.limit}")
+    if args.max_side is not None and args.max_side < 16:
+        raise CLIError(f"--max-side must be >= 16, got {args.max_side}")
+    if args.save_errors < 0:
+        raise CLIError(f"--save-errors must be >= 0, got {args.save_errors}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"-o {out} exists and is not a directory")
+    predictor, info = _build_predictor(args)
+    dataset = _load_dataset(args)
+    rank_by = args.rank_by or ("d1" if args.dataset in KITTI else "epe")
+    pred_dir = out / "predictions"
+    on_pred = (lambda name, d: save_prediction(pred_dir, name, d)) if args.save_predictions else None
+    try:
+        acc, worst = evaluate(
+            dataset, predictor, limit=args.limit, keep_going=args.keep_going,
+            keep_worst=args.save_errors, rank_by=rank_by, on_prediction=on_pred, progress=not args.quiet,
+        )
+    except PairError as exc:
+        raise CLIError(f"{exc} (--keep-going scores the other pairs and reports this one as failed)") from None
+    settings = {
+        "dataset": args.dataset,
+        "data_root": args.data_root,
+        "split": args.split,
+        "limit": args.limit,
+        "max_side": args.max_side,
+        "keep_going": args.keep_going,
+        "rank_by": rank_by,
+    }
+    if hasattr(predictor, "params"):
+        settings["sgbm"] = predictor.params()
+        settings["sgbm_max_disp"] = args.max_disp if args.max_disp is not None else (
+            f"calib ndisp, else {DEFAULT_MAX_DISP.get(args.dataset, FALLBACK_MAX_DISP)}")
+    info = {**info, "dataset": args.dataset, "settings": settings,
+            "machine": machine_info(info.get("device")), "pairs_in_dataset": len(dataset)}
+    summary = write_reports(out, acc, info)
+    if worst:
+        save_error_maps(out / "errors", worst, rank_by)
+    print(summary["markdown"])
+    print(f"\nwrote {out / 'per_image.csv'}, {out / 'summary.json'}, {out / 'summary.md'}"
+          + (f", {len(worst)} error maps in {out / 'errors'}" if worst else "")
+          + (f", predictions in {pred_dir}" if args.save_predictions else ""))
+    if summary["n_failed"]:
+        print(f"frsnet: warning: {summary['n_failed']} pair(s) failed and are NOT in the averages "
+              f"(see {out / 'summary.json'} 'failed')", file=sys.stderr)
+        return 1
+    return 0
+
