@@ -1,0 +1,1 @@
+"""Reading and writing images, disparity/depth maps, calibration and point clouds."""
