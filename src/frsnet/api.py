@@ -1,0 +1,239 @@
+"""``frsnet.predict``: disparity for one stereo pair given as numpy arrays, PIL images or file paths.
+
+This module also holds the pieces the ``frsnet predict`` command shares with it (model loading,
+resizing with ``max_side``, the peak-memory estimate), so the CLI and the Python API compute exactly
+the same thing.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+DEFAULT_MODEL = "frsnet_aa"
+
+# Peak memory of a forward pass, measured for frsnet_aa on CPU in fp32 (about 1.3 kB per pixel of the
+# prediction resolution at 1280x720, more at small sizes) and rounded up for head-room; plus a fixed
+# allowance for the framework. The per-pixel cost at full resolution covers the decoded images
+# (uint8 + float32, both views) and the outputs (disparity, depth, colour image, encoders, PLY).
+MODEL_BYTES_PER_PIXEL = 1600
+FIXED_BYTES = 256 * 2**20
+FULL_RES_BYTES_PER_PIXEL = 120
+
+
+class InsufficientMemoryError(MemoryError):
+    """The estimated peak memory of a prediction exceeds what is available (message says how much)."""
+
+
+# ------------------------------------------------------------------------------------------ sizes
+def prediction_size(height: int, width: int, max_side: int | None) -> tuple[int, int]:
+    """Resolution the network runs at: the input size, downscaled so the longer side is ``<= max_side``."""
+    if max_side is None or max(height, width) <= max_side:
+        return height, width
+    if max_side < 1:
+        raise ValueError(f"max_side must be >= 1, got {max_side}")
+    s = max_side / max(height, width)
+    return max(1, round(height * s)), max(1, round(width * s))
+
+
+def estimate_peak_bytes(height: int, width: int, max_side: int | None = None) -> tuple[int, int]:
+    """Estimated peak memory ``(host_bytes, model_bytes)`` of predicting one ``height x width`` pair.
+
+    ``model_bytes`` is what the network needs (on the device it runs on); ``host_bytes`` covers
+    decoding the full-resolution images and writing the outputs.
+    """
+    ph, pw = prediction_size(height, width, max_side)
+    return FULL_RES_BYTES_PER_PIXEL * height * width, FIXED_BYTES + MODEL_BYTES_PER_PIXEL * ph * pw
+
+
+def available_memory(device: torch.device | str = "cpu") -> int | None:
+    """Bytes that can still be allocated on ``device`` (host RAM honouring cgroup limits); None if unknown."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        free, _ = torch.cuda.mem_get_info(device)
+        return int(free)
+    avail = None
+    with contextlib.suppress(OSError, ValueError):
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    # a container's memory limit (cgroup v2, then v1) can be far below the machine's free memory
+    for limit_file, usage_file in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+    ):
+        with contextlib.suppress(OSError, ValueError):
+            limit = Path(limit_file).read_text().strip()
+            if limit != "max" and int(limit) < 2**60:
+                left = int(limit) - int(Path(usage_file).read_text().strip())
+                avail = left if avail is None else min(avail, left)
+                break
+    return avail
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB"
+
+
+def suggest_max_side(height: int, width: int, budget: int) -> int:
+    """Largest ``max_side`` (a multiple of 32) whose model memory fits in ``budget`` bytes (>= 32)."""
+    px = max(budget - FIXED_BYTES, 0) / MODEL_BYTES_PER_PIXEL  # pixels we can afford
+    aspect = min(height, width) / max(height, width)
+    side = int(math.sqrt(px / aspect)) if aspect > 0 else 0
+    return max(32, side // 32 * 32)
+
+
+def check_memory(height: int, width: int, max_side: int | None, device: torch.device | str, name: str) -> None:
+    """Raise :class:`InsufficientMemoryError` (naming ``name``) if the pair will not fit in memory."""
+    device = torch.device(device)
+    host, model = estimate_peak_bytes(height, width, max_side)
+    host_avail = available_memory("cpu")
+    model_avail = available_memory(device) if device.type == "cuda" else None
+    if model_avail is None:  # the network runs on the host too
+        host += model
+        model = 0
+    if host_avail is not None and host > host_avail:
+        if model == 0 and FULL_RES_BYTES_PER_PIXEL * height * width < host_avail:
+            hint = f"; try --max-side {suggest_max_side(height, width, host_avail - FULL_RES_BYTES_PER_PIXEL * height * width)}"
+        else:
+            hint = " even to decode it; downscale the image first"
+        raise InsufficientMemoryError(
+            f"{name}: a {width}x{height} image needs about {_gib(host)} of memory but only "
+            f"{_gib(host_avail)} is available{hint}"
+        )
+    if model_avail is not None and model > model_avail:
+        raise InsufficientMemoryError(
+            f"{name}: predicting at {width}x{height} needs about {_gib(model)} of {device} memory but only "
+            f"{_gib(model_avail)} is free; try --max-side {suggest_max_side(height, width, model_avail)}"
+        )
+
+
+# ------------------------------------------------------------------------------------------ model
+def load_model(
+    model: str | nn.Module | None = None, weights: str | None = "default", device: torch.device | str = "cpu"
+) -> nn.Module:
+    """A model in eval mode on ``device``: a registered name (built with ``weights``) or a module as is."""
+    from .registry import create_model
+
+    device = torch.device(device)
+    if model is None:
+        model = DEFAULT_MODEL
+    if isinstance(model, str):
+        model = create_model(model, weights=weights)
+    elif not isinstance(model, nn.Module):
+        raise TypeError(f"model must be None, a registered name or an nn.Module, got {type(model).__name__}")
+    return model.to(device).eval()
+
+
+def resolve_device(device: torch.device | str) -> torch.device:
+    if str(device) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def _autocast(device: torch.device, precision: str):
+    dtypes = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
+    if precision not in dtypes:
+        raise ValueError(f"precision must be one of {sorted(dtypes)}, got {precision!r}")
+    if dtypes[precision] is None:
+        return contextlib.nullcontext()
+    return torch.autocast(device_type=device.type, dtype=dtypes[precision])
+
+
+@torch.no_grad()
+def predict_arrays(
+    model: nn.Module,
+    left: np.ndarray,
+    right: np.ndarray,
+    device: torch.device | str = "cpu",
+    precision: str = "fp32",
+    max_side: int | None = None,
+) -> np.ndarray:
+    """Run ``model`` (already in eval mode on ``device``) on one pair.
+
+    Args:
+        left, right: float32 ``(H, W, 3)`` in [0, 1], the same size.
+        max_side: if the longer side exceeds it, the pair is downscaled (antialiased bilinear) so it
+            does not, and the predicted disparity is upsampled back and multiplied by ``W / w``.
+
+    Returns:
+        float32 ``(H, W)`` disparity in pixels of the input resolution.
+    """
+    if left.shape != right.shape:
+        raise ValueError(f"left and right images differ in size: {left.shape} vs {right.shape}")
+    device = torch.device(device)
+    h, w = left.shape[:2]
+    ph, pw = prediction_size(h, w, max_side)
+    x = torch.from_numpy(np.stack([left, right])).permute(0, 3, 1, 2).to(device)  # (2, 3, H, W)
+    if (ph, pw) != (h, w):
+        x = F.interpolate(x, size=(ph, pw), mode="bilinear", align_corners=False, antialias=True).clamp_(0, 1)
+    with _autocast(device, precision):
+        disp = model(x[:1], x[1:])  # (1, 1, ph, pw), px at the prediction resolution
+    disp = disp.float()
+    if (ph, pw) != (h, w):
+        # disparity is a horizontal displacement: its values scale with the width ratio
+        disp = F.interpolate(disp, size=(h, w), mode="bilinear", align_corners=False) * (w / pw)
+    return disp[0, 0].cpu().numpy().astype(np.float32)
+
+
+def as_float_rgb(image, name: str) -> np.ndarray:
+    """numpy array / PIL image / path → float32 ``(H, W, 3)`` in [0, 1]."""
+    from .io.images import pil_to_float_rgb, read_image, to_float_rgb
+
+    if isinstance(image, (str, os.PathLike)):
+        return read_image(image)
+    if isinstance(image, np.ndarray):
+        return to_float_rgb(image, name)
+    if hasattr(image, "mode") and hasattr(image, "size") and hasattr(image, "getbands"):  # PIL image
+        return pil_to_float_rgb(image, name)
+    if isinstance(image, torch.Tensor):
+        raise TypeError(f"{name}: pass a numpy array (H, W, 3); for tensors call the model directly")
+    raise TypeError(f"{name}: expected a numpy array, PIL image or path, got {type(image).__name__}")
+
+
+def predict(
+    left,
+    right,
+    model: str | nn.Module | None = None,
+    weights: str | None = "default",
+    device: torch.device | str = "auto",
+    precision: str = "fp32",
+    max_side: int | None = None,
+) -> np.ndarray:
+    """Disparity of the left view of a rectified stereo pair.
+
+    Args:
+        left, right: numpy arrays ``(H, W)``, ``(H, W, 3)`` or ``(H, W, 4)`` (uint8, uint16, or float in
+            [0, 1]; grey is replicated, alpha dropped), PIL images, or image file paths.
+        model: ``None`` (``"frsnet_aa"``), a registered model name, or an ``nn.Module`` (used as is;
+            ``weights`` is then ignored and its train/eval mode is restored afterwards).
+        weights: for a model name: ``"default"`` (bundled; ``FileNotFoundError`` if there are none),
+            ``None`` (random initialisation) or a ``.safetensors`` path.
+        device: ``"auto"``, ``"cpu"``, ``"cuda"`` or a ``torch.device``.
+        precision: ``"fp32"``, ``"bf16"`` or ``"fp16"`` (torch.autocast).
+        max_side: downscale so the longer side is at most this, predict, scale the disparity back.
+
+    Returns:
+        float32 ``(H, W)`` disparity in pixels of the input resolution.
+    """
+    left_f = as_float_rgb(left, "left")
+    right_f = as_float_rgb(right, "right")
+    if left_f.shape != right_f.shape:
+        raise ValueError(f"left and right images differ in size: {left_f.shape[:2]} vs {right_f.shape[:2]}")
+    dev = resolve_device(device)
+    check_memory(*left_f.shape[:2], max_side, dev, "left")
+    was_training = model.training if isinstance(model, nn.Module) else None
+    net = load_model(model, weights, dev)
+    try:
+        return predict_arrays(net, left_f, right_f, dev, precision, max_side)
+    finally:
+        if was_training:
+            net.train()

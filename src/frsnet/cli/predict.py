@@ -1,0 +1,360 @@
+"""``frsnet predict``: disparity (and optionally depth and a point cloud) for rectified stereo pairs.
+
+Inputs: ``LEFT RIGHT`` image files (one pair), two directories (paired by sorted file name), or a
+single text file of ``left right`` lines (relative paths are relative to that file; ``#`` starts a
+comment; quote paths containing spaces). Outputs per pair, named after the left image ``NAME``:
+
+    NAME_disp.png        16-bit PNG, KITTI convention (value = disparity * 256, 0 = invalid)
+    NAME_disp.pfm        float32 PFM disparity in px
+    NAME_disp_color.png  the "ember" colour map over [0, vmax] px (vmax printed, or --vmax)
+    NAME_disp.npy        float32 (H, W) disparity (with --npy)
+    NAME_depth.pfm       float32 depth in metres, 0 = no depth (with --focal/--baseline or --calib)
+    NAME_depth.png       16-bit depth in millimetres, 0 = no depth or beyond 65.535 m
+    NAME_cloud.ply       coloured binary PLY point cloud in metres (with --ply)
+
+Every pair's files are written to temporary names and renamed together, so a failure never leaves
+half-written output. Errors: one line on stderr, exit status 2; with ``--keep-going`` a batch skips
+bad pairs, lists them in the summary and exits with status 1.
+"""
+from __future__ import annotations
+
+import os
+import shlex
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .common import (
+    CLIError,
+    add_device_options,
+    add_model_options,
+    add_resize_options,
+    fail,
+    resolve_device,
+    resolve_weights,
+)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "predict",
+        help="disparity / depth / point cloud for stereo pairs",
+        description="Predict disparity for rectified stereo pairs: LEFT RIGHT image files, two "
+        "directories paired by sorted file name, or one text file of 'left right' lines.",
+    )
+    p.add_argument("left", metavar="LEFT", help="left image, directory of left images, or a pair-list file")
+    p.add_argument("right", metavar="RIGHT", nargs="?", help="right image or directory (omit for a pair list)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT_DIR", help="output directory (created)")
+    p.add_argument("--npy", action="store_true", help="also write NAME_disp.npy (float32)")
+    p.add_argument("--vmax", type=float, default=None, metavar="PX",
+                   help="disparity at the top of the colour map (default: each image's maximum)")
+    g = p.add_argument_group("depth (needs --focal and --baseline, or --calib)")
+    g.add_argument("--focal", type=float, default=None, metavar="PIX", help="focal length in px (full resolution)")
+    g.add_argument("--baseline", type=float, default=None, metavar="M", help="stereo baseline in metres")
+    g.add_argument("--doffs", type=float, default=0.0, metavar="PIX",
+                   help="x-difference of the principal points, cx_right - cx_left (default 0)")
+    g.add_argument("--calib", default=None, metavar="FILE",
+                   help="Middlebury calib.txt or KITTI calibration file (instead of --focal/--baseline)")
+    g.add_argument("--ply", action="store_true", help="also write a coloured point cloud NAME_cloud.ply")
+    p.add_argument("--keep-going", action="store_true",
+                   help="in a batch, skip pairs that fail, report them at the end, exit 1")
+    add_model_options(p)
+    add_device_options(p)
+    add_resize_options(p)
+    p.set_defaults(func=run)
+
+
+# ------------------------------------------------------------------------------------ pairs
+def _read_pair_list(path: Path) -> list[tuple[Path, Path]]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CLIError(f"{path}: cannot read pair list ({getattr(exc, 'strerror', None) or exc})") from None
+    pairs = []
+    for no, line in enumerate(text.splitlines(), 1):
+        try:
+            parts = shlex.split(line, comments=True)
+        except ValueError as exc:
+            raise CLIError(f"{path}:{no}: {exc}") from None
+        if not parts:
+            continue
+        if len(parts) != 2:
+            raise CLIError(f"{path}:{no}: expected 'left right', got {len(parts)} fields")
+        pairs.append(tuple(p if Path(p).is_absolute() else path.parent / p for p in map(Path, parts)))
+    if not pairs:
+        raise CLIError(f"{path}: pair list has no 'left right' lines")
+    return pairs
+
+
+def collect_pairs(left: str, right: str | None) -> list[tuple[Path, Path]]:
+    """The ``(left, right)`` image paths a command line names (see the module doc)."""
+    from frsnet.io.images import list_images
+
+    lp = Path(left)
+    if right is None:
+        if lp.is_dir():
+            raise CLIError(f"{lp}: is a directory; give the RIGHT directory too")
+        if not lp.exists():
+            raise CLIError(f"{lp}: no such file")
+        return _read_pair_list(lp)
+    rp = Path(right)
+    if lp.is_dir() or rp.is_dir():
+        if not (lp.is_dir() and rp.is_dir()):
+            d, f = (lp, rp) if lp.is_dir() else (rp, lp)
+            raise CLIError(f"{d} is a directory but {f} is not; give two directories or two images")
+        lefts, rights = list_images(lp), list_images(rp)
+        if not lefts:
+            raise CLIError(f"{lp}: no images found (png, jpg, ppm, pgm, tif, bmp)")
+        if len(lefts) != len(rights):
+            raise CLIError(f"{lp} has {len(lefts)} images but {rp} has {len(rights)}; pairs are matched by sorted name")
+        return list(zip(lefts, rights))
+    return [(lp, rp)]
+
+
+def output_names(lefts: list[Path]) -> list[str]:
+    """Output base names: the left image's stem, made unique with its parent folders where needed."""
+    stems = [p.stem for p in lefts]
+    if len(set(stems)) == len(stems):
+        return stems
+    names = []
+    for p, s in zip(lefts, stems):
+        if stems.count(s) == 1:
+            names.append(s)
+            continue
+        # e.g. Middlebury lists: many scenes/im0.png -> Motorcycle_im0, Piano_im0
+        rest = [q for q, t in zip(lefts, stems) if t == s]
+        common = Path(os.path.commonpath([str(q.resolve().parent) for q in rest]))
+        rel = p.resolve().with_suffix("").relative_to(common)
+        names.append("_".join(rel.parts))
+    if len(set(names)) != len(names):  # same path listed twice: number them
+        names = [f"{i:05d}_{n}" for i, n in enumerate(names)]
+    return names
+
+
+# ------------------------------------------------------------------------------------ output
+def prepare_output_dir(out: Path) -> bool:
+    """Create ``out`` if needed and check that it is writable; returns whether it was created."""
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"{out}: output path exists and is not a directory")
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".frsnet-write-test.", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise CLIError(f"{out}: output directory is not writable ({exc.strerror or exc})") from None
+    return created
+
+
+def _remove_if_empty(path: Path) -> None:
+    try:
+        path.rmdir()
+    except OSError:
+        pass
+
+
+class PairError(Exception):
+    """One pair failed (message names the file and the reason)."""
+
+
+def _depth_source(args):
+    """``None`` or a dict with focal, baseline (m), doffs and optional cx, cy, fy."""
+    from frsnet.io.calib import CalibError, read_calib
+
+    if args.calib is not None:
+        if args.focal is not None or args.baseline is not None:
+            raise CLIError("give either --calib or --focal/--baseline, not both")
+        try:
+            return read_calib(args.calib)
+        except CalibError as exc:
+            raise CLIError(str(exc)) from None
+    if (args.focal is None) != (args.baseline is None):
+        raise CLIError("depth needs both --focal and --baseline (or --calib)")
+    if args.focal is None:
+        if args.ply:
+            raise CLIError("--ply needs depth: give --focal and --baseline, or --calib")
+        return None
+    if args.focal <= 0 or args.baseline <= 0:
+        raise CLIError(f"--focal and --baseline must be positive, got {args.focal} and {args.baseline}")
+    return {"focal": args.focal, "baseline": args.baseline, "doffs": args.doffs, "cx": None, "cy": None, "fy": None}
+
+
+def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tuple[list[Path], float]:
+    """Write every output of one pair all-or-nothing; returns ``(paths, vmax)``."""
+    import numpy as np
+    from PIL import Image, PngImagePlugin
+
+    from frsnet.io.atomic import StagedOutputs
+    from frsnet.io.calib import disparity_to_depth
+    from frsnet.io.colormap import colorize
+    from frsnet.io.pfm import write_pfm
+    from frsnet.io.ply import depth_to_points, encode_ply
+    from frsnet.io.png16 import depth_to_uint16, disparity_to_uint16, encode_png16
+
+    color, vmax = colorize(disp, vmax=args.vmax)
+    with StagedOutputs() as staged:
+        Path(staged.stage(out / f"{name}_disp.png")).write_bytes(encode_png16(disparity_to_uint16(disp)))
+        write_pfm(staged.stage(out / f"{name}_disp.pfm"), disp)
+        info = PngImagePlugin.PngInfo()
+        info.add_text("frsnet.colormap", "ember")
+        info.add_text("frsnet.range_px", f"0 {vmax:.6g}")
+        Image.fromarray(color).save(staged.stage(out / f"{name}_disp_color.png"), format="PNG", pnginfo=info)
+        if args.npy:
+            with open(staged.stage(out / f"{name}_disp.npy"), "wb") as f:
+                np.save(f, disp.astype(np.float32))
+        if depth_src is not None:
+            depth = disparity_to_depth(disp, depth_src["focal"], depth_src["baseline"], depth_src.get("doffs") or 0.0)
+            write_pfm(staged.stage(out / f"{name}_depth.pfm"), depth)
+            Path(staged.stage(out / f"{name}_depth.png")).write_bytes(encode_png16(depth_to_uint16(depth)))
+            if args.ply:
+                pts, cols = depth_to_points(depth, left_rgb, depth_src["focal"], depth_src.get("cx"),
+                                            depth_src.get("cy"), depth_src.get("fy"))
+                Path(staged.stage(out / f"{name}_cloud.ply")).write_bytes(encode_ply(pts, cols))
+    return staged.written, vmax
+
+
+# ------------------------------------------------------------------------------------ run
+def _precheck(left: Path, right: Path, max_side, device) -> tuple[int, int]:
+    """Cheap checks from the headers only: readable, same size, fits in memory."""
+    from frsnet.api import InsufficientMemoryError, check_memory
+    from frsnet.io.images import ImageReadError, image_size
+
+    try:
+        lsize, rsize = image_size(left), image_size(right)
+    except ImageReadError as exc:
+        raise PairError(str(exc)) from None
+    if lsize != rsize:
+        raise PairError(
+            f"{right}: size {rsize[1]}x{rsize[0]} differs from the left image {left} ({lsize[1]}x{lsize[0]})"
+        )
+    try:
+        check_memory(lsize[0], lsize[1], max_side, device, str(left))
+    except InsufficientMemoryError as exc:
+        raise PairError(str(exc)) from None
+    return lsize
+
+
+def _process(model, left: Path, right: Path, out: Path, name: str, args, device, depth_src):
+    import torch
+
+    from frsnet.api import predict_arrays
+    from frsnet.io.images import ImageReadError, read_image
+
+    _precheck(left, right, args.max_side, device)
+    try:
+        lim, rim = read_image(left), read_image(right)
+    except ImageReadError as exc:
+        raise PairError(str(exc)) from None
+    if lim.shape != rim.shape:
+        raise PairError(f"{right}: size differs from the left image {left}")
+    try:
+        disp = predict_arrays(model, lim, rim, device, args.precision, args.max_side)
+    except (torch.cuda.OutOfMemoryError, MemoryError):
+        raise PairError(f"{left}: out of memory while predicting; try a smaller --max-side") from None
+    except ValueError as exc:
+        raise PairError(f"{left}: {exc}") from None
+    try:
+        return write_outputs(out, name, disp, lim, args, depth_src)
+    except OSError as exc:
+        raise PairError(f"{out}: cannot write outputs for {left} ({exc.strerror or exc})") from None
+
+
+def _load_model(args, device):
+    from frsnet.api import load_model
+
+    weights = resolve_weights(args.weights)
+    try:
+        model = load_model(args.model, weights, device)
+    except FileNotFoundError as exc:
+        if weights == "default":
+            raise CLIError(
+                f"no bundled weights for {args.model} yet; pass --weights PATH.safetensors, or --weights none "
+                "for an untrained (random) model"
+            ) from None
+        raise CLIError(f"--weights {args.weights}: {exc}") from None
+    except Exception as exc:  # unknown name, unreadable or mismatched weights file, ...
+        raise CLIError(f"cannot load model {args.model!r} with weights {args.weights!r}: {exc}") from None
+    if weights is None:
+        print(f"frsnet: note: {args.model} has random weights (--weights none): its disparity is meaningless",
+              file=sys.stderr)
+    return model
+
+
+def run(args) -> int:
+    try:
+        return _run(args)
+    except CLIError as exc:
+        return fail(str(exc))
+
+
+def _run(args) -> int:
+    from tqdm import tqdm
+
+    if args.vmax is not None and not args.vmax > 0:
+        raise CLIError(f"--vmax must be positive, got {args.vmax}")
+    if args.max_side is not None and args.max_side < 8:
+        raise CLIError(f"--max-side must be at least 8, got {args.max_side}")
+    device = resolve_device(args.device)
+    if args.precision == "fp16" and device.type == "cpu":
+        print("frsnet: note: fp16 on CPU is slow on most processors; bf16 is the CPU choice", file=sys.stderr)
+    depth_src = _depth_source(args)
+    pairs = collect_pairs(args.left, args.right)
+    names = output_names([lp for lp, _ in pairs])
+    batch = len(pairs) > 1
+    out = Path(args.output)
+
+    # Header-only checks first, so an obvious problem fails before any output directory or model exists.
+    failures: list[str] = []
+    todo = []
+    for (lp, rp), name in zip(pairs, names):
+        try:
+            _precheck(lp, rp, args.max_side, device)
+            todo.append((lp, rp, name))
+        except PairError as exc:
+            if not (batch and args.keep_going):
+                raise CLIError(str(exc)) from None
+            failures.append(str(exc))
+            print(f"frsnet: skipping pair: {exc}", file=sys.stderr)
+    created = prepare_output_dir(out)
+    written = 0
+    t0 = time.perf_counter()
+    vmaxes = []
+    try:
+        model = _load_model(args, device) if todo else None
+        bar = tqdm(todo, desc="predict", unit="pair", file=sys.stderr, disable=True if not batch else None)
+        for lp, rp, name in bar:
+            try:
+                paths, vmax = _process(model, lp, rp, out, name, args, device, depth_src)
+            except PairError as exc:
+                if not (batch and args.keep_going):
+                    where = f" (pair {written + len(failures) + 1} of {len(pairs)})" if batch else ""
+                    raise CLIError(f"{exc}{where}") from None
+                failures.append(str(exc))
+                tqdm.write(f"frsnet: skipping pair: {exc}", file=sys.stderr)
+                continue
+            written += 1
+            vmaxes.append(vmax)
+            if not batch:
+                for p in paths:
+                    print(p)
+    except CLIError:
+        if created and written == 0:
+            _remove_if_empty(out)
+        raise
+    dt = time.perf_counter() - t0
+    if args.vmax is not None:
+        crange = f"colour range 0-{args.vmax:g} px"
+    elif len(vmaxes) == 1:
+        crange = f"colour range 0-{vmaxes[0]:.1f} px (set with --vmax)"
+    else:
+        crange = "colour range 0-max per image (fix with --vmax)"
+    per = f", {dt / written:.2f} s/pair" if written else ""
+    summary = f"frsnet predict: {written}/{len(pairs)} pairs -> {out} in {dt:.1f} s{per}; {crange}"
+    if failures:
+        summary += f"; {len(failures)} failed: " + " | ".join(failures)
+    print(summary)
+    if failures and created and written == 0:
+        _remove_if_empty(out)
+    return 1 if failures else 0
