@@ -69,50 +69,64 @@ def _check(volume: Tensor, weights: Tensor) -> None:
 # N stacks batch items of one or two directions, X is the other spatial axis.
 
 
-def _scan_forward(x: Tensor, w: Tensor) -> Tensor:
-    """States ``S (L, N, C, D, X)`` of the recursion, returned as the inner part of a buffer
-    padded by one zero on each side of D (so ``d ± 1`` are plain slices)."""
-    length, n, c, d, xs = x.shape
-    buf = x.new_zeros(length, n, c, d + 2, xs)
-    s = buf[:, :, :, 1:-1]
-    # Terms that do not depend on the previous row: w0·C, and d−1 / d+1 replaced by C at the ends.
-    s.copy_(x)
-    s.mul_(w[0])
-    s[:, :, :, :1] += w[2] * x[:, :, :, :1]
-    s[:, :, :, -1:] += w[3] * x[:, :, :, -1:]
-    s[0] = w[:, 0].sum(0) * x[0]  # first row: every neighbour replaced by C(p, d)
+def _new_buffer(like: Tensor, length: int, n: int, c: int, d: int, xs: int) -> Tensor:
+    """An uninitialised (L, N, C, D, X) scan buffer (every element is written before use)."""
+    return like.new_empty(length, n, c, d, xs)
+
+
+def _scan_forward(buf: Tensor, w: Tensor) -> Tensor:
+    """Run the recursion in place.
+
+    ``buf`` is ``(L, N, C, D, X)`` holding the input volume ``C`` in scan layout; ``w`` is
+    ``(5, L, N, C, 1, X)``. On return ``buf`` holds the states ``C_r`` (and is returned).
+    """
+    s = buf
+    d = s.shape[3]
+    # Terms that do not depend on the previous row, in place: w0·C, plus w2·C at d = 0 and
+    # w3·C at d = D−1 (the out-of-range d∓1 neighbours), and Σw·C on the first row.
+    first = s[0] * w[:, 0].sum(0)
+    if d == 1:
+        s.mul_(w[0] + w[2] + w[3])
+    else:
+        s[:, :, :, 1:-1].mul_(w[0])
+        s[:, :, :, :1].mul_(w[0] + w[2])
+        s[:, :, :, -1:].mul_(w[0] + w[3])
+    s[0] = first
     w1, w2, w3, w4 = w[1], w[2], w[3], w[4]
-    for t in range(1, length):
-        prev = buf[t - 1]
-        pc = prev[:, :, 1:-1]
+    for t in range(1, s.shape[0]):
+        prev = s[t - 1]
         dst = s[t]
-        dst.addcmul_(w1[t], pc)
-        dst.addcmul_(w2[t], prev[:, :, :-2])  # C_r(p−r, d−1); zero pad at d = 0 (handled above)
-        dst.addcmul_(w3[t], prev[:, :, 2:])   # C_r(p−r, d+1)
-        dst.addcmul_(w4[t], pc.amax(dim=2, keepdim=True))
+        dst.addcmul_(w1[t], prev)
+        if d > 1:  # d = 0 and d = D−1 got C(p, d) in place of the missing neighbour above
+            dst[:, :, 1:].addcmul_(w2[t], prev[:, :, :-1])   # C_r(p−r, d−1)
+            dst[:, :, :-1].addcmul_(w3[t], prev[:, :, 1:])   # C_r(p−r, d+1)
+        dst.addcmul_(w4[t], prev.amax(dim=2, keepdim=True))
     return s
 
 
-def _scan_backward(gout: Tensor, x: Tensor, w: Tensor, s: Tensor) -> tuple[Tensor, Tensor]:
-    """Gradients ``(dx, dw)`` of one scan given ``dL/dS`` from the output (``gout``)."""
-    length, n, c, d, xs = x.shape
-    gbuf = x.new_zeros(length, n, c, d + 2, xs)
-    g = gbuf[:, :, :, 1:-1]
-    g.copy_(gout)
-    arg = s.argmax(dim=3, keepdim=True)  # (L, N, C, 1, X): where the max term came from
+def _scan_backward(gbuf: Tensor, x: Tensor, w: Tensor, s: Tensor) -> tuple[Tensor, Tensor]:
+    """Gradients ``(dx, dw)`` of one scan.
+
+    ``gbuf`` is ``(L, N, C, D, X)`` holding ``dL/dS`` from the output (it is overwritten with
+    the total gradient); ``x`` the scan input, ``s`` the forward states.
+    Returns ``dx (L, N, C, D, X)`` and ``dw (5, L, N, C, 1, X)``.
+    """
+    g = gbuf
+    length, d = x.shape[0], x.shape[3]
+    arg = s.argmax(dim=3, keepdim=True)  # (L, N, C, 1, X): where each max term came from
     w1, w2, w3, w4 = w[1], w[2], w[3], w[4]
     # Transposed recursion: S_t depends on S_{t−1}, so dL/dS_{t−1} += A_tᵀ dL/dS_t.
     for t in range(length - 1, 0, -1):
-        gt = gbuf[t]
-        gc = gt[:, :, 1:-1]
+        gc = g[t]
         dst = g[t - 1]
         dst.addcmul_(w1[t], gc)
-        dst.addcmul_(w2[t], gt[:, :, 2:])   # S_t(d+1) used S_{t−1}(d) through w2
-        dst.addcmul_(w3[t], gt[:, :, :-2])  # S_t(d−1) used S_{t−1}(d) through w3
+        if d > 1:
+            dst[:, :, :-1].addcmul_(w2[t], gc[:, :, 1:])   # S_t(d+1) used S_{t−1}(d) through w2
+            dst[:, :, 1:].addcmul_(w3[t], gc[:, :, :-1])   # S_t(d−1) used S_{t−1}(d) through w3
         dst.scatter_add_(2, arg[t - 1], gc.sum(dim=2, keepdim=True) * w4[t])
     # Everything else is local given the total gradient g: whole-volume ops.
     gx = g * x
-    dw = x.new_empty(5, length, n, c, 1, xs)
+    dw = x.new_empty(5, *x.shape[:3], 1, x.shape[4])
     dw[0, 1:] = gx[1:].sum(3, keepdim=True)
     dw[1, 1:] = (g[1:] * s[:-1]).sum(3, keepdim=True)
     dw[2, 1:] = (g[1:, :, :, 1:] * s[:-1, :, :, :-1]).sum(3, keepdim=True) + gx[1:, :, :, :1]
@@ -127,114 +141,130 @@ def _scan_backward(gout: Tensor, x: Tensor, w: Tensor, s: Tensor) -> tuple[Tenso
 
 
 # ---------------------------------------------------------------------------------------------
-# Layout changes between (B, C, D, H, W) and the two scan layouts.
+# Layout changes between (B, C, D, H, W) and the two scan layouts. The vertical layout
+# (H, N, C, D, W) keeps W innermost, so its permutes are cheap views; the horizontal layout
+# (W, N, C, D, H) is a 2D transpose of the (B·C·D·H, W) matrix, which we ask for explicitly
+# because PyTorch copies a 2D transpose much faster than a general 5D permute.
 
 
-def _to_vertical(volume: Tensor, weights: Tensor) -> tuple[Tensor, Tensor]:
-    """Down and up (flipped) stacked: x (H, 2B, C, D, W), w (5, H, 2B, C, 1, W)."""
-    xv = volume.permute(3, 0, 1, 2, 4)
-    x = torch.cat([xv, xv.flip(0)], dim=1)
+def _t2d(a: Tensor, rows: int) -> Tensor:
+    """Contiguous transpose of ``a`` seen as a ``(rows, numel / rows)`` matrix, flat result."""
+    return a.reshape(rows, -1).t().contiguous()
+
+
+def _fill_vertical(dst: Tensor, vol: Tensor, b: int) -> None:
+    """dst (H, 2B, C, D, W) ← down (as is) and up (flipped in H) copies of vol (B, C, D, H, W)."""
+    dst[:, :b] = vol.permute(3, 0, 1, 2, 4)
+    dst[:, b:] = dst[:, :b].flip(0)
+
+
+def _fill_horizontal(dst: Tensor, vol: Tensor, b: int) -> None:
+    """dst (W, 2B, C, D, H) ← right (as is) and left (flipped in W) copies of vol."""
+    bb, c, d, h, w = vol.shape
+    dst[:, :b] = _t2d(vol, bb * c * d * h).view(w, bb, c, d, h)
+    dst[:, b:] = dst[:, :b].flip(0)
+
+
+def _weights_vertical(weights: Tensor) -> Tensor:
+    """(B, 4, 5, C, H, W) → down and up (flipped) stacked: (5, H, 2B, C, 1, W)."""
     wd = weights[:, 0].permute(1, 3, 0, 2, 4)
     wu = weights[:, 1].permute(1, 3, 0, 2, 4).flip(1)
-    return x, torch.cat([wd, wu], dim=2).unsqueeze(4)
+    return torch.cat([wd, wu], dim=2).unsqueeze(4)
 
 
-def _to_horizontal(volume: Tensor, weights: Tensor) -> tuple[Tensor, Tensor]:
-    """Right and left (flipped) stacked: x (W, 2B, C, D, H), w (5, W, 2B, C, 1, H)."""
-    xh = volume.permute(4, 0, 1, 2, 3)
-    x = torch.cat([xh, xh.flip(0)], dim=1)
+def _weights_horizontal(weights: Tensor) -> Tensor:
+    """(B, 4, 5, C, H, W) → right and left (flipped) stacked: (5, W, 2B, C, 1, H)."""
     wr = weights[:, 2].permute(1, 4, 0, 2, 3)
     wl = weights[:, 3].permute(1, 4, 0, 2, 3).flip(1)
-    return x, torch.cat([wr, wl], dim=2).unsqueeze(4)
+    return torch.cat([wr, wl], dim=2).unsqueeze(4)
 
 
-def _from_vertical(sv: Tensor, b: int) -> tuple[Tensor, Tensor]:
-    """(H, 2B, C, D, W) → down, up as (B, C, D, H, W) views."""
-    return sv[:, :b].permute(1, 2, 3, 0, 4), sv[:, b:].flip(0).permute(1, 2, 3, 0, 4)
+def _run_scans(volume: Tensor, weights: Tensor) -> tuple[Tensor, Tensor]:
+    """States of the vertical (H, 2B, C, D, W) and horizontal (W, 2B, C, D, H) scans."""
+    b, c, d, h, w = volume.shape
+    buf = _new_buffer(volume, h, 2 * b, c, d, w)
+    _fill_vertical(buf, volume, b)
+    sv = _scan_forward(buf, _weights_vertical(weights))
+    buf = _new_buffer(volume, w, 2 * b, c, d, h)
+    _fill_horizontal(buf, volume, b)
+    sh = _scan_forward(buf, _weights_horizontal(weights))
+    return sv, sh
 
 
-def _from_horizontal(sh: Tensor, b: int) -> tuple[Tensor, Tensor]:
-    """(W, 2B, C, D, H) → right, left as (B, C, D, H, W) views."""
-    return sh[:, :b].permute(1, 2, 3, 4, 0), sh[:, b:].flip(0).permute(1, 2, 3, 4, 0)
+def _combine(sv: Tensor, sh: Tensor, b: int, with_index: bool):
+    """Element-wise max over the four directions, as a contiguous (B, C, D, H, W) tensor.
 
-
-def _dw_from_vertical(dw: Tensor, b: int) -> tuple[Tensor, Tensor]:
-    """(5, H, 2B, C, 1, W) → d(weights[:, 0]), d(weights[:, 1]) as (B, 5, C, H, W)."""
-    dw = dw.squeeze(4)
-    return dw[:, :, :b].permute(2, 0, 3, 1, 4), dw[:, :, b:].flip(1).permute(2, 0, 3, 1, 4)
-
-
-def _dw_from_horizontal(dw: Tensor, b: int) -> tuple[Tensor, Tensor]:
-    """(5, W, 2B, C, 1, H) → d(weights[:, 2]), d(weights[:, 3]) as (B, 5, C, H, W)."""
-    dw = dw.squeeze(4)
-    return dw[:, :, :b].permute(2, 0, 3, 4, 1), dw[:, :, b:].flip(1).permute(2, 0, 3, 4, 1)
-
-
-def _max_over_directions(parts: list[Tensor]) -> tuple[Tensor, Tensor]:
-    """Element-wise max of four (B, C, D, H, W) tensors and the index (uint8) of the winner."""
-    out = parts[0]
-    idx = torch.zeros(out.shape, dtype=torch.uint8, device=out.device)
-    for k, part in enumerate(parts[1:], start=1):
-        better = part > out  # ties go to the earlier direction
-        out = torch.where(better, part, out)
-        idx.masked_fill_(better, k)
-    return out, idx
+    With ``with_index`` also returns the masks that say which direction won (ties go to the
+    earlier of down, up, right, left): ``up_wins (H, B, C, D, W)``, ``left_wins (W, B, C, D, H)``,
+    ``horizontal_wins (B, C, D, H, W)``.
+    """
+    h, w = sv.shape[0], sh.shape[0]
+    c, d = sv.shape[2], sv.shape[3]
+    down, up = sv[:, :b], sv[:, b:].flip(0)
+    right, left = sh[:, :b], sh[:, b:].flip(0)
+    vert = torch.maximum(down, up)                       # (H, B, C, D, W)
+    horiz = torch.maximum(right, left)                   # (W, B, C, D, H)
+    horiz = _t2d(horiz, w).view(b, c, d, h, w)           # → (B, C, D, H, W)
+    vert = vert.permute(1, 2, 3, 0, 4)
+    out = torch.maximum(vert, horiz)
+    if not with_index:
+        return out
+    return out, up > down, left > right, horiz > vert
 
 
 def _sga_no_grad(volume: Tensor, weights: Tensor) -> Tensor:
-    """Inference path: frees each axis' buffers before the next (≈ 5 volumes peak)."""
-    b = volume.shape[0]
-    x, w = _to_vertical(volume, weights)
-    sv = _scan_forward(x, w)
-    del x
-    down, up = _from_vertical(sv, b)
-    out = torch.maximum(down, up)
-    del sv, down, up
-    x, w = _to_horizontal(volume, weights)
-    sh = _scan_forward(x, w)
-    del x
-    right, left = _from_horizontal(sh, b)
-    out = torch.maximum(out, right)
-    return torch.maximum(out, left, out=out)
+    sv, sh = _run_scans(volume, weights)
+    return _combine(sv, sh, volume.shape[0], with_index=False)
 
 
 class _SGAFunction(torch.autograd.Function):
     @staticmethod
     def forward(ctx, volume: Tensor, weights: Tensor) -> Tensor:  # noqa: D102
-        b = volume.shape[0]
-        xv, wv = _to_vertical(volume, weights)
-        sv = _scan_forward(xv, wv)
-        del xv
-        xh, wh = _to_horizontal(volume, weights)
-        sh = _scan_forward(xh, wh)
-        del xh
-        out, idx = _max_over_directions([*_from_vertical(sv, b), *_from_horizontal(sh, b)])
-        ctx.save_for_backward(volume, weights, sv, sh, idx)
+        sv, sh = _run_scans(volume, weights)
+        out, up_wins, left_wins, h_wins = _combine(sv, sh, volume.shape[0], with_index=True)
+        ctx.save_for_backward(volume, weights, sv, sh, up_wins, left_wins, h_wins)
         return out
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_out: Tensor):  # noqa: D102
-        volume, weights, sv, sh, idx = ctx.saved_tensors
-        b = volume.shape[0]
-        gdirs = [grad_out * (idx == k) for k in range(4)]
-        dvol = dweights = None
-        # Vertical pair.
-        xv, wv = _to_vertical(volume, weights)
-        gv = torch.cat([gdirs[0].permute(3, 0, 1, 2, 4), gdirs[1].permute(3, 0, 1, 2, 4).flip(0)], dim=1)
-        dxv, dwv = _scan_backward(gv, xv, wv, sv)
-        del xv, gv
+        volume, weights, sv, sh, up_wins, left_wins, h_wins = ctx.saved_tensors
+        b, c, d, h, w = volume.shape
+        grad_out = grad_out.contiguous()
+        # Vertical pair: the gradient goes to the winning direction only.
+        gvert = grad_out.masked_fill(h_wins, 0).permute(3, 0, 1, 2, 4)      # (H, B, C, D, W)
+        gbuf = _new_buffer(volume, h, 2 * b, c, d, w)
+        gbuf[:, :b] = gvert.masked_fill(up_wins, 0)
+        gbuf[:, b:] = gvert.masked_fill(~up_wins, 0).flip(0)
+        del gvert
+        x = volume.new_empty(h, 2 * b, c, d, w)
+        _fill_vertical(x, volume, b)
+        dxv, dwv = _scan_backward(gbuf, x, _weights_vertical(weights), sv)
+        del gbuf, x
         # Horizontal pair.
-        xh, wh = _to_horizontal(volume, weights)
-        gh = torch.cat([gdirs[2].permute(4, 0, 1, 2, 3), gdirs[3].permute(4, 0, 1, 2, 3).flip(0)], dim=1)
-        dxh, dwh = _scan_backward(gh, xh, wh, sh)
-        del xh, gh
+        ghor = _t2d(grad_out.masked_fill(~h_wins, 0), b * c * d * h).view(w, b, c, d, h)
+        gbuf = _new_buffer(volume, w, 2 * b, c, d, h)
+        gbuf[:, :b] = ghor.masked_fill(left_wins, 0)
+        gbuf[:, b:] = ghor.masked_fill(~left_wins, 0).flip(0)
+        del ghor
+        x = volume.new_empty(w, 2 * b, c, d, h)
+        _fill_horizontal(x, volume, b)
+        dxh, dwh = _scan_backward(gbuf, x, _weights_horizontal(weights), sh)
+        del gbuf, x
+        dvol = dweights = None
         if ctx.needs_input_grad[0]:
-            a, c = _from_vertical(dxv, b)
-            e, f = _from_horizontal(dxh, b)
-            dvol = a + c + e + f
+            dh = dxh[:, :b] + dxh[:, b:].flip(0)                            # (W, B, C, D, H)
+            dvol = _t2d(dh, w).view(b, c, d, h, w)
+            dv = dxv[:, :b] + dxv[:, b:].flip(0)                            # (H, B, C, D, W)
+            dvol += dv.permute(1, 2, 3, 0, 4)
         if ctx.needs_input_grad[1]:
-            dweights = torch.stack([*_dw_from_vertical(dwv, b), *_dw_from_horizontal(dwh, b)], dim=1)
+            dwv, dwh = dwv.squeeze(4), dwh.squeeze(4)  # (5, H, 2B, C, W), (5, W, 2B, C, H)
+            dweights = torch.stack([
+                dwv[:, :, :b].permute(2, 0, 3, 1, 4),
+                dwv[:, :, b:].flip(1).permute(2, 0, 3, 1, 4),
+                dwh[:, :, :b].permute(2, 0, 3, 4, 1),
+                dwh[:, :, b:].flip(1).permute(2, 0, 3, 4, 1),
+            ], dim=1)
         return dvol, dweights
 
 
