@@ -1,0 +1,96 @@
+"""Image reading: formats, bit depths, channel handling, and clear errors for bad files."""
+import numpy as np
+import pytest
+from PIL import Image
+
+from frsnet.io.images import ImageReadError, image_size, list_images, read_image, to_float_rgb
+
+
+def _rgb(h=9, w=14):
+    return np.random.default_rng().integers(0, 256, size=(h, w, 3), dtype=np.uint8)
+
+
+@pytest.mark.parametrize("ext", ["png", "ppm", "tif", "bmp"])
+def test_lossless_8bit_rgb(tmp_path, ext):
+    a = _rgb()
+    Image.fromarray(a).save(tmp_path / f"a.{ext}")
+    got = read_image(tmp_path / f"a.{ext}")
+    assert got.dtype == np.float32 and got.shape == (9, 14, 3)
+    np.testing.assert_allclose(got, a / 255.0, atol=1e-7)
+
+
+def test_jpeg_is_close(tmp_path):
+    a = np.full((16, 16, 3), 120, np.uint8)
+    Image.fromarray(a).save(tmp_path / "a.jpg", quality=95)
+    assert np.abs(read_image(tmp_path / "a.jpg") - 120 / 255).max() < 3 / 255
+
+
+@pytest.mark.parametrize("ext", ["png", "pgm", "tif"])
+def test_grey_replicated(tmp_path, ext):
+    g = _rgb()[..., 0]
+    Image.fromarray(g).save(tmp_path / f"g.{ext}")
+    got = read_image(tmp_path / f"g.{ext}")
+    assert got.shape == (9, 14, 3)
+    for c in range(3):
+        np.testing.assert_allclose(got[..., c], g / 255.0, atol=1e-7)
+
+
+def test_grey_16bit_png_and_tiff(tmp_path):
+    g = np.random.default_rng().integers(0, 65536, size=(5, 7), dtype=np.uint16)
+    Image.fromarray(g).save(tmp_path / "g.png")
+    Image.fromarray(g).save(tmp_path / "g.tif")
+    for name in ("g.png", "g.tif"):
+        got = read_image(tmp_path / name)
+        np.testing.assert_allclose(got[..., 1], g / 65535.0, atol=1e-7)
+
+
+def test_colour_16bit_png_keeps_all_bits(tmp_path):
+    cv2 = pytest.importorskip("cv2")
+    a = np.random.default_rng().integers(0, 65536, size=(6, 8, 3), dtype=np.uint16)
+    cv2.imwrite(str(tmp_path / "c16.png"), a[..., ::-1])  # OpenCV writes BGR
+    got = read_image(tmp_path / "c16.png")
+    np.testing.assert_allclose(got, a / 65535.0, atol=1e-7)
+
+
+def test_rgba_and_palette(tmp_path):
+    a = _rgb()
+    rgba = np.concatenate([a, np.zeros((9, 14, 1), np.uint8)], axis=2)  # fully transparent alpha
+    Image.fromarray(rgba).save(tmp_path / "a.png")
+    np.testing.assert_allclose(read_image(tmp_path / "a.png"), a / 255.0, atol=1e-7)
+    Image.fromarray(a).convert("P").save(tmp_path / "p.png")
+    got = read_image(tmp_path / "p.png")
+    assert got.shape == (9, 14, 3)
+
+
+def test_missing_corrupt_truncated(tmp_path):
+    with pytest.raises(ImageReadError, match="no such file"):
+        read_image(tmp_path / "nope.png")
+    (tmp_path / "junk.png").write_bytes(b"this is not an image at all")
+    with pytest.raises(ImageReadError, match="junk.png"):
+        read_image(tmp_path / "junk.png")
+    Image.fromarray(_rgb(64, 64)).save(tmp_path / "full.png")
+    data = (tmp_path / "full.png").read_bytes()
+    (tmp_path / "cut.png").write_bytes(data[: len(data) // 2])
+    assert image_size(tmp_path / "cut.png") == (64, 64)  # the header is intact...
+    with pytest.raises(ImageReadError, match="cut.png.*truncated"):  # ...the data is not
+        read_image(tmp_path / "cut.png")
+    with pytest.raises(ImageReadError, match="directory"):
+        read_image(tmp_path)
+
+
+def test_to_float_rgb_rules():
+    assert to_float_rgb(np.zeros((2, 3), np.uint8)).shape == (2, 3, 3)
+    np.testing.assert_allclose(to_float_rgb(np.full((1, 1, 4), 65535, np.uint16)), 1.0)
+    np.testing.assert_allclose(to_float_rgb(np.full((1, 1), 0.25, np.float64)), 0.25)
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        to_float_rgb(np.full((2, 2, 3), 200.0))
+    with pytest.raises(ValueError):
+        to_float_rgb(np.zeros((2, 2, 5), np.uint8))
+    with pytest.raises(ValueError):
+        to_float_rgb(np.zeros((0, 2, 3), np.uint8))
+
+
+def test_list_images_sorted_and_filtered(tmp_path):
+    for n in ("b.png", "a.jpg", "c.txt", ".hidden.png", "d.TIF"):
+        (tmp_path / n).write_bytes(b"x")
+    assert [p.name for p in list_images(tmp_path)] == ["a.jpg", "b.png", "d.TIF"]
