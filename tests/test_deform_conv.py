@@ -126,3 +126,16 @@ def test_agrees_with_torchvision_when_available():
 def test_bad_offset_shape():
     with pytest.raises(ValueError, match="offset"):
         deform_conv2d(torch.zeros(1, 2, 5, 5), torch.zeros(1, 17, 5, 5), torch.zeros(2, 2, 3, 3), padding=1)
+
+
+def test_bf16_keeps_subpixel_positions_on_wide_images():
+    """Positions are computed in float32: a bf16 grid would be off by whole pixels at x ≈ 1000."""
+    w = 1400
+    x = torch.sin(torch.arange(w, dtype=torch.float32) * 0.7).view(1, 1, 1, w).repeat(1, 1, 3, 1)
+    wgt = torch.zeros(1, 1, 3, 3)
+    wgt[0, 0, 1, 1] = 1.0  # centre tap only: output = x sampled at (y, x + dx)
+    off = torch.zeros(1, 18, 3, w)
+    off[:, 9] = 0.37  # dx of the centre tap
+    ref = deform_conv2d(x, off, wgt, None, None, 1, 1, 1)
+    got = deform_conv2d(x.bfloat16(), off.bfloat16(), wgt.bfloat16(), None, None, 1, 1, 1).float()
+    assert (got - ref)[..., 900:1300].abs().max() < 0.02

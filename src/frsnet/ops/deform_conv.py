@@ -2,9 +2,8 @@
 
 Why not torchvision: its CPU kernel is slow (measured in issue 2: ~41 % of AANet's
 CPU time for ~9 % of its FLOPs) and has no bf16 kernel. Here the op is
-*bilinear sampling* (one ``grid_sample`` call for all kernel taps) followed by
-*one matrix product* with the weights, both of which have fast fp32/bf16 CPU and
-CUDA kernels. Rows of the output are processed in chunks so that the sampled
+*bilinear sampling* (one ``grid_sample`` call for all kernel taps, in float32) followed
+by *one matrix product* with the weights (in the input dtype, so bf16 uses the matrix units). Rows of the output are processed in chunks so that the sampled
 column buffer stays small at 4K–6K resolutions.
 
 ``torchvision.ops.deform_conv2d`` is used instead only when requested with
@@ -94,40 +93,44 @@ def deform_conv2d(
 
 
 def _deform_rows(x, offset, weight, mask, g, ksize, stride, padding, dilation, r0, r1):
-    """Output rows ``r0:r1`` of the deformable convolution (no bias)."""
+    """Output rows ``r0:r1`` of the deformable convolution (no bias).
+
+    One ``grid_sample`` call gathers all ``K`` taps of all output pixels (its bilinear weights are
+    shared across channels), then one matrix product applies the weights. Sampling runs in float32
+    even for bf16 inputs: bf16 cannot represent sub-pixel positions beyond a few hundred pixels, and
+    a row-gather alternative measured 5-10x slower than grid_sample on this CPU. The columns are cast
+    back to the input dtype, so under bf16 autocast the matrix product runs on the bf16 matrix units.
+    """
     b, c_in, h, w = x.shape
     kh, kw = ksize
     k = kh * kw
     rows = r1 - r0
     w_out = offset.shape[-1]
-    dtype, dev = x.dtype, x.device
-    off = offset[:, :, r0:r1].reshape(b, g, k, 2, rows, w_out)
+    dev = x.device
+    pos_dtype = torch.float64 if x.dtype == torch.float64 else torch.float32
+    off = offset[:, :, r0:r1].reshape(b, g, k, 2, rows, w_out).to(pos_dtype)
     # Regular grid positions p0 + pk of every tap, in input pixels: (K, rows, W_out).
     ky, kx = torch.meshgrid(
-        torch.arange(kh, device=dev, dtype=dtype) * dilation[0],
-        torch.arange(kw, device=dev, dtype=dtype) * dilation[1],
+        torch.arange(kh, device=dev, dtype=pos_dtype) * dilation[0],
+        torch.arange(kw, device=dev, dtype=pos_dtype) * dilation[1],
         indexing="ij",
     )
-    oy = torch.arange(r0, r1, device=dev, dtype=dtype) * stride[0] - padding[0]
-    ox = torch.arange(w_out, device=dev, dtype=dtype) * stride[1] - padding[1]
+    oy = torch.arange(r0, r1, device=dev, dtype=pos_dtype) * stride[0] - padding[0]
+    ox = torch.arange(w_out, device=dev, dtype=pos_dtype) * stride[1] - padding[1]
     base_y = ky.reshape(k, 1, 1) + oy.view(1, rows, 1)
     base_x = kx.reshape(k, 1, 1) + ox.view(1, 1, w_out)
-    py = base_y + off[:, :, :, 0].to(dtype)  # (B, G, K, rows, W_out)
-    px = base_x + off[:, :, :, 1].to(dtype)
     # Normalise for align_corners=True: pixel 0 -> -1, pixel W-1 -> +1.
-    gx = px * (2.0 / max(w - 1, 1)) - 1.0
-    gy = py * (2.0 / max(h - 1, 1)) - 1.0
+    gx = (base_x + off[:, :, :, 1]) * (2.0 / max(w - 1, 1)) - 1.0  # (B, G, K, rows, W_out)
+    gy = (base_y + off[:, :, :, 0]) * (2.0 / max(h - 1, 1)) - 1.0
     grid = torch.stack([gx, gy], dim=-1).reshape(b * g, k * rows, w_out, 2)
-    xg = x.reshape(b * g, c_in // g, h, w)
+    xg = x.reshape(b * g, c_in // g, h, w).to(pos_dtype)
     cols = F.grid_sample(xg, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
     cols = cols.reshape(b, g, c_in // g, k, rows, w_out)
     if mask is not None:
-        m = mask[:, :, r0:r1].reshape(b, g, 1, k, rows, w_out).to(cols.dtype)
-        cols = cols * m
-    # (B, C_in·K, rows·W_out) in weight's (C_in, kh, kw) order, then one matmul.
-    cols = cols.reshape(b, c_in * k, rows * w_out)
-    wmat = weight.reshape(weight.shape[0], c_in * k).to(cols.dtype)
-    out = torch.matmul(wmat, cols)
+        cols = cols * mask[:, :, r0:r1].reshape(b, g, 1, k, rows, w_out).to(pos_dtype)
+    # (B, C_in·K, rows·W_out) in the weight's (C_in, kh, kw) order, then one matmul.
+    cols = cols.reshape(b, c_in * k, rows * w_out).to(x.dtype)
+    out = torch.matmul(weight.reshape(weight.shape[0], c_in * k).to(cols.dtype), cols)
     return out.reshape(b, weight.shape[0], rows, w_out)
 
 
