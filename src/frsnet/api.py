@@ -97,14 +97,18 @@ def check_memory(height: int, width: int, max_side: int | None, device: torch.de
     host, model = estimate_peak_bytes(height, width, max_side)
     host_avail = available_memory("cpu")
     model_avail = available_memory(device) if device.type == "cuda" else None
-    if model_avail is None:  # the network runs on the host too
+    model_on_host = model_avail is None
+    if model_on_host:  # the network runs on the host too
         host += model
         model = 0
     if host_avail is not None and host > host_avail:
-        if model == 0 and FULL_RES_BYTES_PER_PIXEL * height * width < host_avail:
-            hint = f"; try --max-side {suggest_max_side(height, width, host_avail - FULL_RES_BYTES_PER_PIXEL * height * width)}"
-        else:
-            hint = " even to decode it; downscale the image first"
+        decode = FULL_RES_BYTES_PER_PIXEL * height * width
+        if decode >= host_avail:
+            raise InsufficientMemoryError(
+                f"{name}: even decoding a {width}x{height} image needs about {_gib(decode)} of memory but only "
+                f"{_gib(host_avail)} is available; downscale the image first"
+            )
+        hint = f"; try --max-side {suggest_max_side(height, width, host_avail - decode)}" if model_on_host else ""
         raise InsufficientMemoryError(
             f"{name}: a {width}x{height} image needs about {_gib(host)} of memory but only "
             f"{_gib(host_avail)} is available{hint}"

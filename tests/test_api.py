@@ -1,0 +1,111 @@
+"""frsnet.predict on numpy / PIL inputs, max_side rescaling, precision, and the memory estimate."""
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+from torch import nn
+
+import frsnet
+from frsnet import api
+
+
+class ShiftModel(nn.Module):
+    """Stand-in network: constant disparity ``value`` px at whatever resolution it is given.
+
+    Records the input size, so tests can see what ``max_side`` did.
+    """
+
+    def __init__(self, value=3.0):
+        super().__init__()
+        self.value = value
+        self.scale = nn.Parameter(torch.ones(()))
+        self.seen = []
+
+    def forward(self, left, right):
+        assert left.shape == right.shape and left.shape[1] == 3
+        assert left.dtype == torch.float32 and 0 <= left.min() and left.max() <= 1
+        self.seen.append(tuple(left.shape[-2:]))
+        b, _, h, w = left.shape
+        return self.scale * torch.full((b, 1, h, w), self.value)
+
+
+def _pair(h=20, w=30):
+    rng = np.random.default_rng()
+    return rng.integers(0, 256, (h, w, 3), dtype=np.uint8), rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+
+
+def test_numpy_and_pil_inputs_with_a_module():
+    left, right = _pair()
+    m = ShiftModel(2.5)
+    for lft, rgt in [
+        (left, right),
+        (left.astype(np.uint16) * 257, right.astype(np.uint16) * 257),
+        (left / 255.0, right / 255.0),
+        (Image.fromarray(left), Image.fromarray(right)),
+        (left[..., 0], right[..., 0]),  # grey
+        (np.concatenate([left, left[..., :1]], 2), np.concatenate([right, right[..., :1]], 2)),  # RGBA
+    ]:
+        d = frsnet.predict(lft, rgt, model=m, device="cpu")
+        assert d.shape == (20, 30) and d.dtype == np.float32
+        np.testing.assert_allclose(d, 2.5)
+    assert m.seen == [(20, 30)] * 6
+
+
+def test_max_side_scales_disparity_back():
+    left, right = _pair(40, 100)
+    m = ShiftModel(3.0)
+    d = frsnet.predict(left, right, model=m, device="cpu", max_side=50)
+    assert m.seen == [(20, 50)]
+    assert d.shape == (40, 100)
+    np.testing.assert_allclose(d, 3.0 * 100 / 50, rtol=1e-6)  # px at full resolution
+    frsnet.predict(left, right, model=m, device="cpu", max_side=100)  # already small enough
+    assert m.seen[-1] == (40, 100)
+    assert api.prediction_size(375, 1242, 640) == (193, 640)
+
+
+def test_training_mode_restored_and_paths(tmp_path):
+    left, right = _pair()
+    Image.fromarray(left).save(tmp_path / "l.png")
+    Image.fromarray(right).save(tmp_path / "r.png")
+    m = ShiftModel().train()
+    d = frsnet.predict(tmp_path / "l.png", str(tmp_path / "r.png"), model=m, device="cpu")
+    assert d.shape == (20, 30) and m.training
+
+
+def test_registered_tiny_model_fp32_and_bf16():
+    left, right = _pair(24, 40)
+    torch.manual_seed(0)
+    m = frsnet.create_model("frsnet_aa_tiny")
+    d32 = frsnet.predict(left, right, model=m, device="cpu")
+    d16 = frsnet.predict(left, right, model=m, device="cpu", precision="bf16")
+    assert d32.shape == d16.shape == (24, 40)
+    assert d16.dtype == np.float32 and np.isfinite(d16).all()
+    d_named = frsnet.predict(left, right, model="frsnet_aa_tiny", weights=None, device="cpu")
+    assert d_named.shape == (24, 40) and np.isfinite(d_named).all()
+
+
+def test_bad_inputs():
+    left, right = _pair()
+    m = ShiftModel()
+    with pytest.raises(ValueError, match="differ in size"):
+        frsnet.predict(left, right[:10], model=m, device="cpu")
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        frsnet.predict(left.astype(np.float32), right.astype(np.float32), model=m, device="cpu")
+    with pytest.raises(TypeError):
+        frsnet.predict(torch.zeros(3, 4, 4), torch.zeros(3, 4, 4), model=m, device="cpu")
+    with pytest.raises(ValueError, match="precision"):
+        frsnet.predict(left, right, model=m, device="cpu", precision="fp8")
+    with pytest.raises(ValueError, match="unknown model"):
+        frsnet.predict(left, right, model="no_such_model", weights=None, device="cpu")
+
+
+def test_memory_estimate_suggests_a_max_side_that_fits(monkeypatch):
+    monkeypatch.setattr(api, "available_memory", lambda device="cpu": 8 * 2**30)
+    with pytest.raises(api.InsufficientMemoryError, match=r"6000x8000.*--max-side (\d+)") as exc:
+        api.check_memory(8000, 6000, None, "cpu", "big.png")
+    side = int(str(exc.value).rsplit("--max-side ", 1)[1])
+    assert 256 <= side < 8000
+    api.check_memory(8000, 6000, side, "cpu", "big.png")  # the suggestion really fits
+    with pytest.raises(api.InsufficientMemoryError, match="even decoding"):
+        api.check_memory(100_000, 100_000, 640, "cpu", "huge.png")
+    api.check_memory(40, 60, None, "cpu", "small.png")
