@@ -1,0 +1,279 @@
+"""``frsnet predict``: outputs, depth, batches, and every bad input (exit 2, one line, nothing written)."""
+import os
+import struct
+import subprocess
+import sys
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+from torch import nn
+
+import frsnet.api
+from frsnet.cli.main import main
+from frsnet.io.pfm import read_pfm
+from frsnet.io.png16 import read_depth_png, read_disparity_png
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+class ConstModel(nn.Module):
+    """Stand-in network: ``value`` px everywhere, records the resolution it ran at."""
+
+    def __init__(self, value=4.0):
+        super().__init__()
+        self.value = value
+        self.w = nn.Parameter(torch.ones(()))
+        self.seen = []
+
+    def forward(self, left, right):
+        self.seen.append(tuple(left.shape[-2:]))
+        return self.w * torch.full((left.shape[0], 1, *left.shape[-2:]), self.value)
+
+
+@pytest.fixture
+def fake_model(monkeypatch):
+    m = ConstModel()
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: m.eval())
+    return m
+
+
+def make_pair(d: Path, name: str, h=40, w=60, ext="png"):
+    d.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng()
+    img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    lp, rp = d / f"{name}_l.{ext}", d / f"{name}_r.{ext}"
+    Image.fromarray(img).save(lp)
+    Image.fromarray(np.roll(img, -3, axis=1)).save(rp)
+    return lp, rp
+
+
+def truncate(path: Path):
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def huge_png(path: Path, w=100_000, h=100_000):
+    """A PNG whose header claims w x h pixels (only the header is valid: nothing may decode it)."""
+    def chunk(kind, payload):
+        return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64)))
+
+
+def nothing_written(out: Path) -> bool:
+    return not out.exists() or list(out.iterdir()) == []
+
+
+def run_cli(args, capsys):
+    rc = main(["predict", *map(str, args)])
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+# ------------------------------------------------------------------------------------ outputs
+def test_one_pair_all_outputs(tmp_path, fake_model, capsys):
+    lp, rp = make_pair(tmp_path / "in", "scene")
+    out = tmp_path / "out"
+    rc, so, se = run_cli([lp, rp, "-o", out, "--focal", 100, "--baseline", 0.1, "--ply", "--npy"], capsys)
+    assert rc == 0, se
+    assert se == ""
+    names = sorted(p.name for p in out.iterdir())
+    stem = "scene_l"
+    assert names == sorted(f"{stem}{s}" for s in ("_disp.png", "_disp.pfm", "_disp_color.png", "_disp.npy",
+                                                  "_depth.pfm", "_depth.png", "_cloud.ply"))
+    disp, valid = read_disparity_png(out / f"{stem}_disp.png")
+    assert valid.all() and np.allclose(disp, 4.0)
+    np.testing.assert_allclose(read_pfm(out / f"{stem}_disp.pfm"), 4.0)
+    np.testing.assert_allclose(np.load(out / f"{stem}_disp.npy"), 4.0)
+    np.testing.assert_allclose(read_pfm(out / f"{stem}_depth.pfm"), 100 * 0.1 / 4.0, rtol=1e-6)  # 2.5 m
+    np.testing.assert_allclose(read_depth_png(out / f"{stem}_depth.png"), 2.5)
+    ply = (out / f"{stem}_cloud.ply").read_bytes()
+    assert b"element vertex 2400\n" in ply and len(ply.split(b"end_header\n", 1)[1]) == 2400 * 15
+    with Image.open(out / f"{stem}_disp_color.png") as img:
+        assert img.size == (60, 40) and img.mode == "RGB"
+        assert img.text["frsnet.range_px"] == "0 4"
+    assert "colour range 0-4.0 px" in so and "1/1 pairs" in so
+    assert fake_model.seen == [(40, 60)]
+
+
+def test_calib_file_and_max_side(tmp_path, fake_model, capsys):
+    lp, rp = make_pair(tmp_path / "in", "m")
+    calib = tmp_path / "calib.txt"
+    calib.write_text("cam0=[200 0 10; 0 200 5; 0 0 1]\ncam1=[200 0 12; 0 200 5; 0 0 1]\ndoffs=2\nbaseline=150\n")
+    out = tmp_path / "out"
+    rc, so, se = run_cli([lp, rp, "-o", out, "--calib", calib, "--max-side", 30, "--vmax", 10], capsys)
+    assert rc == 0, se
+    assert fake_model.seen == [(20, 30)]
+    disp = read_pfm(out / "m_l_disp.pfm")
+    np.testing.assert_allclose(disp, 4.0 * 60 / 30, rtol=1e-6)  # scaled back to full-resolution px
+    np.testing.assert_allclose(read_pfm(out / "m_l_depth.pfm"), 200 * 0.15 / (8.0 + 2.0), rtol=1e-6)
+    assert "colour range 0-10 px" in so
+
+
+def test_directory_batch_and_pair_list(tmp_path, fake_model, capsys):
+    for i in range(3):
+        lp, rp = make_pair(tmp_path / "tmp", f"p{i}")
+        (tmp_path / "L").mkdir(exist_ok=True), (tmp_path / "R").mkdir(exist_ok=True)
+        lp.rename(tmp_path / "L" / f"{i:03d}.png"), rp.rename(tmp_path / "R" / f"{i:03d}.png")
+    rc, so, se = run_cli([tmp_path / "L", tmp_path / "R", "-o", tmp_path / "out"], capsys)
+    assert rc == 0, se
+    assert sorted(p.name for p in (tmp_path / "out").glob("*_disp.pfm")) == [f"{i:03d}_disp.pfm" for i in range(3)]
+    assert "3/3 pairs" in so
+
+    # pair list: relative to the list file, comments, the same left name in two folders
+    a = make_pair(tmp_path / "lists" / "A", "im")
+    b = make_pair(tmp_path / "lists" / "B", "im")
+    lst = tmp_path / "lists" / "pairs.txt"
+    lst.write_text(f"# left right\nA/im_l.png A/im_r.png\n\n'{b[0]}' {b[1]}  # absolute, quoted\n")
+    rc, so, se = run_cli([lst, "-o", tmp_path / "out2"], capsys)
+    assert rc == 0, se
+    assert sorted(p.name for p in (tmp_path / "out2").glob("*_disp.pfm")) == ["A_im_l_disp.pfm", "B_im_l_disp.pfm"]
+
+
+def test_keep_going_batch_with_a_corrupt_pair(tmp_path, fake_model, capsys):
+    L, R = tmp_path / "L", tmp_path / "R"
+    for i in range(3):
+        lp, rp = make_pair(tmp_path / "tmp", f"p{i}")
+        L.mkdir(exist_ok=True), R.mkdir(exist_ok=True)
+        lp.rename(L / f"{i}.png"), rp.rename(R / f"{i}.png")
+    truncate(L / "1.png")  # header fine, data cut: only found while decoding
+    (R / "2.png").write_bytes(b"garbage")  # found by the header pre-check
+
+    out = tmp_path / "stop"
+    rc, so, se = run_cli([L, R, "-o", out], capsys)
+    assert rc == 2
+    assert se.count("\n") == 1 and "2.png" in se and "frsnet: error:" in se
+    assert not out.exists()  # the pre-check stops before anything is created
+
+    (R / "2.png").unlink()
+    make_pair(tmp_path / "tmp2", "x")[1].rename(R / "2.png")
+    rc, so, se = run_cli([L, R, "-o", out], capsys)
+    assert rc == 2 and "1.png" in se and "truncated" in se and "pair 2 of 3" in se
+    assert sorted(p.name for p in out.iterdir()) == ["0_disp.pfm", "0_disp.png", "0_disp_color.png"]
+
+    (R / "2.png").write_bytes(b"garbage")
+    out = tmp_path / "kg"
+    rc, so, se = run_cli([L, R, "-o", out, "--keep-going"], capsys)
+    assert rc == 1
+    assert sorted(p.name for p in out.iterdir()) == ["0_disp.pfm", "0_disp.png", "0_disp_color.png"]
+    assert "1/3 pairs" in so and "2 failed" in so and "1.png" in so and "2.png" in so
+    assert "skipping" in se
+
+
+# ------------------------------------------------------------------------------------ bad input
+def _bad_cases(tmp_path):
+    """(name, argv-without-output, text the one-line error must contain)."""
+    lp, rp = make_pair(tmp_path / "in", "a")
+    small = make_pair(tmp_path / "in", "small", h=20, w=30)
+    junk = tmp_path / "in" / "junk.png"
+    junk.write_bytes(b"\x89PNG not really")
+    cut = tmp_path / "in" / "cut.png"
+    cut.write_bytes(lp.read_bytes())
+    truncate(cut)
+    big_l, big_r = tmp_path / "in" / "big_l.png", tmp_path / "in" / "big_r.png"
+    huge_png(big_l), huge_png(big_r)
+    (tmp_path / "L").mkdir(), (tmp_path / "R").mkdir()
+    for i in range(2):
+        Image.open(lp).save(tmp_path / "L" / f"{i}.png")
+    Image.open(rp).save(tmp_path / "R" / "0.png")
+    lst = tmp_path / "pairs.txt"
+    lst.write_text(f"{lp} {rp} extra\n")
+    calib = tmp_path / "calib.txt"
+    calib.write_text("nothing useful\n")
+    return {
+        "missing": ([tmp_path / "nope.png", rp], "nope.png: no such file"),
+        "corrupt": ([junk, rp], "junk.png"),
+        "truncated": ([lp, cut], "cut.png: corrupt or truncated"),
+        "size": ([lp, small[1]], "small_r.png: size 30x20 differs"),
+        "count": ([tmp_path / "L", tmp_path / "R"], "has 2 images but"),
+        "too_large": ([big_l, big_r], "big_l.png: even decoding a 100000x100000 image"),
+        "pair_list": ([lst], "pairs.txt:1: expected 'left right'"),
+        "calib": ([lp, rp, "--calib", calib], "calib.txt: unknown calibration format"),
+        "focal_only": ([lp, rp, "--focal", 100], "both --focal and --baseline"),
+        "ply_no_depth": ([lp, rp, "--ply"], "--ply needs depth"),
+        "dir_and_file": ([tmp_path / "L", rp], "is a directory but"),
+    }
+
+
+CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
+         "focal_only", "ply_no_depth", "dir_and_file"]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, fake_model, capsys, case):
+    argv, expect = _bad_cases(tmp_path)[case]
+    out = tmp_path / "out"
+    rc, so, se = run_cli([*argv, "-o", out], capsys)
+    assert rc == 2
+    assert se.startswith("frsnet: error: ") and se.count("\n") == 1, se
+    assert expect in se
+    assert nothing_written(out)
+
+
+def test_output_not_writable(tmp_path, fake_model, capsys):
+    lp, rp = make_pair(tmp_path / "in", "a")
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    for out, expect in [(blocker, "exists and is not a directory"), (blocker / "sub", "not writable")]:
+        rc, so, se = run_cli([lp, rp, "-o", out], capsys)
+        assert rc == 2 and se.count("\n") == 1 and expect in se and str(blocker) in se
+    assert blocker.read_text() == "x"
+    if os.geteuid() != 0:  # root ignores permission bits
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        try:
+            rc, so, se = run_cli([lp, rp, "-o", ro], capsys)
+            assert rc == 2 and "not writable" in se and list(ro.iterdir()) == []
+        finally:
+            ro.chmod(0o700)
+
+
+def test_missing_default_weights_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    lp, rp = make_pair(tmp_path / "in", "a")
+
+    def no_weights(model, weights, device):
+        raise FileNotFoundError("no bundled default weights")
+
+    monkeypatch.setattr(frsnet.api, "load_model", no_weights)
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out"], capsys)
+    assert rc == 2 and "--weights none" in se and se.count("\n") == 1
+    assert nothing_written(tmp_path / "out")
+
+
+# ------------------------------------------------------------------------------------ end to end
+def _subprocess(args, cwd):
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    return subprocess.run([sys.executable, "-m", "frsnet.cli.main", "predict", *map(str, args),
+                           "--model", "frsnet_aa_tiny", "--weights", "none", "--device", "cpu"],
+                          cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_end_to_end_one_pair_subprocess(tmp_path):
+    lp, rp = make_pair(tmp_path, "tiny", h=40, w=60)
+    r = _subprocess([lp, rp, "-o", "out", "--focal", 50, "--baseline", 0.2, "--ply", "--npy"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out"
+    disp = read_pfm(out / "tiny_l_disp.pfm")
+    assert disp.shape == (40, 60) and np.isfinite(disp).all() and (disp >= 0).all()
+    np.testing.assert_array_equal(np.load(out / "tiny_l_disp.npy"), disp)
+    png, _ = read_disparity_png(out / "tiny_l_disp.png")
+    assert np.abs(png - np.where(disp > 0, disp, 0)).max() <= 1 / 512 + 1e-6
+    assert (out / "tiny_l_cloud.ply").read_bytes().startswith(b"ply\n")
+    assert "random weights" in r.stderr and "1/1 pairs" in r.stdout
+
+
+def test_end_to_end_directory_batch_subprocess(tmp_path):
+    for i in range(2):
+        lp, rp = make_pair(tmp_path / "tmp", f"p{i}", h=40, w=60)
+        (tmp_path / "L").mkdir(exist_ok=True), (tmp_path / "R").mkdir(exist_ok=True)
+        lp.rename(tmp_path / "L" / f"{i}.png"), rp.rename(tmp_path / "R" / f"{i}.png")
+    r = _subprocess(["L", "R", "-o", "out"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(
+        f"{i}{s}" for i in range(2) for s in ("_disp.png", "_disp.pfm", "_disp_color.png"))
+    assert "2/2 pairs" in r.stdout
