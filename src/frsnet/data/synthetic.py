@@ -581,17 +581,23 @@ def generate_layers(rng: np.random.Generator, height: int, width: int, max_disp:
 
 
 def _segments(img: np.ndarray, rng: np.random.Generator, n_segments: int) -> np.ndarray:
-    """Colour-aware superpixels ``(H, W)`` int: a jittered grid whose cells are split by colour
-    quantisation (cheap numpy stand-in for SLIC)."""
+    """Colour-aware segments ``(H, W)`` int (a cheap numpy stand-in for SLIC): random Voronoi
+    cells (computed at 1/4 resolution) intersected with a colour quantisation of the blurred
+    photo to a small palette drawn from its own pixels, so segment borders follow colour edges."""
     h, w = img.shape[:2]
-    cell = max(4, int(np.sqrt(h * w / n_segments)))
-    ys, xs = np.mgrid[0:h, 0:w]
-    oy, ox = rng.integers(0, cell, 2)
-    grid = ((ys + oy) // cell) * (w // cell + 2) + (xs + ox) // cell
-    q = 3
-    lum = np.clip((_box_blur(img, 1).mean(axis=2) * q).astype(np.int64), 0, q - 1)
-    lab = grid * q + lum
-    _, lab = np.unique(lab, return_inverse=True)
+    hs, ws = max(1, h // 4), max(1, w // 4)
+    seeds = rng.random((n_segments, 2)) * [hs, ws]
+    gy, gx = np.mgrid[0:hs, 0:ws].astype(np.float32)
+    d2 = (gy[None] - seeds[:, 0, None, None].astype(np.float32)) ** 2 + \
+         (gx[None] - seeds[:, 1, None, None].astype(np.float32)) ** 2
+    cells = np.argmin(d2, axis=0)
+    cells = cells[np.minimum(np.arange(h) * hs // h, hs - 1)][:, np.minimum(np.arange(w) * ws // w, ws - 1)]
+    k = int(rng.integers(2, 5))
+    blur = _box_blur(img, 4)  # quantise the coarse colour, not fine texture
+    palette = blur.reshape(-1, 3)[rng.integers(0, h * w, k)]
+    dist = ((blur[:, :, None, :] - palette[None, None]) ** 2).sum(-1)
+    colour = np.argmin(dist, axis=2)
+    _, lab = np.unique(cells * k + colour, return_inverse=True)
     return lab.reshape(h, w)
 
 
@@ -625,7 +631,7 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     if rng.random() < 0.5:
         left = left[:, ::-1].copy()  # a mirrored photo is still a photo (the pair is built after)
 
-    lab = _segments(left, rng, int(rng.integers(40, 200)))
+    lab = _segments(left, rng, int(rng.integers(8, 40)))
     nseg = int(lab.max()) + 1
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
     # global plane: disparity grows towards the bottom (ground-like) with prob. 0.6
@@ -633,23 +639,27 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     g_hi = rng.uniform(0.4, 0.9) * max_disp
     grad_y = (g_hi - g_lo) / height if rng.random() < 0.6 else 0.0
     base = g_lo + grad_y * ys
-    # per-segment planes: offset (depth discontinuity at segment edges) + small slant
-    off = rng.uniform(-0.2, 0.3, nseg) * max_disp * (rng.random(nseg) < 0.6)
-    sa = rng.uniform(-0.08, 0.08, nseg)
-    sb = rng.uniform(-0.08, 0.08, nseg)
+    # per-segment planes: the global plane plus, for some segments, an offset (a depth
+    # discontinuity along the segment's colour edges) and a small extra slant
     cnt = np.bincount(lab.ravel(), minlength=nseg).astype(np.float32)
+    big = cnt > 0.005 * height * width  # small fragments stay on the global plane (no speckle)
+    off = rng.uniform(-0.15, 0.3, nseg) * max_disp * (rng.random(nseg) < 0.4) * big
+    sa = rng.uniform(-0.05, 0.05, nseg) * (rng.random(nseg) < 0.5) * big
+    sb = rng.uniform(-0.05, 0.05, nseg) * (rng.random(nseg) < 0.5) * big
     mx = np.bincount(lab.ravel(), xs.ravel(), nseg) / np.maximum(cnt, 1)
     my = np.bincount(lab.ravel(), ys.ravel(), nseg) / np.maximum(cnt, 1)
     disp = base + off[lab] + sa[lab] * (xs - mx[lab]) + sb[lab] * (ys - my[lab])
     disp = np.clip(disp, 0.0, max_disp).astype(np.float32)
-    right, owner = forward_warp(left, disp, lab)
+    right, owner = forward_warp(left, disp, lab, fill_texture=noise_bank()[rng.integers(len(noise_bank()))],
+                                fill_rng=rng)
     noc = visible_mask(disp, lab, owner)
     if photometric_noise:
         left, right = photometric(rng, left, right)
     return StereoSample(left, right, disp, noc)
 
 
-def forward_warp(left: np.ndarray, disp: np.ndarray, labels: np.ndarray
+def forward_warp(left: np.ndarray, disp: np.ndarray, labels: np.ndarray,
+                 fill_texture: np.ndarray | None = None, fill_rng: np.random.Generator | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Render the right view from the left view and its disparity by scanline forward warping.
 
@@ -657,7 +667,8 @@ def forward_warp(left: np.ndarray, disp: np.ndarray, labels: np.ndarray
     linear piece ``[x - d(x), x + 1 - d(x + 1)]`` in the right view; every integer right position
     inside it receives the linearly interpolated colour and disparity; a z-buffer keeps the
     largest disparity (nearest). Positions no piece covers are holes, filled from the hole's
-    background side (the neighbour with smaller disparity), replicated along the row.
+    background side (the neighbour with smaller disparity), replicated along the row, plus the
+    zero-mean detail of ``fill_texture`` (if given) so the holes are not flat streaks.
 
     Args:
         left: ``(H, W, 3)``; disp: ``(H, W)`` px; labels: ``(H, W)`` int segment ids.
@@ -724,7 +735,15 @@ def forward_warp(left: np.ndarray, disp: np.ndarray, labels: np.ndarray
     use_l = dl <= dr
     src_x = np.where(use_l, left_idx, right_idx)
     hole = ~covered & (has_l | has_r)
-    right[hole] = right[rr[hole], src_x[hole]]
+    fill = right[rr[hole], src_x[hole]]
+    if fill_texture is not None and hole.any():
+        frng = fill_rng if fill_rng is not None else np.random.default_rng(0)
+        hy, hx = np.nonzero(hole)
+        ox, oy = frng.uniform(0, 1000, 2)
+        detail = _bilinear(fill_texture, hx.astype(np.float32) + np.float32(ox),
+                           hy.astype(np.float32) + np.float32(oy), mirror=True).mean(axis=1, keepdims=True)
+        fill = fill + (detail - detail.mean(axis=0)) * np.float32(frng.uniform(0.2, 0.6))
+    right[hole] = np.clip(fill, 0, 1)
     return right, owner
 
 
