@@ -1,0 +1,189 @@
+"""Training configuration: defaults, a YAML file over them, then ``key=value`` overrides (dotted keys).
+
+The resolved config is a plain nested dict (JSON-ready); it is stored in checkpoints and, as the
+``recipe``, in exported weights. Only this module and the CLI read it; the trainer's parts take
+explicit arguments. See docs/training.md for every key.
+"""
+from __future__ import annotations
+
+import copy
+import os
+from pathlib import Path
+
+DEFAULTS: dict = {
+    "model": {"name": "frsnet_aa", "overrides": {}},
+    "init_weights": None,          # None | "default" | path to .safetensors (warm start)
+    "data": {
+        "name": "synthetic",       # synthetic | sceneflow | kitti2012 | kitti2015 | kitti | middlebury | folder | pseudo_gt
+        "root": None,              # dataset root (real data sets)
+        "split": "train",
+        "size": [96, 192],         # synthetic: rendered (H, W)
+        "mode": "mixed",           # synthetic: layers | photo | mixed
+        "length": 10000,           # synthetic: pairs per epoch
+        "seed": 0,                 # synthetic: generator seed
+        "max_disp": None,          # synthetic: px; None = the generator's default for the width
+        "crop": None,              # [H, W] random crop (real data sets)
+        "color_jitter": None,      # asymmetric colour jitter; null: on for real data, off for synthetic
+        "vflip": 0.0,              # probability of flipping both views vertically
+        "options": {},             # extra keyword arguments for build_dataset
+    },
+    "val": {
+        "name": "synthetic",       # same keys as data; None disables validation
+        "root": None,
+        "split": "val",
+        "size": [96, 192],
+        "mode": "mixed",
+        "length": 16,
+        "seed": 100000,            # a different seed: held-out pairs
+        "max_disp": None,
+        "crop": None,
+        "options": {},
+        "every": 500,              # steps between validations (0: only at the end)
+        "batch_size": 1,
+    },
+    "train": {
+        "steps": 1000,             # total optimiser steps (wins over epochs when both are set)
+        "epochs": None,
+        "batch_size": 4,
+        "lr": 1e-3,                # paper §4
+        "betas": [0.9, 0.999],
+        "weight_decay": 0.0,
+        "milestones": [],          # steps at which the lr is multiplied by gamma
+        "milestone_epochs": [],    # the same in epochs (converted to steps)
+        "gamma": 0.5,              # paper: halving
+        "precision": "auto",       # auto (fp16 on CUDA, fp32 on CPU) | fp32 | bf16 | fp16
+        "grad_clip": 10.0,         # max global grad norm; 0/None disables
+        "max_nonfinite": 20,       # stop after this many consecutive non-finite losses
+        "num_threads": None,       # torch.set_num_threads
+        "num_workers": 0,
+        "seed": 0,
+        "device": "auto",          # auto | cpu | cuda
+        "sync_bn": False,          # SyncBatchNorm under DDP
+        "log_every": 10,
+        "checkpoint_every": 100,
+        "keep_checkpoints": 2,     # step-numbered checkpoints kept besides last.pt
+    },
+    "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto"},
+    "out_dir": "runs/train",
+    "resume": False,               # False | "auto" | path to a checkpoint
+    "log": {"tensorboard": True, "csv": True, "progress": True},
+    "export": {"name": None, "dtype": "float16"},  # file name of the exported weights (default <model>.safetensors)
+    "debug": {"checksum_file": None},  # tests: each rank writes its parameter checksum here ({rank} is expanded)
+}
+
+
+_OPEN = ("overrides", "weights", "options")  # mappings that accept any key
+
+
+def deep_update(base: dict, other: dict, path: str = "") -> dict:
+    """Merge ``other`` into a copy of ``base``; unknown keys raise ``ValueError`` (typos fail loudly).
+
+    Dict-valued keys that are open mappings (``overrides``, ``weights``, ``options``) accept any key.
+    """
+    out = copy.deepcopy(base)
+    for k, v in (other or {}).items():
+        key = f"{path}{k}"
+        if k not in out and path.rstrip(".").split(".")[-1] not in _OPEN:
+            raise ValueError(f"unknown config key {key!r}")
+        if isinstance(out.get(k), dict) and isinstance(v, dict) and k not in _OPEN:
+            out[k] = deep_update(out[k], v, key + ".")
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def parse_value(text: str):
+    """A ``key=value`` value as YAML (``3`` → int, ``[1, 2]`` → list, ``null`` → None, else str)."""
+    import yaml
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def apply_override(cfg: dict, item: str) -> None:
+    """Apply one ``dotted.key=value`` in place (unknown keys raise ``ValueError``)."""
+    if "=" not in item:
+        raise ValueError(f"override {item!r} is not of the form key=value")
+    key, text = item.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise ValueError(f"bad override key {key!r}")
+    node, is_open = cfg, False
+    for i, p in enumerate(parts[:-1]):
+        if isinstance(node.get(p), dict):
+            node = node[p]
+        elif is_open:
+            node = node.setdefault(p, {})
+        else:
+            raise ValueError(f"unknown config key {'.'.join(parts[: i + 1])!r} in override {item!r}")
+        is_open = is_open or p in _OPEN
+    if parts[-1] not in node and not is_open:
+        raise ValueError(f"unknown config key {key.strip()!r} in override {item!r}")
+    node[parts[-1]] = parse_value(text)
+
+
+def load_config(path: str | os.PathLike | None = None, overrides: list[str] | None = None) -> dict:
+    """Defaults ← YAML file (may ``base: other.yaml``, relative to it) ← ``key=value`` overrides."""
+    cfg = copy.deepcopy(DEFAULTS)
+    if path is not None:
+        cfg = deep_update(cfg, _read_yaml(Path(path)))
+    for item in overrides or []:
+        apply_override(cfg, item)
+    validate(cfg)
+    return cfg
+
+
+def _read_yaml(path: Path, depth: int = 0) -> dict:
+    try:
+        import yaml
+    except ModuleNotFoundError:  # pragma: no cover
+        raise ModuleNotFoundError("training configs need PyYAML: pip install pyyaml") from None
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    with open(path) as f:
+        try:
+            data = yaml.safe_load(f) or {}
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a config must be a mapping, got {type(data).__name__}")
+    base = data.pop("base", None)
+    if base is not None:
+        if depth > 8:
+            raise ValueError(f"{path}: 'base' chain too deep")
+        parent = _read_yaml((path.parent / base).resolve(), depth + 1)
+        return deep_update(deep_update(DEFAULTS, parent), data)
+    return data
+
+
+def validate(cfg: dict) -> None:
+    """Type and range checks with messages naming the key."""
+    t = cfg["train"]
+    for key in ("steps", "batch_size", "log_every", "checkpoint_every"):
+        v = t[key]
+        if v is not None and (not isinstance(v, int) or v < 1):
+            raise ValueError(f"train.{key} must be a positive integer, got {v!r}")
+    if t["epochs"] is not None and (not isinstance(t["epochs"], int) or t["epochs"] < 1):
+        raise ValueError(f"train.epochs must be a positive integer or null, got {t['epochs']!r}")
+    if not isinstance(t["lr"], (int, float)) or t["lr"] <= 0:
+        raise ValueError(f"train.lr must be a positive number, got {t['lr']!r}")
+    if t["precision"] not in ("auto", "fp32", "bf16", "fp16"):
+        raise ValueError(f"train.precision must be auto|fp32|bf16|fp16, got {t['precision']!r}")
+    if t["device"] not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"train.device must be auto|cpu|cuda, got {t['device']!r}")
+    if cfg["loss"]["gt_resize"] not in ("auto", "nearest", "area"):
+        raise ValueError(f"loss.gt_resize must be auto|nearest|area, got {cfg['loss']['gt_resize']!r}")
+    for sect in ("data", "val"):
+        d = cfg[sect]
+        if d.get("name") in (None, "none") and sect == "data":
+            raise ValueError("data.name is required")
+        for key in ("size", "crop"):
+            v = d.get(key)
+            if v is not None and (not isinstance(v, (list, tuple)) or len(v) != 2
+                                  or not all(isinstance(x, int) and x > 0 for x in v)):
+                raise ValueError(f"{sect}.{key} must be [H, W] positive integers, got {v!r}")
+    r = cfg["resume"]
+    if not (r in (False, None, "auto", True) or isinstance(r, str)):
+        raise ValueError(f"resume must be false, 'auto' or a checkpoint path, got {r!r}")

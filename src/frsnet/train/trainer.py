@@ -1,0 +1,540 @@
+"""The training loop: data, optimiser, mixed precision, checkpoints, resume, validation, export.
+
+Entry point :func:`train(cfg)` takes a resolved config (:mod:`frsnet.train.config`). Everything a run
+produces lives in ``cfg["out_dir"]``::
+
+    checkpoints/last.pt, checkpoints/step_00001000.pt   resumable state (rank 0 writes)
+    train.csv, val.csv                                   logs (one row per log step / validation)
+    tb/                                                  TensorBoard events (if installed)
+    <model>.safetensors                                  fp16 weights + metadata, latest export
+    best.safetensors                                     the weights with the lowest validation EPE
+    config.yaml                                          the resolved config
+
+Resume is exact: a checkpoint holds the model, the optimiser, the grad scaler, the RNG states of
+torch / numpy / python, the step, the epoch and the position inside the epoch; the sampler
+(:class:`~frsnet.train.distributed.ResumableSampler`) restarts at that sample, and augmentation is
+seeded per ``(seed, epoch, index)`` so a resumed run sees the very same batches.
+Checkpoints are ``torch.save`` files read back with ``torch.load(weights_only=True)`` — only ever
+files this program wrote; weights for users are safetensors.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import random
+import sys
+import time
+from contextlib import nullcontext
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import ConcatDataset, DataLoader, Dataset
+
+from . import distributed as D
+from .loss import MultiScaleLoss, valid_mask
+
+CKPT_FORMAT = 1
+_ITEM_KEYS = ("left", "right", "disp", "valid")
+
+
+class TrainingError(RuntimeError):
+    """The run cannot continue (too many non-finite losses, bad resume state)."""
+
+
+# ---------------------------------------------------------------------------------------- data
+class Augmented(Dataset):
+    """Applies ``transform(item, rng) -> item`` with ``rng = numpy.random.default_rng([seed, epoch, index])``.
+
+    The augmentation of a sample depends only on ``(seed, epoch, index)``, not on what ran before it
+    or in which worker: a resumed run sees the very same batches.
+    """
+
+    def __init__(self, base: Dataset, transform, seed: int = 0):
+        self.base, self.transform, self.seed, self.epoch = base, transform, int(seed), 0
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def __getitem__(self, index: int) -> dict:
+        rng = np.random.default_rng([self.seed, self.epoch, int(index)])
+        return self.transform(self.base[index], rng)
+
+
+def _make_transform(d: dict, train: bool):
+    """Random crop, asymmetric colour jitter, vertical flip (``frsnet.data.transforms``), training only.
+
+    ``color_jitter: null`` means on for real data and off for the synthetic generator (which already
+    renders photometric differences between the views).
+    """
+    if not train:
+        return None
+    jitter = d.get("color_jitter")
+    if jitter is None:
+        jitter = str(d["name"]).lower() != "synthetic"
+    parts = []
+    from frsnet.data import transforms as T
+
+    if d.get("crop") is not None:
+        parts.append(T.RandomCrop(tuple(d["crop"])))
+    if jitter:
+        parts.append(T.ColorJitter())
+    if d.get("vflip"):
+        parts.append(T.RandomVerticalFlip(float(d["vflip"])))
+    return T.Compose(parts) if parts else None
+
+
+def build_data(d: dict, train: bool = True) -> Dataset:
+    """A dataset from a ``data:`` / ``val:`` config section (see docs/training.md)."""
+    name = str(d["name"]).lower()
+    if name == "synthetic":
+        from frsnet.data.synthetic import SyntheticStereoDataset
+
+        ds: Dataset = SyntheticStereoDataset(size=tuple(d["size"]), length=int(d["length"]), seed=int(d["seed"]),
+                                             mode=d.get("mode", "mixed"), max_disp=d.get("max_disp"),
+                                             **(d.get("options") or {}))
+    else:
+        from frsnet.data.datasets import build_dataset
+
+        if not d.get("root"):
+            raise ValueError(f"data set {name!r} needs a root: set {'data' if train else 'val'}.root=DIR")
+        opts = dict(d.get("options") or {})
+        split = d.get("split")
+        if name == "kitti":  # KITTI 2012 + 2015; root holds both (root/kitti2012, root/kitti2015)
+            roots = opts.pop("roots", None) or [os.path.join(d["root"], "kitti2012"), os.path.join(d["root"], "kitti2015")]
+            ds = ConcatDataset([build_dataset(f"kitti{y}", r, split=split, **opts) for y, r in zip((2012, 2015), roots)])
+        else:
+            ds = build_dataset(name, d["root"], split=split, **opts)
+    transform = _make_transform(d, train)
+    if transform is not None:
+        ds = Augmented(ds, transform, seed=int(d.get("seed") or 0))
+    return ds
+
+
+def describe_data(d: dict) -> dict:
+    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop")
+    return {k: d.get(k) for k in keys if d.get(k) is not None}
+
+
+def collate(items: list[dict]) -> dict:
+    """Stack the tensors the loss needs; every item must have the same size (crop real data)."""
+    out = {}
+    for k in _ITEM_KEYS:
+        shapes = {tuple(it[k].shape) for it in items}
+        if len(shapes) > 1:
+            raise ValueError(f"batch items differ in {k} shape {sorted(shapes)}: set data.crop=[H, W]")
+        out[k] = torch.stack([it[k] for it in items])
+    out["name"] = [it.get("name", "") for it in items]
+    return out
+
+
+# ---------------------------------------------------------------------------------------- helpers
+def resolve_precision(precision: str, device: torch.device) -> torch.dtype | None:
+    if precision == "auto":
+        return torch.float16 if device.type == "cuda" else torch.bfloat16
+    if precision == "fp16" and device.type != "cuda":
+        raise ValueError("train.precision=fp16 needs CUDA; use bf16 on the CPU")
+    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
+
+
+def lr_at(step: int, base_lr: float, milestones: list[int], gamma: float) -> float:
+    """Step schedule: ``base_lr * gamma ** (number of milestones <= step)``."""
+    return base_lr * gamma ** sum(1 for m in milestones if step >= m)
+
+
+def _rng_state() -> dict:
+    np_state = np.random.get_state()
+    st = {
+        "torch": torch.get_rng_state(),
+        "numpy_keys": torch.from_numpy(np_state[1].astype(np.int64)),
+        "numpy_pos": int(np_state[2]), "numpy_has_gauss": int(np_state[3]), "numpy_gauss": float(np_state[4]),
+        "python": [list(x) if isinstance(x, tuple) else x for x in random.getstate()],
+    }
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        st["cuda"] = torch.cuda.get_rng_state()
+    return st
+
+
+def _set_rng_state(st: dict) -> None:
+    torch.set_rng_state(st["torch"])
+    np.random.set_state(("MT19937", st["numpy_keys"].numpy().astype(np.uint32), st["numpy_pos"],
+                         st["numpy_has_gauss"], st["numpy_gauss"]))
+    py = st["python"]
+    random.setstate((py[0], tuple(py[1]), py[2]))
+    if "cuda" in st and torch.cuda.is_available():
+        torch.cuda.set_rng_state(st["cuda"])
+
+
+def save_checkpoint(path: Path, payload: dict) -> None:
+    """``torch.save`` to a temporary file in the same folder, fsync, then atomic rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def load_checkpoint(path: Path) -> dict:
+    """Read a checkpoint written by :func:`save_checkpoint` (``weights_only=True``: no code runs)."""
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise ValueError(f"{path} is not a readable frsnet checkpoint: {exc}") from exc
+    if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
+        raise ValueError(f"{path} is not a frsnet training checkpoint (format {CKPT_FORMAT})")
+    return ck
+
+
+def param_checksum(model: torch.nn.Module) -> str:
+    """A hex digest of every parameter and buffer (bit-exact comparison across ranks)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for k, v in sorted(model.state_dict().items()):
+        h.update(k.encode())
+        h.update(v.detach().cpu().contiguous().view(-1).view(torch.uint8).numpy().tobytes()
+                 if v.numel() else b"")
+    return h.hexdigest()
+
+
+class _CSV:
+    """Append-only CSV log; on resume, rows past the resumed step are dropped (they were redone)."""
+
+    def __init__(self, path: Path, fields: list[str], resume_step: int | None):
+        self.path, self.fields = path, fields
+        if resume_step is not None and path.is_file():
+            with open(path, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if r.get("step") and int(r["step"]) <= resume_step]
+            self._write_all(rows)
+        elif not path.is_file() or resume_step is None:
+            self._write_all([])
+
+    def _write_all(self, rows):
+        with open(self.path, "w", newline="") as f:
+            w = csv.DictWriter(f, self.fields, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+
+    def write(self, row: dict) -> None:
+        with open(self.path, "a", newline="") as f:
+            csv.DictWriter(f, self.fields, extrasaction="ignore").writerow(row)
+
+
+# ---------------------------------------------------------------------------------------- validation
+@torch.no_grad()
+def validate(model: torch.nn.Module, loader, device: torch.device, amp_dtype, max_disp: float | None) -> dict:
+    """Pooled EPE (px), >1px and >3px (%) of the final output over a held-out set."""
+    from frsnet.eval.metrics import MetricAccumulator
+
+    was_training = model.training
+    model.eval()
+    acc = MetricAccumulator()
+    for batch in loader:
+        left, right = batch["left"].to(device), batch["right"].to(device)
+        with _autocast(device, amp_dtype):
+            pred = model(left, right).float()
+        mask = valid_mask(batch["disp"], batch["valid"], max_disp)
+        for i in range(pred.shape[0]):
+            acc.add(batch["name"][i], pred[i, 0].cpu(), batch["disp"][i, 0], mask[i, 0])
+    model.train(was_training)
+    m = acc.pooled("all")
+    return {"epe": m["epe"], "bad1": m["bad1"], "bad3": m["bad3"], "n_pairs": len(acc.rows)}
+
+
+def _autocast(device: torch.device, dtype):
+    if dtype is None:
+        return nullcontext()
+    return torch.autocast(device_type=device.type, dtype=dtype)
+
+
+# ---------------------------------------------------------------------------------------- main loop
+def train(cfg: dict) -> dict:
+    """Run (or resume) training as configured; returns a summary dict (rank 0's view)."""
+    from frsnet.registry import create_model
+    from frsnet.weights_io import save_weights
+
+    t = cfg["train"]
+    if t["device"] == "cuda" and not torch.cuda.is_available():
+        raise ValueError("train.device=cuda but no CUDA device is available")
+    dev_type = "cuda" if t["device"] == "cuda" or (t["device"] == "auto" and torch.cuda.is_available()) else "cpu"
+    info = D.init_distributed(dev_type)
+    device = torch.device(dev_type, info.local_rank) if dev_type == "cuda" else torch.device("cpu")
+    try:
+        return _train(cfg, info, device, create_model, save_weights)
+    finally:
+        D.cleanup()
+
+
+def _train(cfg, info, device, create_model, save_weights) -> dict:
+    t = cfg["train"]
+    out = Path(cfg["out_dir"])
+    ck_dir = out / "checkpoints"
+    if t.get("num_threads"):
+        torch.set_num_threads(int(t["num_threads"]))
+    amp_dtype = resolve_precision(t["precision"], device)
+    seed = int(t["seed"])
+
+    # the same initial weights everywhere (DDP also broadcasts rank 0's)
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    random.seed(seed)
+    m = cfg["model"]
+    init = cfg.get("init_weights")
+    model = create_model(m["name"], weights=None if init in (None, "none") else init, **(m.get("overrides") or {}))
+    model.to(device).train()
+    max_disp = cfg["loss"]["max_disp"] or float(model.max_disparity)
+    loss_fn = MultiScaleLoss(cfg["loss"]["weights"], max_disp=max_disp, gt_resize=cfg["loss"]["gt_resize"])
+
+    train_set = build_data(cfg["data"], train=True)
+    batch_size = int(t["batch_size"])
+    sampler = D.ResumableSampler(len(train_set), info.rank, info.world_size, seed=seed, shuffle=True)
+    steps_per_epoch = sampler.per_rank // batch_size
+    if steps_per_epoch < 1:
+        raise ValueError(f"the training set has {len(train_set)} pairs, fewer than world_size x batch_size = "
+                         f"{info.world_size} x {batch_size}")
+    total_steps = int(t["steps"]) if t["steps"] is not None else int(t["epochs"]) * steps_per_epoch
+    milestones = sorted([int(s) for s in t["milestones"] or []]
+                        + [int(e) * steps_per_epoch for e in t["milestone_epochs"] or []])
+
+    opt = torch.optim.Adam(model.parameters(), lr=float(t["lr"]), betas=tuple(t["betas"]),
+                           weight_decay=float(t["weight_decay"]))
+    scaler = torch.amp.GradScaler("cuda", enabled=amp_dtype == torch.float16)
+
+    state = {"step": 0, "epoch": 0, "pos": 0, "best_epe": math.inf, "nonfinite": 0, "skipped": 0,
+             "world_size": info.world_size, "last_val": None}
+    resume_path = _resume_path(cfg, ck_dir)
+    if resume_path is not None:
+        ck = load_checkpoint(resume_path)
+        saved_cfg = json.loads(ck["config_json"])
+        if saved_cfg["model"] != cfg["model"]:
+            raise ValueError(f"cannot resume {resume_path}: it trains model {saved_cfg['model']}, "
+                             f"this config {cfg['model']}")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        scaler.load_state_dict(ck["scaler"])
+        state.update(ck["state"])
+        if state["world_size"] != info.world_size:  # positions mean something else now: next epoch
+            print(f"frsnet train: resuming with {info.world_size} processes instead of {state['world_size']}; "
+                  "continuing at the start of the next epoch", file=sys.stderr)
+            state.update(epoch=state["epoch"] + 1, pos=0, world_size=info.world_size)
+        if info.is_main:
+            _set_rng_state(ck["rng"])
+        else:
+            torch.manual_seed(seed + info.rank + 7919 * state["step"])
+        del ck
+    else:
+        torch.manual_seed(seed + info.rank)  # per-rank randomness from here on
+    resumed_at = state["step"] if resume_path is not None else None
+
+    ddp_model = D.wrap_model(model, info, device, sync_bn=bool(t["sync_bn"]))
+    val_loader = None
+    v = cfg.get("val") or {}
+    val_enabled = v.get("name") not in (None, "none")
+    if info.is_main and val_enabled:
+        val_loader = DataLoader(build_data(v, train=False), batch_size=int(v.get("batch_size") or 1), shuffle=False,
+                                num_workers=0, collate_fn=collate)
+
+    logs = {}
+    writer = None
+    if info.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        _write_config(out / "config.yaml", cfg)
+        if cfg["log"]["csv"]:
+            logs["train"] = _CSV(out / "train.csv", ["step", "epoch", "loss", "epe", "lr", "grad_norm",
+                                                     "samples_per_s", "skipped"], resumed_at)
+            logs["val"] = _CSV(out / "val.csv", ["step", "epe", "bad1", "bad3", "n_pairs"], resumed_at)
+        if cfg["log"]["tensorboard"]:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                writer = SummaryWriter(str(out / "tb"), purge_step=resumed_at)
+            except ModuleNotFoundError:
+                print("frsnet train: TensorBoard logging needs tensorboard: pip install tensorboard (CSV only)",
+                      file=sys.stderr)
+
+    export_name = cfg["export"]["name"] or f"{cfg['model']['name']}.safetensors"
+    export_dtype = {"float16": torch.float16, "bfloat16": torch.bfloat16, "float32": None}[cfg["export"]["dtype"]]
+
+    def export(path: Path, metrics: dict | None) -> None:
+        meta = {"recipe": cfg, "steps": state["step"], "data": describe_data(cfg["data"]),
+                "val_data": describe_data(v) if val_loader is not None else None,
+                "metrics": {"val": metrics} if metrics else {}, "trained_by": "frsnet train",
+                "world_size": info.world_size}
+        save_weights(model, path, metadata=meta, dtype=export_dtype)
+
+    def checkpoint() -> None:
+        payload = {"format": CKPT_FORMAT, "config_json": json.dumps(cfg), "model": model.state_dict(),
+                   "optimizer": opt.state_dict(), "scaler": scaler.state_dict(), "rng": _rng_state(),
+                   "state": dict(state)}
+        save_checkpoint(ck_dir / "last.pt", payload)
+        keep = int(t.get("keep_checkpoints") or 0)
+        if keep > 0:
+            save_checkpoint(ck_dir / f"step_{state['step']:08d}.pt", payload)
+            old = sorted(ck_dir.glob("step_*.pt"))[:-keep]
+            for p in old:
+                p.unlink(missing_ok=True)
+
+    def run_validation() -> dict | None:
+        metrics = None
+        if info.is_main and val_loader is not None:
+            metrics = validate(model, val_loader, device, amp_dtype, max_disp)
+            state["last_val"] = metrics
+            if logs:
+                logs["val"].write({"step": state["step"], **metrics})
+            if writer is not None:
+                for k in ("epe", "bad1", "bad3"):
+                    writer.add_scalar(f"val/{k}", metrics[k], state["step"])
+            if metrics["epe"] < state["best_epe"]:
+                state["best_epe"] = metrics["epe"]
+                export(out / "best.safetensors", metrics)
+            export(out / export_name, metrics)
+        D.barrier()
+        return metrics
+
+    bar = None
+    if info.is_main and cfg["log"]["progress"]:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total_steps, initial=state["step"], desc="train", unit="step", dynamic_ncols=True,
+                   file=sys.stderr)
+    log_every, ck_every = int(t["log_every"]), int(t["checkpoint_every"])
+    val_every = int(v.get("every") or 0) if val_enabled else 0
+    grad_clip = float(t["grad_clip"] or 0.0)
+    max_nonfinite = int(t["max_nonfinite"])
+    run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, time.time(), 0
+
+    while state["step"] < total_steps:
+        sampler.set_position(state["epoch"], state["pos"])
+        if isinstance(train_set, Augmented):
+            train_set.epoch = state["epoch"]
+        loader = DataLoader(train_set, batch_size=batch_size, sampler=sampler, drop_last=True,
+                            num_workers=int(t["num_workers"]), collate_fn=collate,
+                            pin_memory=device.type == "cuda", persistent_workers=False)
+        for batch in loader:
+            left, right = batch["left"].to(device, non_blocking=True), batch["right"].to(device, non_blocking=True)
+            gt, valid = batch["disp"].to(device), batch["valid"].to(device)
+            for g in opt.param_groups:
+                g["lr"] = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"]))
+            with _autocast(device, amp_dtype):
+                preds = ddp_model(left, right)
+            loss, _ = loss_fn(preds, gt, valid)
+            bad = D.all_reduce_max(0.0 if torch.isfinite(loss).item() else 1.0, device) > 0
+            opt.zero_grad(set_to_none=True)
+            grad_norm = math.nan
+            if bad:
+                (loss * 0.0).backward()  # keeps DDP's reducer in step on every rank; the grads are dropped
+                opt.zero_grad(set_to_none=True)
+            else:
+                scaler.scale(loss).backward()
+                scaler.unscale_(opt)
+                if grad_clip > 0:
+                    grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip))
+                else:
+                    grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), float("inf")))
+                if scaler.is_enabled():
+                    scaler.step(opt)  # skips the update itself on inf/NaN gradients
+                elif math.isfinite(grad_norm):
+                    opt.step()
+                else:
+                    bad = True
+                scaler.update()
+            if bad:
+                state["nonfinite"] += 1
+                state["skipped"] += 1
+                if state["nonfinite"] >= max_nonfinite:
+                    raise TrainingError(f"{state['nonfinite']} consecutive non-finite losses/gradients at step "
+                                        f"{state['step']}; lower train.lr or use train.precision=fp32")
+            else:
+                state["nonfinite"] = 0
+            state["step"] += 1
+            state["pos"] += batch_size
+            with torch.no_grad():
+                final = preds[-1].disp.float()
+                mask = valid_mask(gt, valid, max_disp)
+                epe = (final - gt).abs()[mask].mean() if mask.any() else torch.zeros((), device=device)
+                stats = D.all_reduce_mean(torch.stack([loss.detach().float(), epe.float()]))
+            if not bad:
+                run_loss += float(stats[0])
+                run_epe += float(stats[1])
+                run_n += 1
+            samples += batch_size * info.world_size
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{float(stats[0]):.3f}", epe=f"{float(stats[1]):.2f}")
+            if state["step"] % log_every == 0 or state["step"] == total_steps:
+                now = time.time()
+                row = {"step": state["step"], "epoch": state["epoch"],
+                       "loss": run_loss / max(run_n, 1), "epe": run_epe / max(run_n, 1),
+                       "lr": opt.param_groups[0]["lr"], "grad_norm": grad_norm,
+                       "samples_per_s": samples / max(now - t_last, 1e-9), "skipped": state["skipped"]}
+                if info.is_main:
+                    if logs:
+                        logs["train"].write(row)
+                    if writer is not None:
+                        for k in ("loss", "epe", "lr", "samples_per_s"):
+                            writer.add_scalar(f"train/{k}", row[k], state["step"])
+                run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, now, 0
+            if val_every and state["step"] % val_every == 0 and state["step"] < total_steps:
+                run_validation()
+            if state["step"] % ck_every == 0 or state["step"] == total_steps:
+                if info.is_main:
+                    checkpoint()
+            if state["step"] >= total_steps:
+                break
+        else:
+            state["epoch"] += 1
+            state["pos"] = 0
+    if bar is not None:
+        bar.close()
+
+    metrics = run_validation() if val_enabled else None
+    if info.is_main:
+        if not val_enabled:
+            export(out / export_name, None)
+        if ck_dir.joinpath("last.pt").is_file():
+            checkpoint()  # records best_epe / last_val of the final validation
+        if writer is not None:
+            writer.close()
+    dbg = (cfg.get("debug") or {}).get("checksum_file")
+    if dbg:
+        Path(str(dbg).format(rank=info.rank)).write_text(param_checksum(model) + "\n")
+    D.barrier()
+    return {"step": state["step"], "epoch": state["epoch"], "weights": str(out / export_name),
+            "val": metrics or state.get("last_val"), "best_epe": state["best_epe"], "skipped": state["skipped"]}
+
+
+def _resume_path(cfg: dict, ck_dir: Path) -> Path | None:
+    r = cfg.get("resume")
+    if r in (False, None):
+        return None
+    if r == "auto":
+        p = ck_dir / "last.pt"
+        return p if p.is_file() else None
+    if r is True:
+        p = ck_dir / "last.pt"
+        if not p.is_file():
+            raise FileNotFoundError(f"--resume: no checkpoint at {p}")
+        return p
+    return Path(r)
+
+
+def _write_config(path: Path, cfg: dict) -> None:
+    from frsnet.io.atomic import atomic_write_bytes
+
+    try:
+        import yaml
+
+        text = yaml.safe_dump(cfg, sort_keys=False)
+    except ModuleNotFoundError:  # pragma: no cover
+        text = json.dumps(cfg, indent=2)
+    atomic_write_bytes(path, text.encode())
