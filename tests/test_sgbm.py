@@ -95,3 +95,11 @@ def test_sgbm_recovers_synthetic_disparity():
     np.testing.assert_allclose(d2, disp)
     raw = SGBMMatcher(max_disparity=32, fill=False).compute(left, right)[0]
     assert (raw[invalid] == -1).all() and invalid[:, :16].all()
+
+
+def test_too_narrow_image_is_a_value_error():
+    pytest.importorskip("cv2", reason="OpenCV (opencv-python-headless) is needed for SGBM")
+    img = np.zeros((8, 34, 3), np.uint8)
+    with pytest.raises(ValueError, match="too narrow"):
+        SGBMMatcher(max_disparity=32, block_size=5).compute(img, img)
+    SGBMMatcher(max_disparity=32, block_size=5).compute(np.zeros((8, 35, 3), np.uint8), np.zeros((8, 35, 3), np.uint8))

@@ -43,6 +43,11 @@ def add_parser(sub) -> None:
     p.add_argument("--dataset", required=True, choices=DATASETS)
     p.add_argument("--data-root", default=None, metavar="DIR", help="dataset root (not needed for motorcycle)")
     p.add_argument("--split", default=None, help="dataset split (default: the dataset's own default)")
+    fo = p.add_argument_group("folder dataset (glob patterns relative to --data-root, paired in sorted order)")
+    fo.add_argument("--left-pattern", default="left/*.png")
+    fo.add_argument("--right-pattern", default="right/*.png")
+    fo.add_argument("--disp-pattern", default="disp/*",
+                    help="ground-truth disparities (.pfm, KITTI 16-bit .png, .npy)")
     src = p.add_argument_group("what to score (default: a network, --model/--weights)")
     src.add_argument("--method", default="network", choices=["network", "sgbm"],
                      help="'network' (our models) or 'sgbm' (OpenCV StereoSGBM baseline)")
@@ -89,6 +94,9 @@ def _load_dataset(args):
         if not root.is_dir():
             raise CLIError(f"dataset root {root} does not exist or is not a directory")
         kw = {}
+        if args.dataset == "folder":
+            kw = {"left_pattern": args.left_pattern, "right_pattern": args.right_pattern,
+                  "disp_pattern": args.disp_pattern}
     if args.split is not None:
         kw["split"] = args.split
     try:
@@ -213,6 +221,9 @@ def _run(args) -> int:
         "keep_going": args.keep_going,
         "rank_by": rank_by,
     }
+    if args.dataset == "folder":
+        settings.update(left_pattern=args.left_pattern, right_pattern=args.right_pattern,
+                        disp_pattern=args.disp_pattern)
     if hasattr(predictor, "params"):
         settings["sgbm"] = predictor.params()
         settings["sgbm_max_disp"] = args.max_disp if args.max_disp is not None else (
@@ -226,6 +237,9 @@ def _run(args) -> int:
     print(f"\nwrote {out / 'per_image.csv'}, {out / 'summary.json'}, {out / 'summary.md'}"
           + (f", {len(worst)} error maps in {out / 'errors'}" if worst else "")
           + (f", predictions in {pred_dir}" if args.save_predictions else ""))
+    if summary["n_ok"] and not any(summary.get("n_valid_pixels", {}).values()):
+        print("frsnet: warning: no pair has any valid ground-truth pixel: nothing was measured",
+              file=sys.stderr)
     if summary["n_failed"]:
         print(f"frsnet: warning: {summary['n_failed']} pair(s) failed and are NOT in the averages "
               f"(see {out / 'summary.json'} 'failed')", file=sys.stderr)

@@ -168,12 +168,16 @@ class FilePredictor:
         self.last_holes = 0.0
         self.last_path: Path | None = None
 
-    def find(self, name: str) -> Path | None:
-        stems = []
+    @staticmethod
+    def stems(name: str) -> list[str]:
+        out: list[str] = []
         for s in (str(name).replace("\\", "/").strip("/"), safe_stem(name), Path(str(name)).name):
-            if s and s not in stems:
-                stems.append(s)
-        for s in stems:
+            if s and s not in out:
+                out.append(s)
+        return out
+
+    def find(self, name: str) -> Path | None:
+        for s in self.stems(name):
             for pattern in PREDICTION_PATTERNS:
                 p = self.directory / pattern.format(s)
                 if p.is_file():
@@ -206,8 +210,10 @@ class FilePredictor:
         path = self.find(item["name"])
         self.last_path = path
         if path is None:
-            tried = ", ".join(p.format(safe_stem(item["name"])) for p in PREDICTION_PATTERNS)
-            raise PairError(f"no prediction for pair {item['name']!r} in {self.directory} (tried {tried})")
+            kinds = "|".join(p.format("") for p in PREDICTION_PATTERNS)
+            stems = ", ".join(self.stems(item["name"])[::-1])
+            raise PairError(f"no prediction for pair {item['name']!r} in {self.directory} "
+                            f"(looked for STEM{{{kinds}}} with STEM = {stems})")
         return self.read(path)
 
 
@@ -226,6 +232,11 @@ def machine_info(device: torch.device | str | None = None) -> dict:
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
     }
+    try:  # the CPU's marketing name, where the OS tells it (Linux)
+        with open("/proc/cpuinfo") as f:
+            info["cpu_model"] = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
     if device is not None and torch.device(device).type == "cuda":
         info["gpu"] = torch.cuda.get_device_name(torch.device(device))
     try:
@@ -235,6 +246,15 @@ def machine_info(device: torch.device | str | None = None) -> dict:
     except ImportError:
         pass
     return info
+
+
+def _sample_name(dataset, i: int) -> str:
+    """The pair's name before loading it (for messages when loading fails), if the dataset knows it."""
+    samples = getattr(dataset, "samples", None)
+    try:
+        return str(samples[i][0])
+    except (TypeError, IndexError, KeyError):
+        return f"pair#{i}"
 
 
 def evaluate(
@@ -268,7 +288,7 @@ def evaluate(
     heap: list = []  # min-heap of (score, index, record): the worst `keep_worst` so far
     bar = tqdm(range(n), desc="evaluate", unit="pair", disable=not progress, file=sys.stderr)
     for i in bar:
-        name = f"pair#{i}"
+        name = _sample_name(dataset, i)
         try:
             try:
                 item = dataset[i]
@@ -331,6 +351,8 @@ def markdown_table(summary: dict, title: str = "") -> str:
         for split, m in summary[agg].items():
             cells = [_fmt(m.get(k), k != "epe") for k in METRICS]
             lines.append("| " + " | ".join([label, split] + cells) + " |")
+    if not summary["pooled"]:
+        lines.append("| (no pair scored) |" + " |" * (len(head) - 1))
     lines.append("")
     lines.append(f"{summary['n_ok']} of {summary['n_pairs']} pairs scored; {summary['n_failed']} failed.")
     for f in summary["failed"]:

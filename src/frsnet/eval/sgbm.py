@@ -171,7 +171,18 @@ class SGBMMatcher:
         lft, rgt = _to_uint8_hwc(left), _to_uint8_hwc(right)
         if lft.shape != rgt.shape:
             raise ValueError(f"left {lft.shape} and right {rgt.shape} images differ in size")
-        raw = self._cv_matcher().compute(lft, rgt)  # int16, disparity x16
+        w = lft.shape[1]
+        if w <= self.num_disparities + self.block_size // 2:  # OpenCV fails (or asserts) below this
+            raise ValueError(
+                f"image {w} px wide is too narrow for SGBM with numDisparities={self.num_disparities} and "
+                f"blockSize={self.block_size}: it needs > {self.num_disparities + self.block_size // 2} px "
+                "(lower the disparity range)"
+            )
+        cv2 = _require_cv2()
+        try:
+            raw = self._cv_matcher().compute(lft, rgt)  # int16, disparity x16
+        except cv2.error as exc:
+            raise ValueError(f"OpenCV StereoSGBM failed: {exc}") from None
         invalid = raw < 0
         disp = raw.astype(np.float32) / 16.0
         if self.fill:
