@@ -44,11 +44,15 @@ def test_grey_16bit_png_and_tiff(tmp_path):
         np.testing.assert_allclose(got[..., 1], g / 65535.0, atol=1e-7)
 
 
-def test_colour_16bit_png_keeps_all_bits(tmp_path):
+@pytest.mark.parametrize("name,alpha", [("c16.png", False), ("c16a.png", True), ("c16.tif", False)])
+def test_colour_16bit_keeps_all_bits(tmp_path, name, alpha):
     cv2 = pytest.importorskip("cv2")
     a = np.random.default_rng().integers(0, 65536, size=(6, 8, 3), dtype=np.uint16)
-    cv2.imwrite(str(tmp_path / "c16.png"), a[..., ::-1])  # OpenCV writes BGR
-    got = read_image(tmp_path / "c16.png")
+    bgr = a[..., ::-1]  # OpenCV writes BGR(A)
+    if alpha:
+        bgr = np.concatenate([bgr, np.zeros_like(a[..., :1])], axis=2)
+    cv2.imwrite(str(tmp_path / name), np.ascontiguousarray(bgr))
+    got = read_image(tmp_path / name)
     np.testing.assert_allclose(got, a / 65535.0, atol=1e-7)
 
 

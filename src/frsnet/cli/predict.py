@@ -194,12 +194,14 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tupl
     from frsnet.io.png16 import depth_to_uint16, disparity_to_uint16, encode_png16
 
     color, vmax = colorize(disp, vmax=args.vmax)
+    if args.vmax is None and not (disp > 0).any():
+        vmax = 0.0  # nothing valid: report an empty range rather than colorize's placeholder
     with StagedOutputs() as staged:
         Path(staged.stage(out / f"{name}_disp.png")).write_bytes(encode_png16(disparity_to_uint16(disp)))
         write_pfm(staged.stage(out / f"{name}_disp.pfm"), disp)
         info = PngImagePlugin.PngInfo()
         info.add_text("frsnet.colormap", "ember")
-        info.add_text("frsnet.range_px", f"0 {vmax:.6g}")
+        info.add_text("frsnet.range_px", f"0 {vmax:.6g}")  # 0 0 = no pixel had a disparity
         Image.fromarray(color).save(staged.stage(out / f"{name}_disp_color.png"), format="PNG", pnginfo=info)
         if args.npy:
             with open(staged.stage(out / f"{name}_disp.npy"), "wb") as f:
@@ -297,8 +299,6 @@ def _run(args) -> int:
     if args.max_side is not None and args.max_side < 8:
         raise CLIError(f"--max-side must be at least 8, got {args.max_side}")
     device = resolve_device(args.device)
-    if args.precision == "fp16" and device.type == "cpu":
-        print("frsnet: note: fp16 on CPU is slow on most processors; bf16 is the CPU choice", file=sys.stderr)
     depth_src = _depth_source(args)
     pairs = collect_pairs(args.left, args.right)
     names = output_names([lp for lp, _ in pairs])
@@ -346,6 +346,8 @@ def _run(args) -> int:
     dt = time.perf_counter() - t0
     if args.vmax is not None:
         crange = f"colour range 0-{args.vmax:g} px"
+    elif len(vmaxes) == 1 and vmaxes[0] == 0:
+        crange = "no pixel has a positive disparity (all drawn black)"
     elif len(vmaxes) == 1:
         crange = f"colour range 0-{vmaxes[0]:.1f} px (set with --vmax)"
     else:
