@@ -678,49 +678,52 @@ def forward_warp(left: np.ndarray, disp: np.ndarray, labels: np.ndarray,
         rendered from, ``-1`` at filled holes.
     """
     h, w = disp.shape
-    xr = np.arange(w, dtype=np.float32)[None, :] - disp  # (H, W) right positions of left pixels
-    same = labels[:, 1:] == labels[:, :-1]
-    # pieces: (row, x) for x, x+1 of one segment; isolated pixels become zero-length pieces
-    same = np.concatenate([same, np.zeros((h, 1), bool)], 1)  # (H, W): x and x+1 share a segment
-    ra, xa = np.nonzero(np.ones((h, w), bool))
-    xb = np.where(same[ra, xa], xa + 1, xa)
-    pa, pb = xr[ra, xa], xr[ra, xb]
+    # flat (row-major) indices throughout: np.take is much faster than 2-D fancy indexing
+    dflat = disp.reshape(-1).astype(np.float32)
+    xr = (np.arange(w, dtype=np.float32)[None, :] - disp).reshape(-1)  # right positions of left px
+    same = np.zeros((h, w), bool)  # x and x+1 belong to one segment (one surface)
+    same[:, :-1] = labels[:, 1:] == labels[:, :-1]
+    fa = np.arange(h * w)
+    fb = fa + same.reshape(-1)  # piece end: the next pixel, or the pixel itself (zero length)
+    row_base = (fa // w) * w
+    pa, pb = xr, np.take(xr, fb)
     lo, hi = np.minimum(pa, pb), np.maximum(pa, pb)
-    span = int(np.ceil((hi - lo).max())) + 1 if lo.size else 1
+    span = int(np.ceil((hi - lo).max())) + 1
     start = np.ceil(lo).astype(np.int64)
-    rows, cols, vals_d, src_a, src_b, ts = [], [], [], [], [], []
+    length = pb - pa
+    inv_len = np.where(np.abs(length) > 1e-6, 1.0 / np.where(length == 0, 1, length), 0.0).astype(np.float32)
+    keys, vals_d, src_a, src_b, ts = [], [], [], [], []
     for k in range(span + 1):
         xi = start + k
-        ok = (xi <= hi + 1e-4) & (xi >= 0) & (xi <= w - 1)
-        if not ok.any():
+        ok = np.nonzero((xi <= hi + 1e-4) & (xi >= 0) & (xi <= w - 1))[0]
+        if ok.size == 0:
             continue
-        length = pb[ok] - pa[ok]
-        t = np.where(np.abs(length) > 1e-6, (xi[ok] - pa[ok]) / np.where(length == 0, 1, length), 0.0)
-        t = np.clip(t, 0, 1).astype(np.float32)
-        r_, a_, b_ = ra[ok], xa[ok], xb[ok]
-        rows.append(r_)
-        cols.append(xi[ok])
-        vals_d.append(disp[r_, a_] * (1 - t) + disp[r_, b_] * t)
+        xk = np.take(xi, ok)
+        t = np.clip((xk - np.take(pa, ok)) * np.take(inv_len, ok), 0, 1).astype(np.float32)
+        a_, b_ = np.take(fa, ok), np.take(fb, ok)
+        keys.append(np.take(row_base, ok) + xk)
+        vals_d.append(np.take(dflat, a_) * (1 - t) + np.take(dflat, b_) * t)
         src_a.append(a_)
         src_b.append(b_)
         ts.append(t)
-    right = np.zeros((h, w, 3), np.float32)
-    zb = np.full((h, w), -1.0, np.float32)
-    owner = np.full((h, w), -1, labels.dtype)
-    if rows:
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        vd, sa, sb, ts = np.concatenate(vals_d), np.concatenate(src_a), np.concatenate(src_b), np.concatenate(ts)
-        key = rows * w + cols
+    right = np.zeros((h * w, 3), np.float32)
+    zb = np.full(h * w, -1.0, np.float32)
+    owner = np.full(h * w, -1, labels.dtype)
+    if keys:
+        key, vd = np.concatenate(keys), np.concatenate(vals_d)
+        sa, sb, ts = np.concatenate(src_a), np.concatenate(src_b), np.concatenate(ts)
         order = np.lexsort((vd, key))  # by key, then disparity ascending: the last per key wins
         key_s = key[order]
         last = np.ones(key_s.size, bool)
         last[:-1] = key_s[1:] != key_s[:-1]
         sel = order[last]
-        r_, c_ = rows[sel], cols[sel]
+        kk, a_, b_ = key[sel], sa[sel], sb[sel]
         t = ts[sel][:, None]
-        right[r_, c_] = left[r_, sa[sel]] * (1 - t) + left[r_, sb[sel]] * t
-        zb[r_, c_] = vd[sel]
-        owner[r_, c_] = labels[r_, sa[sel]]
+        lflat = left.reshape(-1, 3)
+        right[kk] = np.take(lflat, a_, axis=0) * (1 - t) + np.take(lflat, b_, axis=0) * t
+        zb[kk] = vd[sel]
+        owner[kk] = np.take(labels.reshape(-1), a_)
+    right, zb, owner = right.reshape(h, w, 3), zb.reshape(h, w), owner.reshape(h, w)
     covered = zb >= 0
     # hole filling: for each hole pixel take the nearer-in-x covered neighbour whose disparity is
     # smaller (background), found by running index scans to the left and right
