@@ -261,8 +261,11 @@ def test_end_to_end_one_pair_subprocess(tmp_path):
     disp = read_pfm(out / "tiny_l_disp.pfm")
     assert disp.shape == (40, 60) and np.isfinite(disp).all() and (disp >= 0).all()
     np.testing.assert_array_equal(np.load(out / "tiny_l_disp.npy"), disp)
-    png, _ = read_disparity_png(out / "tiny_l_disp.png")
-    assert np.abs(png - np.where(disp > 0, disp, 0)).max() <= 1 / 512 + 1e-6
+    png, valid = read_disparity_png(out / "tiny_l_disp.png")
+    np.testing.assert_array_equal(valid, disp > 0)
+    # within 1/256 px (values below 1/256 px are stored as 1/256 so that they stay valid)
+    assert np.abs(png - disp)[valid].max(initial=0) <= 1 / 256 + 1e-6
+    assert (png[~valid] == 0).all()
     assert (out / "tiny_l_cloud.ply").read_bytes().startswith(b"ply\n")
     assert "random weights" in r.stderr and "1/1 pairs" in r.stdout
 
