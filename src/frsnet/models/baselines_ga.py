@@ -15,6 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from frsnet.ops.conv3d import Conv3dAs2d, ConvTranspose3dAs2d
 from frsnet.ops.cost_volume import concat_volume, hypotheses
 from frsnet.ops.lga import lga
 
@@ -29,7 +30,7 @@ class Conv2x3d(nn.Module):
     def __init__(self, cin: int, cout: int, deconv: bool = False, act: bool = True) -> None:
         super().__init__()
         if deconv:
-            self.resample = nn.Sequential(nn.ConvTranspose3d(cin, cout, 4, 2, 1, bias=False), nn.BatchNorm3d(cout),
+            self.resample = nn.Sequential(ConvTranspose3dAs2d(cin, cout, 4, 2, 1, bias=False), nn.BatchNorm3d(cout),
                                           nn.ReLU(inplace=True))
         else:
             self.resample = conv3d_bn(cin, cout, 3, 2)
@@ -86,7 +87,7 @@ class GANetDeepHead(nn.Module):
         # Order of use: sga1 (c0), sga11 (c1 @1/2), sga12 (c1 @1/2), sga2 (c0), sga13 (c1), sga14 (c1), sga3 (c0)
         self._sga_spec = [(c0, 0), (c1, 1), (c1, 1), (c0, 0), (c1, 1), (c1, 1), (c0, 0)]
         self.sga = nn.ModuleList(SGABlock(c) for c, _ in self._sga_spec)
-        self.to_cost = nn.Conv3d(c0, 1, 3, 1, 1, bias=False)
+        self.to_cost = Conv3dAs2d(c0, 1, 3, 1, 1, bias=False)
         self.guidance = Guidance(in_channels, self._sga_spec, num_lga=2, hidden=guidance_hidden)
 
     def forward(self, left: Tensor, right: Tensor, image: Tensor | None = None) -> list[Tensor]:  # noqa: D102

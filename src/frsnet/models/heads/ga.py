@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from torch import Tensor, nn
 
+from frsnet.ops.conv3d import Conv3dAs2d
 from frsnet.ops.cost_volume import concat_volume
 from frsnet.ops.lga import lga
 from frsnet.ops.regression import soft_argmin
@@ -22,8 +23,11 @@ from ..guidance import Guidance
 
 
 def conv3d_bn(cin: int, cout: int, k: int = 3, stride: int = 1, act: bool = True) -> nn.Sequential:
-    """3D conv (no bias) + BatchNorm3d (+ ReLU). ``(B, cin, D, h, w) -> (B, cout, D/s, h/s, w/s)``."""
-    layers: list[nn.Module] = [nn.Conv3d(cin, cout, k, stride, k // 2, bias=False), nn.BatchNorm3d(cout)]
+    """3D conv (no bias) + BatchNorm3d (+ ReLU). ``(B, cin, D, h, w) -> (B, cout, D/s, h/s, w/s)``.
+
+    The conv is :class:`~frsnet.ops.conv3d.Conv3dAs2d` (an ``nn.Conv3d`` that runs as 2D convs on
+    the CPU, ~5× faster there)."""
+    layers: list[nn.Module] = [Conv3dAs2d(cin, cout, k, stride, k // 2, bias=False), nn.BatchNorm3d(cout)]
     if act:
         layers.append(nn.ReLU(inplace=True))
     return nn.Sequential(*layers)
@@ -78,7 +82,7 @@ class GAHead(nn.Module):
         n_total = num_sga + (1 if extra_sga else 0)
         self.sga_blocks = nn.ModuleList(SGABlock(channels) for _ in range(n_total))
         self.mid_conv = None if extra_sga else conv3d_bn(channels, channels)
-        self.to_cost = nn.Conv3d(channels, 1, 3, 1, 1, bias=False)
+        self.to_cost = Conv3dAs2d(channels, 1, 3, 1, 1, bias=False)
         self.guidance = Guidance(in_channels, [(channels, 0)] * n_total, num_lga=1 if lga_iterations else 0,
                                  hidden=(guidance_hidden, guidance_hidden))
 
