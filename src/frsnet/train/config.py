@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 from pathlib import Path
 
 DEFAULTS: dict = {
@@ -92,12 +93,26 @@ def deep_update(base: dict, other: dict, path: str = "") -> dict:
     return out
 
 
+_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def _numbers(value):
+    """YAML 1.1 reads ``1e-3`` (no dot) as a string; such strings become floats, recursively."""
+    if isinstance(value, str) and _FLOAT.match(value.strip()):
+        return float(value)
+    if isinstance(value, dict):
+        return {k: _numbers(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_numbers(v) for v in value]
+    return value
+
+
 def parse_value(text: str):
     """A ``key=value`` value as YAML (``3`` → int, ``[1, 2]`` → list, ``null`` → None, else str)."""
     import yaml
 
     try:
-        return yaml.safe_load(text)
+        return _numbers(yaml.safe_load(text))
     except yaml.YAMLError:
         return text
 
@@ -149,6 +164,7 @@ def _read_yaml(path: Path, depth: int = 0) -> dict:
             raise ValueError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a config must be a mapping, got {type(data).__name__}")
+    data = _numbers(data)
     base = data.pop("base", None)
     if base is not None:
         if depth > 8:

@@ -1,0 +1,146 @@
+"""Trainer: the loss goes down, resume after SIGKILL is exact, the guard and the config behave."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from frsnet.train import trainer as T
+from frsnet.train.config import load_config
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "configs" / "tiny_test.yaml"
+
+
+def _cfg(tmp_path, *overrides):
+    return load_config(TINY, [f"out_dir={tmp_path}", *overrides])
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    env["OMP_NUM_THREADS"] = "1"
+    return env
+
+
+def test_short_run_lowers_the_loss(tmp_path):
+    # a fixed set of 4 pairs seen over and over: the network must fit them
+    cfg = _cfg(tmp_path, "train.steps=40", "train.checkpoint_every=100", "data.length=4", "data.mode=layers",
+               "val.every=0", "train.lr=2e-3")
+    summary = T.train(cfg)
+    assert summary["step"] == 40
+    losses = [float(r["loss"]) for r in _rows(tmp_path / "train.csv")]
+    assert len(losses) == 40
+    first, last = sum(losses[:8]) / 8, sum(losses[-8:]) / 8
+    assert last < 0.8 * first, (first, last)
+    # exported weights carry the recipe and the validation metrics
+    from frsnet.weights_io import read_metadata
+    from frsnet.registry import create_model
+
+    meta = read_metadata(tmp_path / "frsnet_aa_tiny.safetensors")
+    assert meta["steps"] == 40 and meta["recipe"]["train"]["steps"] == 40
+    assert meta["metrics"]["val"]["epe"] > 0 and meta["data"]["name"] == "synthetic"
+    m = create_model("frsnet_aa_tiny", weights=str(tmp_path / "frsnet_aa_tiny.safetensors"))
+    assert m.max_disparity > 0
+    assert (tmp_path / "best.safetensors").is_file()
+
+
+def test_sigkill_then_resume_is_exact(tmp_path):
+    steps = 10
+    # reference: one uninterrupted run
+    ref = tmp_path / "ref"
+    T.train(_cfg(ref, f"train.steps={steps}", f"debug.checksum_file={ref}/sum.txt"))
+    # the same run, killed hard after its first checkpoint appears, then resumed
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "frsnet.cli.main", "train", "--config", str(TINY), f"out_dir={run}",
+           f"train.steps={steps}", "train.checkpoint_every=2"]
+    proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ck = run / "checkpoints" / "last.pt"
+    deadline = time.time() + 120
+    while not ck.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    assert ck.exists(), "no checkpoint appeared"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = T.load_checkpoint(ck)["state"]["step"]
+    assert 2 <= killed_at < steps
+    out = subprocess.run(cmd + ["--resume", f"debug.checksum_file={run}/sum.txt"], env=_env(),
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.strip().splitlines()[-1])["step"] == steps
+    state = T.load_checkpoint(ck)
+    assert state["state"]["step"] == steps
+    assert not list(ck.parent.glob(".*.tmp"))  # no half-written leftovers
+    # bit-identical parameters and the same logged losses as the uninterrupted run
+    assert (run / "sum.txt").read_text() == (ref / "sum.txt").read_text()
+    r_rows, k_rows = _rows(ref / "train.csv"), _rows(run / "train.csv")
+    assert [r["step"] for r in k_rows] == [str(i) for i in range(1, steps + 1)]
+    assert [r["loss"] for r in k_rows] == [r["loss"] for r in r_rows]
+
+
+def test_nonfinite_guard_skips_then_stops(tmp_path, monkeypatch):
+    calls = {"n": 0}
+    real = T.MultiScaleLoss.forward
+
+    def flaky(self, preds, gt, valid=None):
+        calls["n"] += 1
+        total, parts = real(self, preds, gt, valid)
+        return (total * float("nan") if calls["n"] in (2, 3) or calls["n"] >= 5 else total), parts
+
+    monkeypatch.setattr(T.MultiScaleLoss, "forward", flaky)
+    cfg = _cfg(tmp_path, "train.steps=20", "train.max_nonfinite=3", "val.name=null", "train.checkpoint_every=100")
+    with pytest.raises(T.TrainingError, match="3 consecutive"):
+        T.train(cfg)
+    # steps 2, 3 skipped (2 in a row < 3), step 4 fine, then 5, 6, 7 -> stop
+    assert calls["n"] == 7
+
+
+def test_lr_schedule_halves_at_milestones():
+    assert [T.lr_at(s, 1e-3, [3, 5], 0.5) for s in (0, 2, 3, 4, 5, 9)] == [1e-3, 1e-3, 5e-4, 5e-4, 2.5e-4, 2.5e-4]
+
+
+def test_config_yaml_then_overrides(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("base: " + str(TINY) + "\ntrain: {steps: 7, lr: 0.01}\n")
+    cfg = load_config(p, ["train.lr=5e-4", "model.overrides.num_disp=4", "loss.weights.refine@1=2.0"])
+    assert cfg["train"]["steps"] == 7 and cfg["train"]["lr"] == 5e-4
+    assert cfg["model"] == {"name": "frsnet_aa_tiny", "overrides": {"num_disp": 4}}
+    assert cfg["loss"]["weights"] == {"refine@1": 2.0}
+    with pytest.raises(ValueError, match="unknown config key 'train.stepz'"):
+        load_config(p, ["train.stepz=3"])
+    with pytest.raises(ValueError, match="positive integer"):
+        load_config(p, ["train.batch_size=0"])
+    p.write_text("trian: {steps: 3}\n")
+    with pytest.raises(ValueError, match="unknown config key 'trian'"):
+        load_config(p)
+
+
+def test_cli_errors(tmp_path, capsys):
+    from frsnet.cli.main import main
+
+    assert main(["train", "--config", str(tmp_path / "missing.yaml")]) == 2
+    assert "config file not found" in capsys.readouterr().err
+    assert main(["train", "--config", str(TINY), "train.nope=1"]) == 2
+    assert main(["train", "--config", str(TINY), f"out_dir={tmp_path}", "--resume"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+
+
+def test_checkpoint_roundtrip_is_weights_only(tmp_path):
+    p = tmp_path / "c.pt"
+    T.save_checkpoint(p, {"format": T.CKPT_FORMAT, "rng": T._rng_state(), "x": torch.arange(3)})
+    ck = T.load_checkpoint(p)
+    assert torch.equal(ck["x"], torch.arange(3))
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable"):
+        T.load_checkpoint(tmp_path / "bad.pt")
