@@ -196,11 +196,15 @@ def load_checkpoint(path: Path) -> dict:
 
 
 def param_checksum(model: torch.nn.Module) -> str:
-    """A hex digest of every parameter and buffer (bit-exact comparison across ranks)."""
+    """A hex digest of every parameter (bit-exact comparison across ranks).
+
+    Buffers are left out on purpose: BatchNorm running statistics are updated from each rank's own
+    batch (DDP re-broadcasts rank 0's before every forward, and rank 0's are the ones saved).
+    """
     import hashlib
 
     h = hashlib.sha256()
-    for k, v in sorted(model.state_dict().items()):
+    for k, v in sorted(model.named_parameters()):
         h.update(k.encode())
         h.update(v.detach().cpu().contiguous().view(-1).view(torch.uint8).numpy().tobytes()
                  if v.numel() else b"")
