@@ -144,3 +144,38 @@ def test_checkpoint_roundtrip_is_weights_only(tmp_path):
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="not a readable"):
         T.load_checkpoint(tmp_path / "bad.pt")
+
+
+def test_pseudo_gt_writes_a_kitti_folder_that_trains(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    from frsnet.cli.main import main
+    from frsnet.io.png16 import read_disparity_png, write_disparity_png
+    from frsnet.registry import create_model
+    from frsnet.weights_io import save_weights
+
+    src = tmp_path / "kitti" / "training"
+    rng = np.random.default_rng(0)
+    for sub in ("image_2", "image_3", "disp_occ_0"):
+        (src / sub).mkdir(parents=True)
+    for k in range(2):
+        name = f"{k:06d}_10.png"
+        for sub in ("image_2", "image_3"):
+            Image.fromarray(rng.integers(0, 255, (40, 90, 3), dtype=np.uint8)).save(src / sub / name)
+        sparse = np.zeros((40, 90), np.float32)
+        sparse[30:, ::7] = 5.0
+        write_disparity_png(src / "disp_occ_0" / name, sparse)
+    w = tmp_path / "teacher.safetensors"
+    save_weights(create_model("frsnet_aa_tiny"), w)
+    out = tmp_path / "pgt"
+    assert main(["pseudo-gt", "--weights", str(w), "--data-root", str(tmp_path / "kitti"), "-o", str(out),
+                 "--device", "cpu"]) == 0
+    d, valid = read_disparity_png(out / "training" / "disp_occ_0" / "000001_10.png")
+    assert d.shape == (40, 90)
+    assert (out / "training" / "image_3" / "000001_10.png").is_file()
+    from frsnet.data.datasets import KITTIDataset
+
+    item = KITTIDataset(out, year=2015, split="trainval")[0]
+    assert item["left"].shape == (3, 40, 90)
+    assert main(["pseudo-gt", "--data-root", str(tmp_path / "nope"), "-o", str(out)]) == 2

@@ -26,6 +26,7 @@ DEFAULTS: dict = {
         "crop": None,              # [H, W] random crop (real data sets)
         "color_jitter": None,      # asymmetric colour jitter; null: on for real data, off for synthetic
         "vflip": 0.0,              # probability of flipping both views vertically
+        "limit": None,             # real data sets: use at most this many pairs (evenly spaced)
         "options": {},             # extra keyword arguments for build_dataset
     },
     "val": {
@@ -38,6 +39,7 @@ DEFAULTS: dict = {
         "seed": 100000,            # a different seed: held-out pairs
         "max_disp": None,
         "crop": None,
+        "limit": None,             # real data sets: validate on at most this many pairs (evenly spaced)
         "options": {},
         "every": 500,              # steps between validations (0: only at the end)
         "batch_size": 1,

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch.utils.data import ConcatDataset, DataLoader, Dataset
+from torch.utils.data import ConcatDataset, DataLoader, Dataset, Subset
 
 from . import distributed as D
 from .loss import MultiScaleLoss, valid_mask
@@ -107,6 +107,10 @@ def build_data(d: dict, train: bool = True) -> Dataset:
             ds = ConcatDataset([build_dataset(f"kitti{y}", r, split=split, **opts) for y, r in zip((2012, 2015), roots)])
         else:
             ds = build_dataset(name, d["root"], split=split, **opts)
+        limit = d.get("limit")
+        if limit and int(limit) < len(ds):
+            step = len(ds) / int(limit)
+            ds = Subset(ds, [int(i * step) for i in range(int(limit))])
     transform = _make_transform(d, train)
     if transform is not None:
         ds = Augmented(ds, transform, seed=int(d.get("seed") or 0))
@@ -114,7 +118,7 @@ def build_data(d: dict, train: bool = True) -> Dataset:
 
 
 def describe_data(d: dict) -> dict:
-    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop")
+    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop", "limit", "options")
     return {k: d.get(k) for k in keys if d.get(k) is not None}
 
 
