@@ -1,6 +1,6 @@
 """Parameters, FLOPs and CPU time of frsnet_ga vs ganet_deep, side by side in one run.
 
-Usage: PYTHONPATH=src python bench/ga_models.py [--size 384x1248] [--ganet-size 384x1248] [--no-time]
+Usage: PYTHONPATH=src python bench/ga_models.py [--size 384x1248] [--ganet-size 384x1248] [--repeat R] [--no-time]
 FLOPs: torch.utils.flop_counter.FlopCounterMode (convs, matmuls) plus a hand count of the SGA/LGA
 ops it cannot see: SGA ≈ 43 FLOPs per volume element per layer (4 directions × (5 mul + 4 add +
 ~1 for the max over D) + 3 for the max over directions), LGA = 150 FLOPs (75 multiply-adds) per
@@ -47,7 +47,7 @@ def _hand_flops(model, left, right) -> int:
     return total + globals()["_lga"]
 
 
-def measure(name: str, h: int, w: int, do_time: bool) -> dict:
+def measure(name: str, h: int, w: int) -> dict:
     torch.manual_seed(0)
     model = frsnet.create_model(name).eval()
     params = sum(p.numel() for p in model.parameters())
@@ -56,14 +56,19 @@ def measure(name: str, h: int, w: int, do_time: bool) -> dict:
     with torch.no_grad(), counter:
         model(left, right)
     flops = counter.get_total_flops()
-    hand = _hand_flops(model, left, right)
-    ms = float("nan")
-    if do_time:
-        with torch.no_grad():
-            t0 = time.perf_counter()
-            model(left, right)
-            ms = (time.perf_counter() - t0) * 1e3
-    return dict(name=name, size=f"{h}x{w}", params=params, flops=flops, hand=hand, ms=ms)
+    hand = _hand_flops(model, left, right)  # (both counting passes also warm oneDNN up)
+    return dict(name=name, size=f"{h}x{w}", params=params, flops=flops, hand=hand, ms=float("inf"),
+                model=model, inputs=(left, right))
+
+
+def time_alternating(rows: list[dict], repeat: int) -> None:
+    """One forward of each model per round, alternating, best of ``repeat`` rounds (shared CPUs)."""
+    for _ in range(repeat):
+        for r in rows:
+            with torch.no_grad():
+                t0 = time.perf_counter()
+                r["model"](*r["inputs"])
+                r["ms"] = min(r["ms"], (time.perf_counter() - t0) * 1e3)
 
 
 def main() -> None:
@@ -71,11 +76,14 @@ def main() -> None:
     ap.add_argument("--size", default="384x1248")
     ap.add_argument("--ganet-size", default=None, help="measure ganet_deep here and scale to --size")
     ap.add_argument("--no-time", action="store_true")
+    ap.add_argument("--repeat", type=int, default=1, help="alternating timing rounds (best is kept)")
     args = ap.parse_args()
     h, w = (int(v) for v in args.size.split("x"))
     gh, gw = (int(v) for v in (args.ganet_size or args.size).split("x"))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, cpu")
-    rows = [measure("frsnet_ga", h, w, not args.no_time), measure("ganet_deep", gh, gw, not args.no_time)]
+    rows = [measure("frsnet_ga", h, w), measure("ganet_deep", gh, gw)]
+    if not args.no_time:
+        time_alternating(rows, args.repeat)
     scale = (h * w) / (gh * gw)
     for r, s in zip(rows, (1.0, scale)):
         note = "" if s == 1 else f" (measured at {r['size']}, x{s:g})"

@@ -24,13 +24,15 @@ def build_frsnet_ga(
     extra_sga: bool = True,
     lga_iterations: int = 3,
     guidance_hidden: int = 32,
-    deformable_features: bool = True,
+    deformable_features: bool = False,
     deformable_refinement: bool = True,
     refinement_channels: Sequence[int] = (16, 32, 48, 64, 96),
 ) -> FRSNet:
     """FRSNet with GAHeads (paper §3.5). ``scales``: any subset of 3, 6, 12, 24, 48 (coarse → fine
     order is taken care of); ``num_disp``: D_cv per scale (int or one per scale);
-    ``extra_sga`` / ``lga_iterations``: the paper's two improvements (on by default)."""
+    ``extra_sga`` / ``lga_iterations``: the paper's two improvements (on by default).
+    The extractor is GANet's (no deformable convs, ``deformable_features=False``); the refinement
+    is FRSNet's AANet+-style hourglass (deformable)."""
     scales = sorted({int(s) for s in scales}, reverse=True)
     bad = [s for s in scales if s not in FeatureExtractor.scales]
     if bad:

@@ -18,8 +18,10 @@ accumulators that are finally summed with their ``d`` shifts. Autograd-friendly 
 """
 from __future__ import annotations
 
-from torch import Tensor, nn
 import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .sga import _step_threads
 
 _EPS = 1e-8
 
@@ -72,8 +74,10 @@ def lga(volume: Tensor, weights: Tensor, iterations: int = 1, normalize: bool = 
         weights = normalize_lga_weights(weights)
     # (B, 75, H, W) → (3 δd, B, 1, 1, 25, H, W): broadcast over channels and disparities.
     wk = weights.view(b, 3, 25, h, w).transpose(0, 1).unsqueeze(2).unsqueeze(2)
-    for _ in range(iterations):
-        vol = _lga_once(vol, wk)
+    # 25 small kernels per application: below ~1M elements threads cost more than they save (see sga.py).
+    with _step_threads(vol.numel() // 4):
+        for _ in range(iterations):
+            vol = _lga_once(vol, wk)
     return vol.squeeze(1) if squeeze else vol
 
 

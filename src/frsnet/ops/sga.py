@@ -29,6 +29,8 @@ recursion in reverse; the weight gradients are then computed for the whole volum
 """
 from __future__ import annotations
 
+import contextlib
+
 import torch
 from torch import Tensor, nn
 
@@ -36,6 +38,26 @@ from torch import Tensor, nn
 DIRECTIONS = ("down", "up", "right", "left")
 
 _EPS = 1e-8
+
+#: SGA whose per-step slices are smaller than this (elements) runs single-threaded: a step is a
+#: handful of ~10 µs kernels, and splitting them (and the whole-volume ops around the scan, on
+#: volumes of this size) over threads costs more in barriers than it saves — on a shared CPU
+#: 10–20× more (measured in docs/ga.md). Larger slices (GANet-sized volumes) keep PyTorch's pool.
+PARALLEL_STEP_NUMEL = 1 << 18
+
+
+@contextlib.contextmanager
+def _step_threads(step_numel: int):
+    """Run the scan loop with one intra-op thread when its per-step slices are small."""
+    old = torch.get_num_threads()
+    if old == 1 or step_numel >= PARALLEL_STEP_NUMEL:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
 
 
 def normalize_sga_weights(weights: Tensor) -> Tensor:
@@ -93,14 +115,15 @@ def _scan_forward(buf: Tensor, w: Tensor) -> Tensor:
         s[:, :, :, -1:].mul_(w[0] + w[3])
     s[0] = first
     w1, w2, w3, w4 = w[1], w[2], w[3], w[4]
-    for t in range(1, s.shape[0]):
-        prev = s[t - 1]
-        dst = s[t]
-        dst.addcmul_(w1[t], prev)
-        if d > 1:  # d = 0 and d = D−1 got C(p, d) in place of the missing neighbour above
-            dst[:, :, 1:].addcmul_(w2[t], prev[:, :, :-1])   # C_r(p−r, d−1)
-            dst[:, :, :-1].addcmul_(w3[t], prev[:, :, 1:])   # C_r(p−r, d+1)
-        dst.addcmul_(w4[t], prev.amax(dim=2, keepdim=True))
+    with _step_threads(s[0].numel()):
+        for t in range(1, s.shape[0]):
+            prev = s[t - 1]
+            dst = s[t]
+            dst.addcmul_(w1[t], prev)
+            if d > 1:  # d = 0 and d = D−1 got C(p, d) in place of the missing neighbour above
+                dst[:, :, 1:].addcmul_(w2[t], prev[:, :, :-1])   # C_r(p−r, d−1)
+                dst[:, :, :-1].addcmul_(w3[t], prev[:, :, 1:])   # C_r(p−r, d+1)
+            dst.addcmul_(w4[t], prev.amax(dim=2, keepdim=True))
     return s
 
 
@@ -116,14 +139,15 @@ def _scan_backward(gbuf: Tensor, x: Tensor, w: Tensor, s: Tensor) -> tuple[Tenso
     arg = s.argmax(dim=3, keepdim=True)  # (L, N, C, 1, X): where each max term came from
     w1, w2, w3, w4 = w[1], w[2], w[3], w[4]
     # Transposed recursion: S_t depends on S_{t−1}, so dL/dS_{t−1} += A_tᵀ dL/dS_t.
-    for t in range(length - 1, 0, -1):
-        gc = g[t]
-        dst = g[t - 1]
-        dst.addcmul_(w1[t], gc)
-        if d > 1:
-            dst[:, :, :-1].addcmul_(w2[t], gc[:, :, 1:])   # S_t(d+1) used S_{t−1}(d) through w2
-            dst[:, :, 1:].addcmul_(w3[t], gc[:, :, :-1])   # S_t(d−1) used S_{t−1}(d) through w3
-        dst.scatter_add_(2, arg[t - 1], gc.sum(dim=2, keepdim=True) * w4[t])
+    with _step_threads(g[0].numel()):
+        for t in range(length - 1, 0, -1):
+            gc = g[t]
+            dst = g[t - 1]
+            dst.addcmul_(w1[t], gc)
+            if d > 1:
+                dst[:, :, :-1].addcmul_(w2[t], gc[:, :, 1:])   # S_t(d+1) used S_{t−1}(d) through w2
+                dst[:, :, 1:].addcmul_(w3[t], gc[:, :, :-1])   # S_t(d−1) used S_{t−1}(d) through w3
+            dst.scatter_add_(2, arg[t - 1], gc.sum(dim=2, keepdim=True) * w4[t])
     # Everything else is local given the total gradient g: whole-volume ops.
     gx = g * x
     dw = x.new_empty(5, *x.shape[:3], 1, x.shape[4])
@@ -212,22 +236,34 @@ def _combine(sv: Tensor, sh: Tensor, b: int, with_index: bool):
     return out, up > down, left > right, horiz > vert
 
 
+def _step_numel(volume: Tensor) -> int:
+    b, c, d, h, w = volume.shape
+    return 2 * b * c * d * max(h, w)
+
+
 def _sga_no_grad(volume: Tensor, weights: Tensor) -> Tensor:
-    sv, sh = _run_scans(volume, weights)
-    return _combine(sv, sh, volume.shape[0], with_index=False)
+    with _step_threads(_step_numel(volume)):
+        sv, sh = _run_scans(volume, weights)
+        return _combine(sv, sh, volume.shape[0], with_index=False)
 
 
 class _SGAFunction(torch.autograd.Function):
     @staticmethod
     def forward(ctx, volume: Tensor, weights: Tensor) -> Tensor:  # noqa: D102
-        sv, sh = _run_scans(volume, weights)
-        out, up_wins, left_wins, h_wins = _combine(sv, sh, volume.shape[0], with_index=True)
+        with _step_threads(_step_numel(volume)):
+            sv, sh = _run_scans(volume, weights)
+            out, up_wins, left_wins, h_wins = _combine(sv, sh, volume.shape[0], with_index=True)
         ctx.save_for_backward(volume, weights, sv, sh, up_wins, left_wins, h_wins)
         return out
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_out: Tensor):  # noqa: D102
+        with _step_threads(_step_numel(ctx.saved_tensors[0])):
+            return _SGAFunction._backward(ctx, grad_out)
+
+    @staticmethod
+    def _backward(ctx, grad_out: Tensor):
         volume, weights, sv, sh, up_wins, left_wins, h_wins = ctx.saved_tensors
         b, c, d, h, w = volume.shape
         grad_out = grad_out.contiguous()
@@ -282,12 +318,13 @@ def sga(volume: Tensor, weights: Tensor, normalize: bool = True) -> Tensor:
         ``(B, C, D, H, W)`` aggregated volume, same dtype as ``volume``.
     """
     _check(volume, weights)
-    weights = weights.to(volume.dtype)
-    if normalize:
-        weights = normalize_sga_weights(weights)
-    if torch.is_grad_enabled() and (volume.requires_grad or weights.requires_grad):
-        return _SGAFunction.apply(volume, weights)
-    return _sga_no_grad(volume, weights)
+    with _step_threads(_step_numel(volume)):
+        weights = weights.to(volume.dtype)
+        if normalize:
+            weights = normalize_sga_weights(weights)
+        if torch.is_grad_enabled() and (volume.requires_grad or weights.requires_grad):
+            return _SGAFunction.apply(volume, weights)
+        return _sga_no_grad(volume, weights)
 
 
 class SGA(nn.Module):
