@@ -1,0 +1,6 @@
+"""Efficiency benchmarking (paper Table 3 and its resolution-growth figure).
+
+:mod:`frsnet.bench.profile` measures parameters, FLOPs, peak memory and latency per model and input
+size, one child process per case, and writes JSON / Markdown / PNG. It is imported on use (not here)
+so that ``python -m frsnet.bench.profile`` runs its per-case child cleanly.
+"""

@@ -1,0 +1,576 @@
+"""Efficiency benchmark: parameters, FLOPs, peak memory and latency per model and input size.
+
+One *case* is one registered model at one input size ``H×W`` (batch 1, a random stereo pair, random
+weights, ``eval()`` + ``no_grad``), at one precision (autocast) on one device. For each case:
+
+* ``params``: number of parameters.
+* ``flops``: FLOPs of one forward counted by :class:`torch.utils.flop_counter.FlopCounterMode` on the
+  ``meta`` device (shapes only: no memory, no time). The counter counts convolutions and matrix
+  products as **2 × MACs**; element-wise ops, ``grid_sample``, softmax and pooling are not counted.
+* ``peak_mem_bytes``: CUDA: ``torch.cuda.max_memory_allocated`` over warm-up and timed runs (weights,
+  inputs and activations). CPU: peak resident memory (``VmHWM``) of the child process that ran the case
+  minus its resident memory before the model was built, i.e. the same "weights + inputs + activations"
+  quantity; ``peak_rss_bytes`` keeps the raw process peak.
+* ``latency_s``: median of ``runs`` timed forwards after ``warmup`` untimed ones (CUDA synchronised).
+
+A case runs in its own child process (``isolate=True``, the default) so that CPU peak memory is per
+case and an out-of-memory — ``torch.OutOfMemoryError``, ``MemoryError``, an allocator failure, a child
+killed by the kernel, or a pre-estimate above the available RAM — is recorded as status ``"OOM"``
+instead of crashing the benchmark. On CPU the child's address space is capped near the available RAM
+(``mem_limit``) so a too-large case fails inside the child rather than pushing the shared machine into
+swap or the OOM killer.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import resource
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import torch
+
+#: Named input sizes ``(H, W)`` (paper Table 3 / growth figure).
+RESOLUTIONS: dict[str, tuple[int, int]] = {
+    "kitti": (384, 1248),
+    "hd": (720, 1280),
+    "4k": (2160, 3840),
+    "6k": (3240, 6144),
+}
+
+#: Side-by-side pairs reported as ratios ``a / b`` when both models are benchmarked.
+KNOWN_PAIRS: tuple[tuple[str, str], ...] = (("frsnet_aa", "aanet"), ("frsnet_ga", "ganet_deep"))
+
+#: Fields of every case record (also those of an OOM / error record, with ``None`` where unmeasured).
+CASE_FIELDS = (
+    "model", "resolution", "height", "width", "megapixels", "device", "precision", "status", "error",
+    "params", "flops", "d_cv", "max_disparity", "peak_mem_bytes", "peak_rss_bytes", "latency_s",
+    "latencies_s", "runs", "warmup", "threads", "load_before", "load_after",
+)
+
+_OOM_MESSAGES = ("out of memory", "can't allocate memory", "cannot allocate memory", "bad_alloc",
+                 "not enough memory")
+
+
+# ---------------------------------------------------------------------------------------------- parsing
+def parse_resolution(text: str) -> tuple[str, int, int]:
+    """``"kitti"`` / ``"hd"`` / ``"4k"`` / ``"6k"`` or ``"HxW"`` → ``(label, H, W)``."""
+    key = text.strip().lower()
+    if key in RESOLUTIONS:
+        return (key, *RESOLUTIONS[key])
+    parts = key.replace("×", "x").split("x")
+    if len(parts) == 2 and all(p.isdigit() for p in parts):
+        h, w = int(parts[0]), int(parts[1])
+        if h >= 1 and w >= 1:
+            return (f"{h}x{w}", h, w)
+    raise ValueError(f"bad resolution {text!r}: use one of {', '.join(RESOLUTIONS)} or HxW (e.g. 384x1248)")
+
+
+def parse_list(text: str) -> list[str]:
+    """``"a,b, c"`` → ``["a", "b", "c"]`` (empty items dropped)."""
+    return [t.strip() for t in str(text).split(",") if t.strip()]
+
+
+# ---------------------------------------------------------------------------------------------- counting
+def count_parameters(model: torch.nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def count_flops(model: torch.nn.Module, inputs: Sequence[torch.Tensor]) -> int:
+    """FLOPs (2 × MACs of convolutions / matmuls) of one ``model(*inputs)`` forward, without gradients."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    counter = FlopCounterMode(display=False)
+    with torch.no_grad(), counter:
+        model(*inputs)
+    return int(counter.get_total_flops())
+
+
+def count_model_flops(name: str, height: int, width: int, **overrides) -> int:
+    """FLOPs of registered model ``name`` on a ``1×3×H×W`` pair, counted on the meta device (no memory)."""
+    import frsnet
+
+    model = frsnet.create_model(name, **overrides).eval().to("meta")
+    # uint8 input: the model's float-range check needs real values, uint8 is converted unchecked.
+    x = torch.empty(1, 3, height, width, dtype=torch.uint8, device="meta")
+    return count_flops(model, (x, x))
+
+
+def model_summary(model: torch.nn.Module) -> dict:
+    """``params``, ``d_cv`` (hypotheses per iCFR scale, coarse → fine) and ``max_disparity`` (px)."""
+    heads = getattr(model, "heads", None)
+    d_cv = None
+    if heads is not None:
+        d_cv = [int(getattr(h, "num_disp")) for h in heads.values() if hasattr(h, "num_disp")] or None
+    dmax = getattr(model, "max_disparity", None)
+    return {
+        "params": count_parameters(model),
+        "d_cv": d_cv,
+        "max_disparity": float(dmax) if dmax is not None else None,
+    }
+
+
+# ---------------------------------------------------------------------------------------------- memory
+def _proc_status_bytes(field: str) -> int | None:
+    """A ``kB`` field of ``/proc/self/status`` (``VmHWM``, ``VmRSS``, ``VmSize``) in bytes; None off Linux."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def available_memory_bytes() -> int | None:
+    """``MemAvailable`` of ``/proc/meminfo`` in bytes (None where unknown)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def is_oom_error(exc: BaseException) -> bool:
+    """True for CUDA/CPU out-of-memory failures (typed or reported as an allocator RuntimeError)."""
+    if isinstance(exc, (torch.OutOfMemoryError, MemoryError)):
+        return True
+    return isinstance(exc, RuntimeError) and any(m in str(exc).lower() for m in _OOM_MESSAGES)
+
+
+def _load() -> float | None:
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None
+
+
+def _empty_record(spec: dict) -> dict:
+    rec = {k: None for k in CASE_FIELDS}
+    h, w = int(spec["height"]), int(spec["width"])
+    rec.update(
+        model=spec["model"], resolution=spec.get("resolution") or f"{h}x{w}", height=h, width=w,
+        megapixels=round(h * w / 1e6, 4), device=spec.get("device", "cpu"), precision=spec.get("precision", "fp32"),
+        runs=int(spec.get("runs", 1)), warmup=int(spec.get("warmup", 0)), threads=spec.get("threads"),
+        status="error", latencies_s=[],
+    )
+    return rec
+
+
+# ---------------------------------------------------------------------------------------------- one case
+def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
+    """Run one case in this process and return its record (see :data:`CASE_FIELDS`).
+
+    ``spec``: ``model`` (registered name), ``height``, ``width``, optional ``resolution`` label,
+    ``device`` (``"cpu"``/``"cuda"``), ``precision`` (``fp32``/``bf16``/``fp16``), ``runs``, ``warmup``,
+    ``threads``, ``count_flops`` (default True), ``overrides`` (builder kwargs). ``model``: an already
+    built module to use instead of ``create_model(spec["model"])`` (tests). Out-of-memory becomes
+    ``status="OOM"``; any other exception ``status="error"`` with its message.
+    ``peak_mem_bytes`` on CPU is only meaningful in a fresh process (:func:`run_case_isolated`).
+    """
+    import frsnet
+
+    from frsnet.cli.common import autocast_dtype
+
+    rec = _empty_record(spec)
+    rec["load_before"] = _load()
+    if spec.get("threads"):
+        torch.set_num_threads(int(spec["threads"]))
+    rec["threads"] = torch.get_num_threads()
+    device = torch.device(rec["device"])
+    dtype = autocast_dtype(rec["precision"])
+    h, w = rec["height"], rec["width"]
+    rss0 = _proc_status_bytes("VmRSS")
+    try:
+        if model is None:
+            model = frsnet.create_model(spec["model"], **spec.get("overrides", {}))
+        rec.update(model_summary(model))
+        if spec.get("count_flops", True):
+            try:
+                rec["flops"] = count_model_flops(spec["model"], h, w, **spec.get("overrides", {}))
+            except Exception:  # a model that cannot run on meta: count on the real device below
+                rec["flops"] = None
+        model = model.eval().to(device)
+        gen = torch.Generator().manual_seed(0)
+        left = torch.rand(1, 3, h, w, generator=gen).to(device)
+        right = torch.rand(1, 3, h, w, generator=gen).to(device)
+        if spec.get("count_flops", True) and rec["flops"] is None:
+            rec["flops"] = count_flops(model, (left, right))
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+            torch.cuda.reset_peak_memory_stats(device)
+
+        def forward():
+            with torch.no_grad(), torch.autocast(device.type, dtype=dtype, enabled=dtype is not None):
+                out = model(left, right)
+            if device.type == "cuda":
+                torch.cuda.synchronize(device)
+            return out
+
+        for _ in range(rec["warmup"]):
+            forward()
+        times = []
+        for _ in range(max(1, rec["runs"])):
+            t0 = time.perf_counter()
+            out = forward()
+            times.append(time.perf_counter() - t0)
+            del out
+        rec["latencies_s"] = [round(t, 6) for t in times]
+        rec["latency_s"] = round(statistics.median(times), 6)
+        if device.type == "cuda":
+            rec["peak_mem_bytes"] = int(torch.cuda.max_memory_allocated(device))
+        else:
+            hwm = _proc_status_bytes("VmHWM")
+            rec["peak_rss_bytes"] = hwm
+            if hwm is not None and rss0 is not None:
+                rec["peak_mem_bytes"] = hwm - rss0
+        rec["status"] = "ok"
+    except BaseException as exc:  # noqa: BLE001 - a benchmark case must never crash the run
+        if isinstance(exc, KeyboardInterrupt):
+            raise
+        rec["status"] = "OOM" if is_oom_error(exc) else "error"
+        rec["error"] = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"[:300]
+    finally:
+        rec["load_after"] = _load()
+        if device.type == "cuda" and torch.cuda.is_available():
+            torch.cuda.empty_cache()
+    return rec
+
+
+def _child_main(spec_path: str, out_path: str) -> int:
+    """Entry of the per-case child: read the spec, cap the address space, measure, write the record."""
+    with open(spec_path) as f:
+        spec = json.load(f)
+    limit = spec.get("mem_limit_bytes")
+    if limit and spec.get("device", "cpu") == "cpu":
+        # Cap *additional* address space: what the interpreter + torch already map, plus the limit.
+        size = _proc_status_bytes("VmSize") or 0
+        cap = int(size + limit)
+        resource.setrlimit(resource.RLIMIT_AS, (cap, resource.getrlimit(resource.RLIMIT_AS)[1]))
+    rec = measure_case(spec)
+    with open(out_path, "w") as f:
+        json.dump(rec, f)
+    return 0
+
+
+def run_case_isolated(spec: dict, timeout: float | None = None) -> dict:
+    """Run :func:`measure_case` in a fresh child process; a killed or timed-out child is recorded too."""
+    src_dir = str(Path(__file__).resolve().parents[2])  # .../src, so the child imports this frsnet
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([src_dir] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    with tempfile.TemporaryDirectory(prefix="frsnet-bench-") as tmp:
+        spec_path, out_path = os.path.join(tmp, "spec.json"), os.path.join(tmp, "out.json")
+        with open(spec_path, "w") as f:
+            json.dump(spec, f)
+        cmd = [sys.executable, "-m", "frsnet.bench.profile", spec_path, out_path]
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            _, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            rec = _empty_record(spec)
+            rec["status"], rec["error"] = "timeout", f"case exceeded {timeout:g} s"
+            return rec
+        if proc.returncode == 0 and os.path.exists(out_path):
+            with open(out_path) as f:
+                return json.load(f)
+        rec = _empty_record(spec)
+        rc = proc.returncode
+        tail = (err or "").strip().splitlines()[-1:] or [""]
+        if rc is not None and rc < 0 and -rc == signal.SIGKILL:
+            rec["status"], rec["error"] = "OOM", "child killed (SIGKILL: the kernel's OOM killer?)"
+        elif any(m in (err or "").lower() for m in _OOM_MESSAGES) or "MemoryError" in (err or ""):
+            rec["status"], rec["error"] = "OOM", tail[0][:300]
+        else:
+            rec["error"] = f"child exited with {rc}: {tail[0][:300]}"
+        return rec
+
+
+# ---------------------------------------------------------------------------------------------- a run
+def run_benchmark(
+    models: Sequence[str],
+    resolutions: Sequence[str | tuple[str, int, int]],
+    device: str = "cpu",
+    precision: str = "fp32",
+    runs: int = 5,
+    warmup: int = 1,
+    runs_large: int | None = None,
+    warmup_large: int | None = None,
+    large_megapixels: float = 4.0,
+    threads: int | None = None,
+    isolate: bool = True,
+    mem_limit_bytes: int | None | str = "auto",
+    timeout: float | None = None,
+    log: Callable[[str], None] | None = print,
+) -> dict:
+    """Benchmark every model at every size, sizes ascending, models interleaved at each size.
+
+    Interleaving (all models at one size, then the next size) keeps the side-by-side ratios fair when
+    the machine's load drifts. ``runs_large``: timed runs for sizes of at least ``large_megapixels``
+    (e.g. 1 at 4K/6K on a CPU), ``warmup_large`` likewise for the warm-up runs (the first-call
+    overhead is small next to a 4K forward). ``mem_limit_bytes`` (CPU, isolated children): ``"auto"`` = available
+    RAM minus 1 GiB, None = no cap. On CPU a case whose memory, extrapolated linearly in pixels from
+    the model's largest finished case, exceeds the available RAM is recorded as OOM without running,
+    and so is every size above one that ran out of memory.
+
+    Returns ``{"meta": {...}, "cases": [record, ...], "ratios": [...]}``.
+    """
+    import frsnet
+
+    known = set(frsnet.list_models(include_test=True))
+    unknown = [m for m in models if m not in known]
+    if unknown:
+        raise ValueError(f"unknown model(s) {unknown}; registered: {', '.join(sorted(known))}")
+    if precision not in ("fp32", "bf16", "fp16"):
+        raise ValueError(f"precision must be fp32, bf16 or fp16, got {precision!r}")
+    if runs < 1 or warmup < 0:
+        raise ValueError(f"need runs >= 1 and warmup >= 0, got runs={runs}, warmup={warmup}")
+    sizes = [r if isinstance(r, tuple) else parse_resolution(r) for r in resolutions]
+    sizes = sorted(dict.fromkeys(sizes), key=lambda s: s[1] * s[2])
+    meta = environment(device, precision)
+    meta.update(runs=runs, warmup=warmup, runs_large=runs_large, warmup_large=warmup_large, large_megapixels=large_megapixels,
+                models=list(models), resolutions=[s[0] for s in sizes])
+    seen_ok: dict[str, tuple[int, int]] = {}  # model -> (pixels, peak_mem) of its largest finished case
+    oom_at: dict[str, int] = {}  # model -> pixels of its smallest OOM case
+    cases = []
+    for label, h, w in sizes:
+        px = h * w
+        large = px / 1e6 >= large_megapixels
+        n_runs = runs_large if (runs_large is not None and large) else runs
+        n_warm = warmup_large if (warmup_large is not None and large) else warmup
+        for name in models:
+            spec = dict(model=name, resolution=label, height=h, width=w, device=device, precision=precision,
+                        runs=n_runs, warmup=n_warm, threads=threads)
+            avail = available_memory_bytes() if device == "cpu" else None
+            if device == "cpu" and isolate:
+                limit = mem_limit_bytes
+                if limit == "auto":
+                    limit = None if avail is None else max(avail - (1 << 30), 1 << 28)
+                spec["mem_limit_bytes"] = limit
+            skip = None
+            if name in oom_at and px >= oom_at[name]:
+                skip = "skipped: a smaller size already ran out of memory"
+            elif device == "cpu" and avail is not None and name in seen_ok:
+                p0, m0 = seen_ok[name]
+                estimate = max(m0, 1) * px / p0
+                if estimate > avail:
+                    skip = (f"skipped: estimated {estimate / 2**30:.1f} GiB (linear in pixels) > "
+                            f"{avail / 2**30:.1f} GiB available")
+            if skip:
+                rec = _empty_record(spec)
+                rec["status"], rec["error"] = "OOM", skip
+                try:
+                    rec.update(model_summary(frsnet.create_model(name)))
+                    rec["flops"] = count_model_flops(name, h, w)
+                except Exception:  # noqa: BLE001 - counting is best effort for a skipped case
+                    pass
+            else:
+                if log:
+                    log(f"[bench] {name} @ {label} ({h}x{w}) {device} {precision}: runs={n_runs} warmup={n_warm} "
+                        f"load={_load()}")
+                rec = run_case_isolated(spec, timeout) if isolate else measure_case(spec)
+            if rec["status"] == "ok" and rec.get("peak_mem_bytes") is not None:
+                if name not in seen_ok or px > seen_ok[name][0]:
+                    seen_ok[name] = (px, int(rec["peak_mem_bytes"]))
+            elif rec["status"] == "OOM":
+                oom_at[name] = min(px, oom_at.get(name, px))
+            if log:
+                log("[bench]   " + _one_line(rec))
+            cases.append(rec)
+    meta["finished"] = _now()
+    meta["load_after"] = _load()
+    report = {"meta": meta, "cases": cases}
+    report["ratios"] = compute_ratios(report)
+    return report
+
+
+def _now() -> str:
+    return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def cpu_name() -> str:
+    """The processor's model name (``lscpu``'s "Model name", from ``/proc/cpuinfo``)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def environment(device: str, precision: str) -> dict:
+    meta = {
+        "started": _now(), "device": device, "precision": precision, "torch": torch.__version__,
+        "python": platform.python_version(), "host_cpu": cpu_name(), "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(), "load_before": _load(),
+        "mem_available_bytes": available_memory_bytes(),
+        "flops_note": "FlopCounterMode: conv/matmul counted as 2 x MACs; elementwise, grid_sample, softmax not counted",
+    }
+    if device == "cuda" and torch.cuda.is_available():
+        meta["gpu"] = torch.cuda.get_device_name(0)
+        meta["gpu_memory_bytes"] = torch.cuda.get_device_properties(0).total_memory
+        meta["cuda"] = torch.version.cuda
+    return meta
+
+
+# ---------------------------------------------------------------------------------------------- reporting
+def _fmt_bytes(n) -> str:
+    return "—" if n is None else f"{n / 2**30:.2f}G"
+
+
+def _fmt_flops(n) -> str:
+    if n is None:
+        return "—"
+    return f"{n / 1e12:.2f}T" if n >= 1e12 else f"{n / 1e9:.1f}G"
+
+
+def _fmt_ms(s) -> str:
+    return "—" if s is None else f"{s * 1e3:.0f}"
+
+
+def _one_line(rec: dict) -> str:
+    if rec["status"] != "ok":
+        return f"{rec['model']} @ {rec['resolution']}: {rec['status']} ({rec.get('error')})"
+    return (f"{rec['model']} @ {rec['resolution']}: params={rec['params'] / 1e6:.2f}M flops={_fmt_flops(rec['flops'])} "
+            f"mem={_fmt_bytes(rec['peak_mem_bytes'])} time={_fmt_ms(rec['latency_s'])} ms")
+
+
+def compute_ratios(report: dict, pairs: Sequence[tuple[str, str]] | None = None) -> list[dict]:
+    """``a / b`` of FLOPs, peak memory and latency per size for each pair with both models present.
+
+    Default pairs: :data:`KNOWN_PAIRS` present in the run, else the first two models. A ratio whose
+    inputs are missing (OOM) is None.
+    """
+    models = report["meta"].get("models") or list(dict.fromkeys(c["model"] for c in report["cases"]))
+    if pairs is None:
+        pairs = [p for p in KNOWN_PAIRS if p[0] in models and p[1] in models]
+        if not pairs and len(models) >= 2:
+            pairs = [(models[0], models[1])]
+    by = {(c["model"], c["resolution"]): c for c in report["cases"]}
+    out = []
+    for a, b in pairs:
+        for label in report["meta"].get("resolutions") or dict.fromkeys(c["resolution"] for c in report["cases"]):
+            ca, cb = by.get((a, label)), by.get((b, label))
+            if ca is None or cb is None:
+                continue
+
+            def ratio(key):
+                va, vb = ca.get(key), cb.get(key)
+                if va is None or vb is None or vb == 0:
+                    return None
+                if key != "flops" and (ca["status"] != "ok" or cb["status"] != "ok"):
+                    return None
+                return round(va / vb, 4)
+
+            out.append({"a": a, "b": b, "resolution": label, "flops": ratio("flops"),
+                        "memory": ratio("peak_mem_bytes"), "time": ratio("latency_s"),
+                        "status": f"{ca['status']}/{cb['status']}"})
+    return out
+
+
+def format_markdown(report: dict) -> str:
+    """A Table-3-like Markdown table, then the side-by-side ratios."""
+    meta = report["meta"]
+    dev = meta.get("gpu") if meta["device"] == "cuda" else meta.get("host_cpu")
+    lines = [
+        f"Device: {meta['device']} ({dev}), precision {meta['precision']}, torch {meta['torch']}, "
+        f"{meta.get('torch_threads')} threads; started {meta['started']}, load {meta.get('load_before')} → "
+        f"{meta.get('load_after')}; median of {meta['runs']} runs after {meta['warmup']} warm-up"
+        + (f" ({meta['runs_large']} run(s) after {meta['warmup'] if meta.get('warmup_large') is None else meta['warmup_large']} at ≥ "
+           f"{meta['large_megapixels']} MP)" if meta.get("runs_large") else "")
+        + ".",
+        "",
+        "| Method | Resolution | D_cv | D_max | Params | Mem | FLOPs | Time [ms] | load |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in report["cases"]:
+        d_cv = "/".join(str(d) for d in c["d_cv"]) if c.get("d_cv") else "—"
+        dmax = "—" if c.get("max_disparity") is None else f"{c['max_disparity']:g}"
+        params = "—" if c.get("params") is None else f"{c['params'] / 1e6:.2f}M"
+        if c["status"] == "ok":
+            mem, t = _fmt_bytes(c["peak_mem_bytes"]), _fmt_ms(c["latency_s"])
+        else:
+            mem, t = c["status"], c["status"]
+        res = f"{c['resolution']} ({c['height']}×{c['width']})"
+        lines.append(f"| {c['model']} | {res} | {d_cv} | {dmax} | {params} | {mem} | {_fmt_flops(c.get('flops'))} "
+                     f"| {t} | {c.get('load_before')} |")
+    ratios = report.get("ratios") or []
+    if ratios:
+        lines += ["", "| Ratio | Resolution | FLOPs | Mem | Time |", "|---|---|---|---|---|"]
+        for r in ratios:
+            f = lambda v: "—" if v is None else f"{v:.2f}×"  # noqa: E731
+            lines.append(f"| {r['a']} / {r['b']} | {r['resolution']} | {f(r['flops'])} | {f(r['memory'])} "
+                         f"| {f(r['time'])} |")
+    lines += ["", "FLOPs: FlopCounterMode, one forward, convolutions and matmuls as 2 × MACs. Mem: "
+              + ("torch.cuda.max_memory_allocated." if meta["device"] == "cuda" else
+                 "peak resident memory of the case's child process minus its resident memory before the model "
+                 "was built (weights + inputs + activations)."), ""]
+    return "\n".join(lines)
+
+
+def plot_growth(report: dict, path: str | os.PathLike) -> bool:
+    """Time against megapixels per model (paper's growth figure). Returns False without matplotlib."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("frsnet bench: matplotlib is not installed (pip install matplotlib); no plot written", file=sys.stderr)
+        return False
+    meta = report["meta"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for name in meta["models"]:
+        cs = [c for c in report["cases"] if c["model"] == name]
+        ok = [c for c in cs if c["status"] == "ok"]
+        line = ax.plot([c["megapixels"] for c in ok], [c["latency_s"] for c in ok], marker="o", label=name)[0]
+        bad = [c for c in cs if c["status"] != "ok"]
+        if bad and ok:  # the curve ends where the model no longer fits: mark the first failure
+            ax.plot([bad[0]["megapixels"]], [ok[-1]["latency_s"]], marker="x", ms=10, color=line.get_color(),
+                    linestyle="none")
+            ax.annotate(bad[0]["status"], (bad[0]["megapixels"], ok[-1]["latency_s"]), textcoords="offset points",
+                        xytext=(4, 4), fontsize=8, color=line.get_color())
+    ax.set_xlabel("input size [megapixels]")
+    ax.set_ylabel("time per pair [s]")
+    dev = meta.get("gpu") if meta["device"] == "cuda" else meta.get("host_cpu")
+    ax.set_title(f"{meta['device']} {meta['precision']} — {dev}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
+def write_outputs(report: dict, out_dir: str | os.PathLike, stem: str | None = None) -> dict[str, str]:
+    """Write ``<stem>.json``, ``<stem>.md`` and ``<stem>.png`` (stem ``bench-<device>-<precision>``)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = stem or f"bench-{report['meta']['device']}-{report['meta']['precision']}"
+    paths = {"json": out / f"{stem}.json", "markdown": out / f"{stem}.md", "plot": out / f"{stem}.png"}
+    paths["json"].write_text(json.dumps(report, indent=1) + "\n")
+    paths["markdown"].write_text(format_markdown(report))
+    if not plot_growth(report, paths["plot"]):
+        del paths["plot"]
+    return {k: str(v) for k, v in paths.items()}
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        sys.exit("usage: python -m frsnet.bench.profile SPEC.json OUT.json  (internal: one benchmark case)")
+    sys.exit(_child_main(sys.argv[1], sys.argv[2]))
