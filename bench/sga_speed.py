@@ -1,6 +1,7 @@
 """Time SGA (and LGA) on the GANet-sized volume and on the FRSNet-GA head shapes.
 
 Usage: PYTHONPATH=src python bench/sga_speed.py [--threads N] [--repeat R] [--skip-big]
+       PYTHONPATH=src python bench/sga_speed.py --against 449123e   # A/B vs an older sga.py
 Prints one line per shape: forward (no grad) and forward+backward milliseconds (best of R).
 """
 from __future__ import annotations
@@ -49,13 +50,41 @@ def time_lga(shape, repeat: int, iterations: int = 3) -> float:
         return _best(lambda: lga(vol, wts, iterations=iterations), repeat)
 
 
+def compare_against(rev: str, repeat: int) -> None:
+    """Forward of ``src/frsnet/ops/sga.py`` at git ``rev`` vs now, one thread, alternating."""
+    import importlib.util
+    import subprocess
+    import tempfile
+
+    src = subprocess.run(["git", "show", f"{rev}:src/frsnet/ops/sga.py"], capture_output=True, text=True, check=True).stdout
+    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as f:
+        f.write(src)
+    spec = importlib.util.spec_from_file_location("sga_old", f.name)
+    old = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(old)
+    torch.set_num_threads(1)
+    for shape in [(1, 32, 48, 128, 416), (1, 16, 4, 128, 416)]:
+        b, c, d, h, w = shape
+        vol, wts = torch.randn(shape), torch.randn(b, 4, 5, c, h, w)
+        best = {"old": float("inf"), "new": float("inf")}
+        with torch.no_grad():
+            for _ in range(repeat):
+                for name, fn in (("old", old.sga), ("new", sga)):
+                    best[name] = min(best[name], _best(lambda: fn(vol, wts), 1))
+        print(f"SGA forward {shape}, 1 thread: {rev} {best['old']:.0f} ms, now {best['new']:.0f} ms")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--skip-big", action="store_true", help="skip the (1, 32, 48, 128, 416) volume")
     ap.add_argument("--channels", type=int, default=16, help="GAHead channels for the FRSNet-GA shapes")
+    ap.add_argument("--against", metavar="REV", help="A/B the forward against sga.py at this git revision")
     args = ap.parse_args()
+    if args.against:
+        compare_against(args.against, args.repeat)
+        return
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device cpu")
