@@ -487,9 +487,10 @@ def format_markdown(report: dict) -> str:
     """A Table-3-like Markdown table, then the side-by-side ratios."""
     meta = report["meta"]
     dev = meta.get("gpu") if meta["device"] == "cuda" else meta.get("host_cpu")
+    threads = sorted({c["threads"] for c in report["cases"] if c.get("threads")}) or [meta.get("torch_threads")]
     lines = [
         f"Device: {meta['device']} ({dev}), precision {meta['precision']}, torch {meta['torch']}, "
-        f"{meta.get('torch_threads')} threads; started {meta['started']}, load {meta.get('load_before')} → "
+        f"{'/'.join(str(t) for t in threads)} thread(s); started {meta['started']}, load {meta.get('load_before')} → "
         f"{meta.get('load_after')}; median of {meta['runs']} runs after {meta['warmup']} warm-up"
         + (f" ({meta['runs_large']} run(s) after {meta['warmup'] if meta.get('warmup_large') is None else meta['warmup_large']} at ≥ "
            f"{meta['large_megapixels']} MP)" if meta.get("runs_large") else "")
