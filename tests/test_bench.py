@@ -119,3 +119,28 @@ def test_cli_bench_runs_and_rejects_bad_input(tmp_path, capsys):
     assert "unknown model" in capsys.readouterr().err
     assert main(["bench", "--models", "aanet_tiny", "--resolutions", "huge", "-o", str(tmp_path)]) == 2
     assert "bad resolution" in capsys.readouterr().err
+
+
+def test_fuse_batchnorm_keeps_the_output():
+    import frsnet
+
+    torch.manual_seed(0)
+    model = frsnet.create_model("aanet_tiny")
+    for m in model.modules():  # non-trivial running statistics and affine parameters
+        if isinstance(m, nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.uniform_(-0.2, 0.2)
+    model.eval()
+    left, right = torch.rand(1, 3, 30, 50), torch.rand(1, 3, 30, 50)
+    with torch.no_grad():
+        ref = model(left, right)
+        n = profile.fuse_batchnorm(model)
+        out = model(left, right)
+    assert n > 0
+    remaining = [m for m in model.modules() if type(m) is nn.BatchNorm2d]
+    assert len(remaining) < n  # only BNs after deformable convs / in other positions remain
+    torch.testing.assert_close(out, ref, rtol=1e-4, atol=1e-4)
+    with pytest.raises(ValueError, match="eval"):
+        profile.fuse_batchnorm(model.train())

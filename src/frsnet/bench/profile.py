@@ -104,6 +104,28 @@ def count_model_flops(name: str, height: int, width: int, **overrides) -> int:
     return count_flops(model, (x, x))
 
 
+def fuse_batchnorm(model: torch.nn.Module) -> int:
+    """Fold every eval ``BatchNorm2d`` that directly follows a ``Conv2d``/``ConvTranspose2d`` inside an
+    ``nn.Sequential`` into that convolution (in place; same outputs up to rounding). Returns the count.
+
+    A deployment option of the benchmark (``--fuse-bn``): unfused eval BN is a full extra memory pass
+    per convolution (~18 % of FRSNet-AA's CPU time, docs/benchmarks.md).
+    """
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    if model.training:
+        raise ValueError("fuse_batchnorm needs an eval() model (BN running statistics are folded)")
+    fused = 0
+    for seq in [m for m in model.modules() if isinstance(m, torch.nn.Sequential)]:
+        for i in range(len(seq) - 1):
+            conv, bn = seq[i], seq[i + 1]
+            if type(bn) is torch.nn.BatchNorm2d and type(conv) in (torch.nn.Conv2d, torch.nn.ConvTranspose2d):
+                seq[i] = fuse_conv_bn_eval(conv, bn, transpose=type(conv) is torch.nn.ConvTranspose2d)
+                seq[i + 1] = torch.nn.Identity()
+                fused += 1
+    return fused
+
+
 def model_summary(model: torch.nn.Module) -> dict:
     """``params``, ``d_cv`` (hypotheses per iCFR scale, coarse → fine) and ``max_disparity`` (px)."""
     heads = getattr(model, "heads", None)
@@ -175,7 +197,8 @@ def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
 
     ``spec``: ``model`` (registered name), ``height``, ``width``, optional ``resolution`` label,
     ``device`` (``"cpu"``/``"cuda"``), ``precision`` (``fp32``/``bf16``/``fp16``), ``runs``, ``warmup``,
-    ``threads``, ``count_flops`` (default True), ``overrides`` (builder kwargs). ``model``: an already
+    ``threads``, ``count_flops`` (default True), ``fuse_bn`` (fold BN into convs, :func:`fuse_batchnorm`),
+    ``overrides`` (builder kwargs). ``model``: an already
     built module to use instead of ``create_model(spec["model"])`` (tests). Out-of-memory becomes
     ``status="OOM"``; any other exception ``status="error"`` with its message.
     ``peak_mem_bytes`` on CPU is only meaningful in a fresh process (:func:`run_case_isolated`).
@@ -203,6 +226,8 @@ def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
             except Exception:  # a model that cannot run on meta: count on the real device below
                 rec["flops"] = None
         model = model.eval().to(device)
+        if spec.get("fuse_bn"):
+            fuse_batchnorm(model)
         gen = torch.Generator().manual_seed(0)
         left = torch.rand(1, 3, h, w, generator=gen).to(device)
         right = torch.rand(1, 3, h, w, generator=gen).to(device)
@@ -314,6 +339,7 @@ def run_benchmark(
     isolate: bool = True,
     mem_limit_bytes: int | None | str = "auto",
     timeout: float | None = None,
+    fuse_bn: bool = False,
     log: Callable[[str], None] | None = print,
 ) -> dict:
     """Benchmark every model at every size, sizes ascending, models interleaved at each size.
@@ -342,7 +368,7 @@ def run_benchmark(
     sizes = sorted(dict.fromkeys(sizes), key=lambda s: s[1] * s[2])
     meta = environment(device, precision)
     meta.update(runs=runs, warmup=warmup, runs_large=runs_large, warmup_large=warmup_large, large_megapixels=large_megapixels,
-                models=list(models), resolutions=[s[0] for s in sizes])
+                fuse_bn=fuse_bn, models=list(models), resolutions=[s[0] for s in sizes])
     seen_ok: dict[str, tuple[int, int]] = {}  # model -> (pixels, peak_mem) of its largest finished case
     oom_at: dict[str, int] = {}  # model -> pixels of its smallest OOM case
     cases = []
@@ -353,7 +379,7 @@ def run_benchmark(
         n_warm = warmup_large if (warmup_large is not None and large) else warmup
         for name in models:
             spec = dict(model=name, resolution=label, height=h, width=w, device=device, precision=precision,
-                        runs=n_runs, warmup=n_warm, threads=threads)
+                        runs=n_runs, warmup=n_warm, threads=threads, fuse_bn=fuse_bn)
             avail = available_memory_bytes() if device == "cpu" else None
             if device == "cpu" and isolate:
                 limit = mem_limit_bytes
@@ -494,6 +520,7 @@ def format_markdown(report: dict) -> str:
         f"{meta.get('load_after')}; median of {meta['runs']} runs after {meta['warmup']} warm-up"
         + (f" ({meta['runs_large']} run(s) after {meta['warmup'] if meta.get('warmup_large') is None else meta['warmup_large']} at ≥ "
            f"{meta['large_megapixels']} MP)" if meta.get("runs_large") else "")
+        + ("; BatchNorm folded into the convolutions (--fuse-bn)" if meta.get("fuse_bn") else "")
         + ".",
         "",
         "| Method | Resolution | D_cv | D_max | Params | Mem | FLOPs | Time [ms] | load |",

@@ -29,6 +29,8 @@ def add_parser(sub) -> None:
     p.add_argument("--mem-limit", type=float, default=None, metavar="GIB",
                    help="CPU: cap each case's extra address space at GIB (default: available RAM − 1 GiB)")
     p.add_argument("--timeout", type=float, default=None, metavar="S", help="give up on a case after S seconds")
+    p.add_argument("--fuse-bn", action="store_true",
+                   help="fold eval BatchNorm into the preceding convolutions (same results up to rounding)")
     p.add_argument("--in-process", action="store_true",
                    help="run cases in this process (faster start; CPU memory is then not per case)")
     p.add_argument("-o", "--output", default="bench_out", metavar="OUT_DIR",
@@ -66,7 +68,7 @@ def run(args) -> int:
     report = run_benchmark(
         models, sizes, device=device.type, precision=args.precision, runs=args.runs, warmup=args.warmup,
         runs_large=args.runs_large, warmup_large=args.warmup_large, large_megapixels=args.large_mp, threads=args.threads,
-        isolate=not args.in_process, mem_limit_bytes=limit, timeout=args.timeout,
+        isolate=not args.in_process, mem_limit_bytes=limit, timeout=args.timeout, fuse_bn=args.fuse_bn,
         log=lambda s: print(s, flush=True),
     )
     import shlex
