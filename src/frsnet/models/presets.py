@@ -79,3 +79,27 @@ _TINY = dict(
 def frsnet_aa_tiny(**kwargs) -> FRSNet:
     """A few-thousand-parameter FRSNet-AA for tests (same structure, tiny widths)."""
     return build_frsnet_aa(**{**_TINY, **kwargs})
+
+
+_FAST = dict(
+    refinement_channels=(8, 16, 24, 32, 48),
+    deformable_features=False,
+    deformable_refinement=False,
+    num_deformable=0,
+)
+
+
+@register_model
+def frsnet_aa_fast(**kwargs) -> FRSNet:
+    """CPU-first FRSNet-AA: same iCFR heads and D_cv (D_max = 180 px), no deformable convs and a
+    narrow refinement hourglass. On 2 CPU cores at 384×1248 it runs about 2× faster than
+    ``frsnet_aa`` (docs/foundation.md); deformable sampling and the full-resolution refinement are
+    where a CPU spends its time.
+    """
+    return build_frsnet_aa(**{**_FAST, **kwargs})
+
+
+@register_model(test_only=True)
+def frsnet_aa_fast_tiny(**kwargs) -> FRSNet:
+    """Tiny ``frsnet_aa_fast`` for tests."""
+    return build_frsnet_aa(**{**_TINY, **_FAST, "refinement_channels": (8, 8, 8, 8, 8), **kwargs})
