@@ -38,6 +38,8 @@ from pathlib import Path
 
 import torch
 
+from frsnet.models.fuse import fuse_batchnorm  # noqa: F401  (re-exported: --fuse-bn)
+
 #: Named input sizes ``(H, W)`` (paper Table 3 / growth figure).
 RESOLUTIONS: dict[str, tuple[int, int]] = {
     "kitti": (384, 1248),
@@ -102,28 +104,6 @@ def count_model_flops(name: str, height: int, width: int, **overrides) -> int:
     # uint8 input: the model's float-range check needs real values, uint8 is converted unchecked.
     x = torch.empty(1, 3, height, width, dtype=torch.uint8, device="meta")
     return count_flops(model, (x, x))
-
-
-def fuse_batchnorm(model: torch.nn.Module) -> int:
-    """Fold every eval ``BatchNorm2d`` that directly follows a ``Conv2d``/``ConvTranspose2d`` inside an
-    ``nn.Sequential`` into that convolution (in place; same outputs up to rounding). Returns the count.
-
-    A deployment option of the benchmark (``--fuse-bn``): unfused eval BN is a full extra memory pass
-    per convolution (~18 % of FRSNet-AA's CPU time, docs/benchmarks.md).
-    """
-    from torch.nn.utils.fusion import fuse_conv_bn_eval
-
-    if model.training:
-        raise ValueError("fuse_batchnorm needs an eval() model (BN running statistics are folded)")
-    fused = 0
-    for seq in [m for m in model.modules() if isinstance(m, torch.nn.Sequential)]:
-        for i in range(len(seq) - 1):
-            conv, bn = seq[i], seq[i + 1]
-            if type(bn) is torch.nn.BatchNorm2d and type(conv) in (torch.nn.Conv2d, torch.nn.ConvTranspose2d):
-                seq[i] = fuse_conv_bn_eval(conv, bn, transpose=type(conv) is torch.nn.ConvTranspose2d)
-                seq[i + 1] = torch.nn.Identity()
-                fused += 1
-    return fused
 
 
 def model_summary(model: torch.nn.Module) -> dict:

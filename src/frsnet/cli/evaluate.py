@@ -148,6 +148,7 @@ def _build_predictor(args):
         return pred, {"method": "sgbm", "timed": "cv2 StereoSGBM.compute + hole filling (+ resizing)"}
     import frsnet
     from frsnet import weights_io
+    from frsnet.api import load_model
 
     weights = resolve_weights(args.weights)
     if weights == "default" and weights_io.bundled_weights_path(args.model) is None:
@@ -160,10 +161,10 @@ def _build_predictor(args):
     if weights not in (None, "default") and not Path(weights).is_file():
         raise CLIError(f"weights file {weights} does not exist")
     try:
-        model = frsnet.create_model(args.model, weights=weights)
+        device = resolve_device(args.device)
+        model = load_model(args.model, weights, device)
     except (OSError, ValueError, KeyError) as exc:
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
-    device = resolve_device(args.device)
     pred = NetworkPredictor(model, device, autocast_dtype(args.precision), args.max_side)
     return pred, {
         "method": args.model,
