@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from frsnet.ops.cost_volume import correlation_volume
+from frsnet.ops.cost_volume import correlation_volume, hypotheses
 from frsnet.ops.deform_conv import ModulatedDeformConv2d
 from frsnet.ops.regression import soft_argmin
 
@@ -128,6 +128,13 @@ class AAHead(nn.Module):
             AdaptiveAggregation(self.dims, deformable=m >= num_modules - num_deformable) for m in range(num_modules)
         )
         self.final = nn.ModuleList(nn.Conv2d(d, d, 1) for d in self.dims)
+        if symmetric:
+            # Zero-residual prior: with uniform scores the symmetric hypotheses −D/2 … D/2−1 average
+            # −0.5 px, which the iCFR sum turns into a −0.5·Σs ≈ −22 px start (and the refinement's
+            # ReLU then blocks gradients). Biasing the scores by −|d| centres the initial residual on 0.
+            for conv, d in zip(self.final, self.dims):
+                with torch.no_grad():
+                    conv.bias.copy_(-hypotheses(d, True).abs())
 
     def forward(self, left: Tensor, right: Tensor, image: Tensor | None = None) -> list[Tensor]:
         b = left.shape[0]
