@@ -134,6 +134,7 @@ class AAHead(nn.Module):
             # ReLU then blocks gradients). Biasing the scores by −|d| centres the initial residual on 0.
             for conv, d in zip(self.final, self.dims):
                 with torch.no_grad():
+                    conv.weight.zero_()
                     conv.bias.copy_(-hypotheses(d, True).abs())
 
     def forward(self, left: Tensor, right: Tensor, image: Tensor | None = None) -> list[Tensor]:
