@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-DEFAULT_MODEL = "frsnet_aa"
+from .registry import DEFAULT_MODEL  # noqa: E402  (one definition for API, CLI and demo)
 
 # Peak memory of a forward pass, measured for frsnet_aa on CPU in fp32 (about 1.3 kB per pixel of the
 # prediction resolution at 1280x720, more at small sizes) and rounded up for head-room; plus a fixed

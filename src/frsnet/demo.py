@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-MODEL = "frsnet_aa"
+from frsnet.registry import DEFAULT_MODEL as MODEL  # noqa: E402
 
 
 def _write_inputs(out: Path) -> tuple[Path, Path, Path]:
@@ -56,7 +56,14 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     lp, rp, gp = _write_inputs(out)
     print(f"Middlebury 2014 Motorcycle (scikit-image copy) written to {lp} and {rp}; ground truth {gp}")
-    trained = bundled_weights_path(MODEL) is not None
+    bundled = bundled_weights_path(MODEL)
+    trained = bundled is not None
+    if trained:
+        from frsnet.weights_io import read_metadata
+
+        meta = read_metadata(bundled)
+        print(f"Using the bundled {MODEL} weights: {meta.get('steps_total', meta.get('steps', '?'))} training steps on synthetic pairs only "
+              "(docs/model-card.md says how far they are trained and how they compare with SGBM).")
     if not trained:
         print(
             f"NOTE: no bundled weights for {MODEL} yet, so the model is UNTRAINED (random weights).\n"

@@ -18,7 +18,9 @@ def fail(message: str, code: int = 2) -> int:
 
 def add_model_options(parser: argparse.ArgumentParser, default_weights: str | None = "default") -> None:
     g = parser.add_argument_group("model")
-    g.add_argument("--model", default="frsnet_aa", help="registered model name (see `frsnet models`)")
+    from frsnet.registry import DEFAULT_MODEL
+
+    g.add_argument("--model", default=DEFAULT_MODEL, help=f"registered model name (default {DEFAULT_MODEL}; see `frsnet models`)")
     g.add_argument(
         "--weights",
         default=default_weights,

@@ -1,0 +1,62 @@
+"""Copy trained weights into the package (src/frsnet/weights/<model>.safetensors, fp16) with a complete
+metadata record: the trainer's record (recipe, steps, data, validation metrics) plus the training
+history, data sources and the model card's measured figures.
+
+    PYTHONPATH=src python bench/bundle_weights.py --model frsnet_aa --weights runs/X/best.safetensors \
+        --card docs/img/model_card.json --history "run1: ..." [--history "run2: ..."]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import frsnet
+from frsnet.data.synthetic import _PHOTO_NAMES
+from frsnet.weights_io import BUNDLED_DIR, read_metadata, save_weights
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--weights", required=True, type=Path)
+    ap.add_argument("--card", type=Path, default=None, help="model_card.json from bench/model_card.py")
+    ap.add_argument("--history", action="append", default=[], help="one line per training run")
+    ap.add_argument("--total-steps", type=int, default=None, help="optimiser steps over all runs of the history")
+    ap.add_argument("--hardware", default="2 CPU cores (Intel Xeon, AVX-512/AMX-bf16), bf16 autocast, 1 thread per run")
+    args = ap.parse_args()
+    meta = read_metadata(args.weights)
+    if meta.get("model") != args.model:
+        raise SystemExit(f"{args.weights} holds {meta.get('model')!r}, not {args.model!r}")
+    model = frsnet.create_model(args.model, weights=str(args.weights))
+    meta["training_history"] = args.history
+    if args.total_steps is not None:
+        meta["steps_total"] = args.total_steps
+    meta["hardware"] = args.hardware
+    meta["data_sources"] = {
+        "generator": "frsnet.data.synthetic (procedural layered scenes + single-photo pairs), on the fly",
+        "photographs": sorted(_PHOTO_NAMES),
+        "photographs_from": "scikit-image's bundled sample images (skimage.data); none is bundled here",
+        "never_seen": "Middlebury Motorcycle (evaluation only)",
+    }
+    meta["normalization"] = {"mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225], "input": "RGB in [0, 1]"}
+    if args.card and args.card.is_file():
+        card = json.loads(args.card.read_text())
+        measured = {"held_out_synthetic": card["held_out_synthetic"].get(args.model, {}).get("pooled")}
+        moto = card["motorcycle"].get(args.model)
+        if moto:
+            measured["motorcycle"] = moto["pooled"]["all"]
+        measured["sgbm_same_run"] = {
+            "held_out_synthetic": card["held_out_synthetic"].get("sgbm", {}).get("pooled"),
+            "motorcycle": card["motorcycle"].get("sgbm", {}).get("pooled", {}).get("all"),
+        }
+        meta["metrics"] = {**meta.get("metrics", {}), **measured}
+    meta.pop("model", None)
+    meta.pop("config", None)
+    dest = BUNDLED_DIR / f"{args.model}.safetensors"
+    save_weights(model, dest, meta)
+    print(f"wrote {dest} ({dest.stat().st_size / 2**20:.1f} MiB)")
+
+
+if __name__ == "__main__":
+    main()
