@@ -19,6 +19,8 @@ def test_guidance_shapes():
 def test_ga_head_forward_backward(extra_sga, iters):
     head = GAHead(6, num_disp=4, channels=4, extra_sga=extra_sga, lga_iterations=iters, guidance_hidden=8)
     assert head.level_factors == (1,) and head.num_disp == 4 and head.symmetric
+    # The score conv starts at zero (zero-residual prior); perturb it so gradients reach the input.
+    torch.nn.init.normal_(head.to_cost.weight)
     left = torch.randn(2, 6, 5, 7, requires_grad=True)
     right = torch.randn(2, 6, 5, 7)
     image = torch.randn(2, 3, 15, 21)
@@ -78,3 +80,10 @@ def test_tiny_models_odd_size(name):
     with torch.no_grad():
         out = m(torch.rand(1, 3, 29, 53), torch.rand(1, 3, 29, 53))
     assert out.shape == (1, 1, 29, 53) and torch.isfinite(out).all()
+
+
+def test_ga_head_starts_near_zero_residual():
+    """Zero-residual prior: a fresh symmetric head predicts residuals close to 0 (not the −0.5 px mean)."""
+    head = GAHead(6, num_disp=4, channels=4, guidance_hidden=8)
+    (res,) = head(torch.randn(1, 6, 5, 7), torch.randn(1, 6, 5, 7), image=torch.randn(1, 3, 15, 21))
+    assert res.abs().max() < 0.1

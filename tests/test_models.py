@@ -133,3 +133,12 @@ def test_full_model_on_odd_real_size():
     with torch.no_grad():
         out = model(torch.rand(1, 3, 500, 741), torch.rand(1, 3, 500, 741))
     assert out.shape == (1, 1, 500, 741) and torch.isfinite(out).all()
+
+
+def test_aa_head_starts_as_identity():
+    """Zero-residual prior: a fresh AAHead's output residual is near 0 (not the −0.5 px mean of −D/2 … D/2−1)."""
+    from frsnet.models.heads.aa import AAHead
+
+    head = AAHead(8, num_disp=8, pyramid_channels=(8, 8, 8), num_modules=2, num_deformable=1)
+    outs = head(torch.randn(1, 8, 16, 32), torch.randn(1, 8, 16, 32))
+    assert outs[-1].abs().max() < 0.1  # the level the iCFR chain adds (D = 8)

@@ -14,7 +14,7 @@ from __future__ import annotations
 from torch import Tensor, nn
 
 from frsnet.ops.conv3d import Conv3dAs2d
-from frsnet.ops.cost_volume import concat_volume
+from frsnet.ops.cost_volume import concat_volume, hypotheses
 from frsnet.ops.lga import lga
 from frsnet.ops.regression import soft_argmin
 from frsnet.ops.sga import sga
@@ -83,6 +83,14 @@ class GAHead(nn.Module):
         self.sga_blocks = nn.ModuleList(SGABlock(channels) for _ in range(n_total))
         self.mid_conv = None if extra_sga else conv3d_bn(channels, channels)
         self.to_cost = Conv3dAs2d(channels, 1, 3, 1, 1, bias=False)
+        # Zero-residual prior (as in AAHead): uniform costs over −D/2 … D/2−1 average −0.5 px per scale,
+        # −46 px over FRSNet-GA's five scales at initialisation. Start from zero costs plus a learnable
+        # per-hypothesis offset 2|d| (added after LGA, whose signed weights would average it away), so
+        # every head starts close to the identity (mean residual −0.03 px for D = 4).
+        self.cost_prior = None
+        if symmetric:
+            nn.init.zeros_(self.to_cost.weight)
+            self.cost_prior = nn.Parameter(2.0 * hypotheses(num_disp, True).abs().view(1, num_disp, 1, 1))
         self.guidance = Guidance(in_channels, [(channels, 0)] * n_total, num_lga=1 if lga_iterations else 0,
                                  hidden=(guidance_hidden, guidance_hidden))
 
@@ -100,4 +108,6 @@ class GAHead(nn.Module):
         cost = self.to_cost(x).squeeze(1)  # (B, D, h, w)
         if self.lga_iterations:
             cost = lga(cost, g["lga"][0], iterations=self.lga_iterations)
+        if self.cost_prior is not None:
+            cost = cost + self.cost_prior.to(cost.dtype)
         return [soft_argmin(cost, symmetric=self.symmetric, similarity=False)]
