@@ -20,11 +20,11 @@ from .registry import DEFAULT_MODEL  # noqa: E402  (one definition for API, CLI 
 
 # Peak memory of a forward pass, measured for frsnet_aa on CPU in fp32: about 1.3 kB per pixel of the
 # prediction resolution at 1280x720 and 1.0 kB at 3240x6144 (19.1 GiB, docs/benchmarks.md), plus a
-# fixed allowance for the framework. 1.1 kB keeps 6K inside a 24 GiB machine, which it really fits. The per-pixel cost at full resolution covers the decoded images
+# fixed allowance for the framework. 1.05 kB keeps 6K inside a 24 GiB machine, which it really fits. The per-pixel cost at full resolution covers the decoded images
 # (uint8 + float32, both views) and the outputs (disparity, depth, colour image, encoders, PLY).
-MODEL_BYTES_PER_PIXEL = 1100
+MODEL_BYTES_PER_PIXEL = 1050
 FIXED_BYTES = 256 * 2**20
-FULL_RES_BYTES_PER_PIXEL = 120
+FULL_RES_BYTES_PER_PIXEL = 80
 
 
 class InsufficientMemoryError(MemoryError):
