@@ -7,7 +7,7 @@ from typing import Callable
 from torch import nn
 
 #: The model that predict, evaluate and the demo use when none is named (docs/model-card.md says why).
-DEFAULT_MODEL = "frsnet_aa"
+DEFAULT_MODEL = "frsnet_aa_fast"
 
 _BUILDERS: dict[str, Callable[..., nn.Module]] = {}
 _TEST_ONLY: set[str] = set()
