@@ -20,6 +20,15 @@ def _per_scale(value, scales: Sequence[int], what: str) -> list[int]:
     return [int(v) for v in value]
 
 
+def icfr_scales(scales: Sequence[int]) -> list[int]:
+    """Distinct iCFR scales, coarse → fine; ``ValueError`` for one the extractor does not produce."""
+    scales = sorted({int(s) for s in scales}, reverse=True)
+    bad = [s for s in scales if s not in FeatureExtractor.scales]
+    if bad:
+        raise ValueError(f"scales {bad} are not extractor scales {FeatureExtractor.scales}")
+    return scales
+
+
 def build_frsnet_aa(
     scales: Sequence[int] = (24, 12, 6, 3),
     num_disp: int | Sequence[int] = 8,
@@ -39,10 +48,7 @@ def build_frsnet_aa(
     ``scales``: iCFR scales as down-sampling factors (any subset of 3, 6, 12, 24; AA drops 48 because
     its nested pyramid needs two levels below). ``num_disp``: D_cv per scale (int or one per scale).
     """
-    scales = sorted({int(s) for s in scales}, reverse=True)
-    bad = [s for s in scales if s not in FeatureExtractor.scales]
-    if bad:
-        raise ValueError(f"scales {bad} are not extractor scales {FeatureExtractor.scales}")
+    scales = icfr_scales(scales)
     ds = _per_scale(num_disp, scales, "num_disp")
     extractor = FeatureExtractor(tuple(channels), deformable=deformable_features)
     heads = {

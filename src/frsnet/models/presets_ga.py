@@ -9,7 +9,7 @@ from .baselines_ga import GANetDeepHead
 from .features import FeatureExtractor
 from .frsnet import FRSNet
 from .heads.ga import GAHead
-from .presets import _per_scale
+from .presets import _per_scale, icfr_scales
 from .refinement import HourglassRefinement
 
 
@@ -33,10 +33,7 @@ def build_frsnet_ga(
     ``extra_sga`` / ``lga_iterations``: the paper's two improvements (on by default).
     The extractor is GANet's (no deformable convs, ``deformable_features=False``); the refinement
     is FRSNet's AANet+-style hourglass (deformable)."""
-    scales = sorted({int(s) for s in scales}, reverse=True)
-    bad = [s for s in scales if s not in FeatureExtractor.scales]
-    if bad:
-        raise ValueError(f"scales {bad} are not extractor scales {FeatureExtractor.scales}")
+    scales = icfr_scales(scales)
     ds = _per_scale(num_disp, scales, "num_disp")
     extractor = FeatureExtractor(tuple(channels), deformable=deformable_features)
     heads = {
