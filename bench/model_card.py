@@ -131,7 +131,6 @@ def main() -> int:
     ap.add_argument("--eval-dir", type=Path, default=Path("out/model_card"))
     ap.add_argument("--n", type=int, default=48, help="held-out synthetic pairs")
     args = ap.parse_args()
-    import frsnet
 
     weights = dict(w.split("=", 1) for w in args.weights)
     args.out.mkdir(parents=True, exist_ok=True)
