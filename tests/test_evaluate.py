@@ -266,7 +266,8 @@ def test_cli_sgbm_synthetic(tmp_path):
 
 
 def test_cli_network_needs_weights(tmp_path):
-    r = _cli("--dataset", "motorcycle", "-o", tmp_path / "o", "--model", "frsnet_aa")
+    # a registered model that ships no bundled weights: --weights default (the default) must say so
+    r = _cli("--dataset", "motorcycle", "-o", tmp_path / "o", "--model", "aanet")
     assert r.returncode == 2 and "--weights none" in r.stderr, r.stderr
 
 
