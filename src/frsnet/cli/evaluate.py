@@ -15,7 +15,6 @@ from .common import (
     add_model_options,
     add_resize_options,
     autocast_dtype,
-    fail,
     resolve_device,
     resolve_weights,
 )
@@ -175,14 +174,7 @@ def _build_predictor(args):
     }
 
 
-def run(args) -> int:
-    try:
-        return _run(args)
-    except CLIError as exc:
-        return fail(str(exc))
-
-
-def _run(args) -> int:
+def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     from frsnet.eval.evaluate import (
         PairError,
         evaluate,

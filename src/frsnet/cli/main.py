@@ -48,8 +48,12 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from frsnet.cli.common import CLIError, fail
+
     try:
         return int(args.func(args) or 0)
+    except CLIError as exc:  # user errors from any subcommand: one line on stderr, exit 2
+        return fail(str(exc))
     except KeyboardInterrupt:
         print("frsnet: interrupted", file=sys.stderr)
         return 130

@@ -30,7 +30,6 @@ from .common import (
     add_device_options,
     add_model_options,
     add_resize_options,
-    fail,
     resolve_device,
     resolve_weights,
 )
@@ -284,14 +283,7 @@ def _load_model(args, device):
     return model
 
 
-def run(args) -> int:
-    try:
-        return _run(args)
-    except CLIError as exc:
-        return fail(str(exc))
-
-
-def _run(args) -> int:
+def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     from tqdm import tqdm
 
     if args.vmax is not None and not args.vmax > 0:
