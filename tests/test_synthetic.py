@@ -185,3 +185,20 @@ def test_bad_arguments():
         S.generate_layers(np.random.default_rng(0), H, W, scene="beach")
     with pytest.raises(ValueError):
         SyntheticStereoDataset((2, 2))
+
+
+def test_per_pair_max_disp_range():
+    """``max_disp=[lo, hi]``: each pair draws its own maximum in [lo, hi]; deterministic; in range."""
+    d = SyntheticStereoDataset((H, W), length=12, seed=4, mode="mixed", max_disp=[8, 40])
+    again = SyntheticStereoDataset((H, W), length=12, seed=4, mode="mixed", max_disp=[8, 40])
+    maxima = []
+    for i in range(12):
+        item = d[i]
+        assert torch.equal(item["disp"], again[i]["disp"])
+        assert item["disp"].min() >= 0 and item["disp"].max() <= 40
+        maxima.append(float(item["disp"].max()))
+    assert max(maxima) - min(maxima) > 8  # the ranges really differ between pairs
+    with pytest.raises(ValueError, match="range"):
+        SyntheticStereoDataset((H, W), max_disp=[40, 8])
+    with pytest.raises(ValueError, match="range"):
+        SyntheticStereoDataset((H, W), max_disp=[8, 20, 40])

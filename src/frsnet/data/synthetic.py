@@ -766,6 +766,27 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
     return generate_layers(rng, height, width, max_disp, scene, photometric_noise)
 
 
+def _parse_max_disp(max_disp, width: int) -> tuple[float, tuple[float, float] | None]:
+    """``max_disp`` as given to the dataset -> ``(upper bound px, (lo, hi) or None)``.
+
+    A number fixes every pair's range to ``[0, max_disp]``; a pair ``[lo, hi]`` draws each pair's own
+    maximum uniformly from ``[lo, hi]`` px, so one run covers small and large disparity ranges (real
+    scenes: KITTI/Middlebury reach 120-230 px at full size, ETH3D stays under 20 px).
+    """
+    if max_disp is None:
+        return float(default_max_disp(width)), None
+    if isinstance(max_disp, (list, tuple)):
+        if len(max_disp) != 2:
+            raise ValueError(f"max_disp range must be [lo, hi], got {list(max_disp)}")
+        lo, hi = float(max_disp[0]), float(max_disp[1])
+        if not 0 < lo <= hi:
+            raise ValueError(f"max_disp range needs 0 < lo <= hi, got [{lo}, {hi}]")
+        return hi, (lo, hi)
+    if float(max_disp) <= 0:
+        raise ValueError(f"max_disp must be > 0, got {max_disp}")
+    return float(max_disp), None
+
+
 class SyntheticStereoDataset(Dataset):
     """On-the-fly synthetic pairs; item ``i`` is a pure function of ``(seed, i)``.
 
@@ -788,7 +809,7 @@ class SyntheticStereoDataset(Dataset):
         if length < 1:
             raise ValueError(f"length must be >= 1, got {length}")
         self.size, self.length, self.seed, self.mode = (h, w), int(length), int(seed), mode
-        self.max_disp = float(default_max_disp(w) if max_disp is None else max_disp)
+        self.max_disp, self.max_disp_range = _parse_max_disp(max_disp, w)
         self.scene, self.photometric = scene, photometric
 
     def __len__(self) -> int:
@@ -797,8 +818,12 @@ class SyntheticStereoDataset(Dataset):
     def sample(self, index: int) -> StereoSample:
         if not 0 <= index < self.length:
             raise IndexError(index)
+        max_disp = self.max_disp
+        if self.max_disp_range is not None:  # own stream: the scene draws stay those of (seed, index)
+            lo, hi = self.max_disp_range
+            max_disp = float(np.random.default_rng([self.seed, int(index), 1]).uniform(lo, hi))
         rng = np.random.default_rng([self.seed, int(index)])
-        return generate(rng, *self.size, mode=self.mode, max_disp=self.max_disp, scene=self.scene,
+        return generate(rng, *self.size, mode=self.mode, max_disp=max_disp, scene=self.scene,
                         photometric_noise=self.photometric)
 
     def __getitem__(self, index: int) -> dict:

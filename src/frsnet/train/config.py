@@ -70,7 +70,9 @@ DEFAULTS: dict = {
     "out_dir": "runs/train",
     "resume": False,               # False | "auto" | path to a checkpoint
     "log": {"tensorboard": True, "csv": True, "progress": True},
-    "export": {"name": None, "dtype": "float16"},  # file name of the exported weights (default <model>.safetensors)
+    # name: file of the exported weights (default <model>.safetensors); snapshots: also keep
+    # <stem>_step<N>.safetensors at every validation (checkpoints chosen later on real pairs)
+    "export": {"name": None, "dtype": "float16", "snapshots": False},
     "debug": {"checksum_file": None},  # tests: each rank writes its parameter checksum here ({rank} is expanded)
 }
 

@@ -406,6 +406,8 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
                 state["best_epe"] = metrics["epe"]
                 export(out / "best.safetensors", metrics)
             export(out / export_name, metrics)
+            if cfg["export"].get("snapshots"):  # one file per validation, to score later on real pairs
+                export(out / f"{Path(export_name).stem}_step{state['step']:07d}.safetensors", metrics)
         D.barrier()
         return metrics
 
