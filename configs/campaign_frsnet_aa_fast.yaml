@@ -1,7 +1,10 @@
 # Campaign recipe (issue 13), round 2: frsnet_aa_fast warm-started, the full disparity range.
 # Round 1 (../shared/warmstart) trained on 0-64 px only, so Middlebury's 30-116 px stayed out of reach.
-# Here every synthetic pair draws its own maximum disparity uniformly from 32-176 px (the model
-# reaches 180 px), at the same 192x384 render size, so throughput per pair is unchanged.
+# Here every synthetic pair draws its own maximum disparity uniformly from 24-128 px, at the same
+# 192x384 render size, so throughput per pair is unchanged. Why 128 and not max_disparity (180): the
+# hypotheses -D/2 ... D/2-1 give each scale a positive residual of at most (D/2 - 1) = 3 px, so the
+# network's positive reach is 3 * (24+12+6+3) = 135 px, and soft-argmin never quite reaches its last
+# candidate. (The first 100 steps of round 2 ran on 32-176 px before this was noticed.)
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml \
 #       init_weights=../shared/warmstart/frsnet_aa_fast.safetensors data.seed=2
@@ -13,7 +16,7 @@ data:
   mode: mixed
   length: 100000
   seed: 2              # a fresh seed per round: round 1 used 0 and 1
-  max_disp: [32, 176]  # per-pair maximum, px
+  max_disp: [24, 128]  # per-pair maximum, px
   vflip: 0.0
 val:
   name: synthetic
@@ -22,14 +25,14 @@ val:
   mode: mixed
   length: 24
   seed: 100000
-  max_disp: [32, 176]
+  max_disp: [24, 128]
   every: 100
   batch_size: 4
 train:
-  steps: 800
+  steps: 700
   batch_size: 4
   lr: 1.0e-3
-  milestones: [550, 700]
+  milestones: [480, 600]
   gamma: 0.5
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
   grad_clip: 10.0
@@ -42,5 +45,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r2
+out_dir: runs/campaign_r2b
 resume: auto
