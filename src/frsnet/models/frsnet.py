@@ -19,6 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from frsnet.ops.cost_volume import hypotheses
 from frsnet.ops.warp import warp
 
 from .refinement import upsample_disparity
@@ -128,8 +129,45 @@ class FRSNet(nn.Module):
         return F.pad(x, (0, pw, 0, ph), mode="replicate")
 
     # ------------------------------------------------------------------ forward
-    def forward(self, left: Tensor, right: Tensor):
-        """``(B, 3, H, W)`` pair → eval: ``(B, 1, H, W)`` px; train: ``list[Prediction]`` coarse → fine."""
+    def reach(self, init_scale: int | None = None) -> tuple[float, float]:
+        """``(negative, positive)`` px at full resolution by which the heads at ``init_scale`` and finer
+        can move a disparity (all heads when None): ``Σ_s h_min·s`` and ``Σ_s h_max·s`` over their
+        hypotheses ``h``. Soft-argmin only approaches the extreme candidates, so these are bounds.
+        A seed further than this from the truth cannot be corrected.
+        """
+        neg = pos = 0.0
+        for s, head in zip(self.scales, self.heads.values()):
+            if init_scale is None or s <= init_scale:
+                hyp = hypotheses(head.num_disp, head.symmetric)
+                neg += float(hyp[0]) * s
+                pos += float(hyp[-1]) * s
+        return neg, pos
+
+    def _seed(self, init_disp: Tensor, init_scale: int, b: int, size: tuple[int, int],
+              padded: tuple[int, int], grid: tuple[int, int]) -> Tensor:
+        """``init_disp (B, 1, h, w)`` px of its own width → ``(B, 1, *grid)`` px at scale ``init_scale``."""
+        if init_scale not in self.scales:
+            raise ValueError(f"init_scale must be one of the iCFR scales {self.scales}, got {init_scale}")
+        if not isinstance(init_disp, Tensor) or init_disp.dim() != 4 or init_disp.shape[1] != 1 \
+                or init_disp.shape[0] != b or init_disp.numel() == 0:
+            shape = tuple(init_disp.shape) if isinstance(init_disp, Tensor) else type(init_disp).__name__
+            raise ValueError(f"init_disp must be a (B={b}, 1, h, w) tensor, got {shape}")
+        d = init_disp.float()
+        if not torch.isfinite(d).all():
+            raise ValueError("init_disp contains NaN or inf values")
+        d = _resize_disparity(d, size)  # px of the input width
+        d = F.pad(d, (0, padded[1] - size[1], 0, padded[0] - size[0]), mode="replicate")
+        return _resize_disparity(d, grid)
+
+    def forward(self, left: Tensor, right: Tensor, init_disp: Tensor | None = None,
+                init_scale: int | None = None):
+        """``(B, 3, H, W)`` pair → eval: ``(B, 1, H, W)`` px; train: ``list[Prediction]`` coarse → fine.
+
+        Seeded iCFR: with ``init_disp`` ``(B, 1, h, w)`` (px of its own width, any resolution; it is
+        resized to scale ``init_scale`` and its values scaled with the width), the heads coarser than
+        ``init_scale`` are skipped and the loop starts from the seed (``init_scale`` defaults to the
+        coarsest scale). The remaining heads can move it by at most :meth:`reach` ``(init_scale)``.
+        """
         left, right = self._prepare(left, right)
         h, w = left.shape[-2:]
         lp, rp = self._pad(left), self._pad(right)
@@ -137,7 +175,15 @@ class FRSNet(nn.Module):
         feats = self.extractor(torch.cat([lp, rp], dim=0))  # both views in one pass
         preds: list[Prediction] = []
         disp = None
-        for s in self.scales:
+        scales = self.scales
+        if init_disp is not None:
+            init_scale = self.scales[0] if init_scale is None else int(init_scale)
+            grid = tuple(feats[init_scale].shape[-2:]) if init_scale in feats else (1, 1)
+            disp = self._seed(init_disp, init_scale, b, (h, w), tuple(lp.shape[-2:]), grid)
+            scales = tuple(s for s in self.scales if s <= init_scale)
+        elif init_scale is not None:
+            raise ValueError("init_scale needs init_disp")
+        for s in scales:
             f = feats[s]
             fl, fr = f[:b], f[b:]
             if disp is None:

@@ -1,0 +1,65 @@
+"""Two-pass prediction: a low-resolution pass seeds the full-resolution iCFR loop (seeded iCFR).
+
+::
+
+    d_low  = model(downscale(left, f), downscale(right, f))       # disparities f times smaller
+    seed   = upsample(d_low) * f                                  # px at full resolution
+    d_full = model(left, right, init_disp=seed, init_scale=s)     # heads coarser than s skipped
+
+The first pass sees the whole scene at a size where its disparities are ``f`` times smaller, so
+disparities up to about ``f`` times what the network matches in one pass come within reach; the second
+pass keeps the full-resolution detail. The heads at ``init_scale`` and finer can move the seed by at
+most ``model.reach(init_scale)`` px.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+class TwoPass(nn.Module):
+    """Wrap an :class:`~frsnet.models.frsnet.FRSNet` so that one call runs both passes.
+
+    Args:
+        model: the network (any FRSNet; inference convention ``(B,3,H,W) x2 -> (B,1,H,W)`` px).
+        factor: down-scaling of the first pass (> 1).
+        init_scale: iCFR scale at which the second pass starts (one of ``model.scales``); the default
+            is the second-coarsest scale, so the coarsest head, whose reach from zero is what limits
+            one pass, is the one that is skipped.
+
+    Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(B, 1, H, W)`` px (eval mode only).
+    """
+
+    def __init__(self, model: nn.Module, factor: float = 2.0, init_scale: int | None = None) -> None:
+        super().__init__()
+        if not factor > 1:
+            raise ValueError(f"two-pass factor must be > 1, got {factor}")
+        scales = tuple(model.scales)
+        if init_scale is None:
+            init_scale = scales[1] if len(scales) > 1 else scales[0]
+        if init_scale not in scales:
+            raise ValueError(f"init_scale must be one of the iCFR scales {scales}, got {init_scale}")
+        self.model, self.factor, self.init_scale = model, float(factor), int(init_scale)
+        self.train(model.training)
+
+    @property
+    def max_disparity(self) -> float:
+        return float(self.model.max_disparity) * self.factor
+
+    def first_pass(self, left: Tensor, right: Tensor) -> Tensor:
+        """``(B, 1, H, W)`` px at full resolution from the pass at ``1/factor`` resolution."""
+        h, w = left.shape[-2:]
+        hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
+        small = [F.interpolate(x.float(), size=(hs, ws), mode="bilinear", align_corners=False,
+                               antialias=True).clamp_(0, 1) for x in (left, right)]
+        d = self.model(*small).float()
+        return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False) * (w / ws)
+
+    def forward(self, left: Tensor, right: Tensor) -> Tensor:
+        if self.training:
+            raise RuntimeError("TwoPass is an inference wrapper; train the wrapped model itself")
+        if left.dtype == torch.uint8:
+            left, right = left.float() / 255.0, right.float() / 255.0
+        seed = self.first_pass(left, right)
+        return self.model(left, right, init_disp=seed, init_scale=self.init_scale)

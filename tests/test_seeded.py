@@ -1,0 +1,112 @@
+"""Seeded iCFR (``init_disp`` / ``init_scale``) and the two-pass wrapper."""
+import pytest
+import torch
+import torch.nn.functional as F
+
+import frsnet
+from frsnet.models.passes import TwoPass
+from frsnet.models.presets import _TINY, build_frsnet_aa
+from frsnet.ops.cost_volume import hypotheses
+
+H, W = 96, 192
+
+
+def _plain_model():
+    """Tiny FRSNet-AA without refinement: its output is the finest iCFR disparity, bilinearly up."""
+    torch.manual_seed(0)
+    return build_frsnet_aa(**_TINY, refinement=False).eval()
+
+
+def _zero_heads(model):
+    calls = []
+    for s, head in model.heads.items():
+        orig = head.forward
+
+        def fwd(*a, _orig=orig, _s=s, **k):
+            calls.append(int(_s))
+            return [r * 0 for r in _orig(*a, **k)]
+
+        head.forward = fwd
+    return calls
+
+
+@pytest.mark.parametrize("init_scale", [24, 12, 3])
+def test_ground_truth_seed_with_zero_heads_comes_back(init_scale):
+    model = _plain_model()
+    calls = _zero_heads(model)
+    left, right = torch.rand(2, 3, H, W), torch.rand(2, 3, H, W)
+    const = torch.full((2, 1, H, W), 17.0)
+    with torch.no_grad():
+        out = model(left, right, init_disp=const, init_scale=init_scale)
+    assert torch.allclose(out, const, atol=1e-4)
+    assert calls and max(calls) == init_scale  # coarser heads skipped
+    # a smooth seed comes back up to resizing (area down to the grid, bilinear up again)
+    x = torch.arange(W, dtype=torch.float32).view(1, 1, 1, W).expand(2, 1, H, W)
+    ramp = 4.0 + 0.1 * x
+    with torch.no_grad():
+        out = model(left, right, init_disp=ramp, init_scale=init_scale)
+    inner = (slice(None), slice(None), slice(init_scale, H - init_scale), slice(init_scale, W - init_scale))
+    assert (out - ramp)[inner].abs().max() < 0.1 * init_scale / 2 + 1e-3
+
+
+def test_seed_at_another_resolution_is_value_scaled():
+    model = _plain_model()
+    _zero_heads(model)
+    left, right = torch.rand(1, 3, H, W), torch.rand(1, 3, H, W)
+    half = torch.full((1, 1, H // 2, W // 2), 5.0)  # 5 px at half width = 10 px at full width
+    with torch.no_grad():
+        out = model(left, right, init_disp=half, init_scale=12)
+    assert torch.allclose(out, torch.full_like(out, 10.0), atol=1e-4)
+
+
+def test_reach_bounds_the_correction():
+    """Whatever the heads do, the output stays within reach(init_scale) of the seed."""
+    model = _plain_model()
+    for head in model.heads.values():  # random, confident heads: push toward the extremes
+        for p in head.final.parameters():
+            p.data.normal_(0, 5.0)
+    for init_scale in (24, 12, 6):
+        neg, pos = model.reach(init_scale)
+        expected_pos = sum(float(hypotheses(h.num_disp, h.symmetric)[-1]) * int(s)
+                           for s, h in model.heads.items() if int(s) <= init_scale)
+        assert pos == expected_pos and neg < 0
+        seed = torch.full((1, 1, H, W), 30.0)
+        with torch.no_grad():
+            out = model(torch.rand(1, 3, H, W), torch.rand(1, 3, H, W), init_disp=seed, init_scale=init_scale)
+        delta = out - seed
+        assert delta.min() >= neg - 1e-3 and delta.max() <= pos + 1e-3
+    assert model.reach() == model.reach(max(model.scales))
+
+
+def test_bad_seeds_are_refused():
+    model = _plain_model()
+    left, right = torch.rand(1, 3, H, W), torch.rand(1, 3, H, W)
+    ok = torch.zeros(1, 1, H, W)
+    with pytest.raises(ValueError, match="init_scale"):
+        model(left, right, init_disp=ok, init_scale=5)
+    with pytest.raises(ValueError, match="init_disp"):
+        model(left, right, init_scale=12)
+    with pytest.raises(ValueError, match="init_disp"):
+        model(left, right, init_disp=torch.zeros(1, 2, H, W), init_scale=12)
+    with pytest.raises(ValueError, match="init_disp"):
+        model(left, right, init_disp=torch.zeros(2, 1, H, W), init_scale=12)
+    with pytest.raises(ValueError, match="NaN"):
+        model(left, right, init_disp=torch.full((1, 1, H, W), float("nan")), init_scale=12)
+
+
+def test_two_pass_is_the_two_calls():
+    model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    left, right = torch.rand(1, 3, 70, 130), torch.rand(1, 3, 70, 130)
+    tp = TwoPass(model, factor=2, init_scale=12)
+    with torch.no_grad():
+        out = tp(left, right)
+        small = [F.interpolate(x, size=(35, 65), mode="bilinear", align_corners=False, antialias=True).clamp(0, 1)
+                 for x in (left, right)]
+        seed = F.interpolate(model(*small), size=(70, 130), mode="bilinear", align_corners=False) * (130 / 65)
+        ref = model(left, right, init_disp=seed, init_scale=12)
+    assert out.shape == (1, 1, 70, 130) and torch.allclose(out, ref)
+    assert tp.max_disparity == 2 * model.max_disparity
+    with pytest.raises(ValueError):
+        TwoPass(model, factor=1.0)
+    with pytest.raises(ValueError):
+        TwoPass(model, init_scale=7)
