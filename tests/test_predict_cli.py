@@ -196,11 +196,14 @@ def _bad_cases(tmp_path):
         "focal_only": ([lp, rp, "--focal", 100], "both --focal and --baseline"),
         "ply_no_depth": ([lp, rp, "--ply"], "--ply needs depth"),
         "dir_and_file": ([tmp_path / "L", rp], "is a directory but"),
+        "pass_factor": ([lp, rp, "--passes", 2, "--pass-factor", 1], "--pass-factor must be a number > 1"),
+        "pass_factor_nan": ([lp, rp, "--passes", 2, "--pass-factor", "nan"], "--pass-factor must be"),
+        "init_scale_one_pass": ([lp, rp, "--init-scale", 12], "--init-scale needs --passes 2"),
     }
 
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
-         "focal_only", "ply_no_depth", "dir_and_file"]
+         "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -280,3 +283,27 @@ def test_end_to_end_directory_batch_subprocess(tmp_path):
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(
         f"{i}{s}" for i in range(2) for s in ("_disp.png", "_disp.pfm", "_disp_color.png"))
     assert "2/2 pairs" in r.stdout
+
+
+def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
+    """``--passes 2`` runs a half-size pass, then the full-size pass seeded at --init-scale."""
+    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    calls = []
+    orig = net.forward
+
+    def forward(left, right, init_disp=None, init_scale=None):
+        calls.append((tuple(left.shape[-2:]), init_scale))
+        return orig(left, right, init_disp=init_disp, init_scale=init_scale)
+
+    net.forward = forward
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
+    lp, rp = make_pair(tmp_path / "in", "p")
+    out = tmp_path / "out"
+    rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 2, "--init-scale", 6], capsys)
+    assert rc == 0, se
+    assert calls == [((20, 30), None), ((40, 60), 6)]
+    assert np.isfinite(read_pfm(out / "p_l_disp.pfm")).all()
+    # a network that cannot be seeded gets a one-line error
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: ConstModel().eval())
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out2", "--passes", 2], capsys)
+    assert rc == 2 and se.count("\n") == 1 and "seeded iCFR" in se

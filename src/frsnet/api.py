@@ -140,6 +140,19 @@ def load_model(
     return model.to(device).eval()
 
 
+def with_passes(model: nn.Module, passes: int = 1, factor: float = 2.0, init_scale: int | None = None) -> nn.Module:
+    """``model`` for ``passes == 1``; for 2, a :class:`~frsnet.models.passes.TwoPass` around it."""
+    if passes == 1:
+        return model
+    if passes != 2:
+        raise ValueError(f"passes must be 1 or 2, got {passes}")
+    if not hasattr(model, "reach"):
+        raise ValueError(f"two passes need an FRSNet (seeded iCFR); {type(model).__name__} is not one")
+    from .models.passes import TwoPass
+
+    return TwoPass(model, factor=factor, init_scale=init_scale)
+
+
 def resolve_device(device: torch.device | str) -> torch.device:
     if str(device) == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -214,6 +227,7 @@ def predict(
     device: torch.device | str = "auto",
     precision: str = "fp32",
     max_side: int | None = None,
+    passes: int = 1,
 ) -> np.ndarray:
     """Disparity of the left view of a rectified stereo pair.
 
@@ -227,6 +241,8 @@ def predict(
         device: ``"auto"``, ``"cpu"``, ``"cuda"`` or a ``torch.device``.
         precision: ``"fp32"``, ``"bf16"`` or ``"fp16"`` (torch.autocast).
         max_side: downscale so the longer side is at most this, predict, scale the disparity back.
+        passes: 1, or 2 for a half-resolution pass that seeds the full-resolution one
+            (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass.
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution.
@@ -240,7 +256,7 @@ def predict(
     was_training = model.training if isinstance(model, nn.Module) else None
     net = load_model(model, weights, dev)
     try:
-        return predict_arrays(net, left_f, right_f, dev, precision, max_side)
+        return predict_arrays(with_passes(net, passes), left_f, right_f, dev, precision, max_side)
     finally:
         if was_training:
             net.train()

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 import torch
@@ -47,6 +48,38 @@ def add_resize_options(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="downscale inputs whose longer side exceeds N, predict, scale disparity back",
     )
+
+
+def add_pass_options(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("passes (seeded iCFR)")
+    g.add_argument("--passes", type=int, default=1, choices=[1, 2],
+                   help="2: a pass at 1/--pass-factor resolution seeds the full-resolution pass, for "
+                        "disparities beyond what one pass reaches (default 1)")
+    g.add_argument("--pass-factor", type=float, default=2.0, metavar="F",
+                   help="down-scaling of the first of two passes (default 2)")
+    g.add_argument("--init-scale", type=int, default=None, metavar="S",
+                   help="iCFR scale where the second pass starts (default: the second-coarsest)")
+
+
+def check_pass_options(args) -> None:
+    """CLIError for bad ``--passes`` values, before any work."""
+    if not (math.isfinite(args.pass_factor) and args.pass_factor > 1):
+        raise CLIError(f"--pass-factor must be a number > 1, got {args.pass_factor}")
+    if args.init_scale is not None and args.passes == 1:
+        raise CLIError("--init-scale needs --passes 2")
+
+
+def wrap_passes(model, args):
+    """The model with the ``--passes`` options applied (CLIError for bad values)."""
+    from frsnet.api import with_passes
+
+    check_pass_options(args)
+    if args.passes == 1:
+        return model
+    try:
+        return with_passes(model, args.passes, args.pass_factor, args.init_scale)
+    except ValueError as exc:
+        raise CLIError(f"--passes {args.passes}: {exc}") from None
 
 
 def resolve_device(name: str) -> torch.device:

@@ -29,9 +29,12 @@ from .common import (
     CLIError,
     add_device_options,
     add_model_options,
+    add_pass_options,
     add_resize_options,
+    check_pass_options,
     resolve_device,
     resolve_weights,
+    wrap_passes,
 )
 
 
@@ -61,6 +64,7 @@ def add_parser(sub) -> None:
     add_model_options(p)
     add_device_options(p)
     add_resize_options(p)
+    add_pass_options(p)
     p.set_defaults(func=run)
 
 
@@ -290,6 +294,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         raise CLIError(f"--vmax must be positive, got {args.vmax}")
     if args.max_side is not None and args.max_side < 8:
         raise CLIError(f"--max-side must be at least 8, got {args.max_side}")
+    check_pass_options(args)
     device = resolve_device(args.device)
     depth_src = _depth_source(args)
     pairs = collect_pairs(args.left, args.right)
@@ -314,7 +319,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     t0 = time.perf_counter()
     vmaxes = []
     try:
-        model = _load_model(args, device) if todo else None
+        model = wrap_passes(_load_model(args, device), args) if todo else None
         bar = tqdm(todo, desc="predict", unit="pair", file=sys.stderr, disable=True if not batch else None)
         for lp, rp, name in bar:
             try:
