@@ -1,11 +1,15 @@
 """``frsnet evaluate``: score a network, OpenCV SGBM, or saved disparity files on a stereo dataset.
 
 Writes ``per_image.csv``, ``summary.json``, ``summary.md`` into ``-o OUT_DIR`` and prints the table.
+For ``--dataset index`` (an ``INDEX.tsv`` manifest of mixed real pairs, :mod:`frsnet.data.index`) it also
+prints one line per pair and, as the **last lines** of stdout, the figures pooled per value of the
+manifest's ``dataset`` column (``summary.json`` key ``groups``).
 Exit status: 0 all pairs scored; 1 some pairs failed under ``--keep-going`` (they are listed);
 2 bad input (message names the file).
 """
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -19,13 +23,38 @@ from .common import (
     resolve_weights,
 )
 
-DATASETS = ("sceneflow", "kitti2012", "kitti2015", "middlebury", "folder", "motorcycle")
+DATASETS = ("sceneflow", "kitti2012", "kitti2015", "middlebury", "folder", "index", "motorcycle")
 KITTI = ("kitti2012", "kitti2015")
 # Default SGBM search range (px at the pair's resolution) when neither --max-disp nor the pair's
 # calibration (``calib["ndisp"]``) gives one. Motorcycle: Middlebury's calib ndisp = 280 px for the
 # 2964 px wide original; scikit-image ships it at 1/4 width (741 px), hence 70.
 DEFAULT_MAX_DISP = {"motorcycle": 70}
 FALLBACK_MAX_DISP = 192  # the paper's D (and our networks' max_disparity)
+# Datasets whose SGBM range comes from each pair's ground truth by default (``--max-disp gt``): a mixed
+# manifest has no one range (devval: ETH3D <= 20 px, Middlebury half size up to 116 px).
+GT_RANGE_DATASETS = ("index",)
+
+
+def _max_disp_arg(text: str):
+    """``--max-disp``: a positive number of px, or ``gt`` (from each pair's ground-truth maximum)."""
+    import argparse
+
+    if text.strip().lower() == "gt":
+        return "gt"
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of px or 'gt', got {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return v
+
+
+def gt_search_range(max_gt: float | None) -> float:
+    """SGBM range from a pair's largest valid GT disparity: ``floor(max) + 1`` px, so the maximum
+    itself lies inside OpenCV's ``[0, numDisparities - 1]`` once rounded up to 16 (a GT maximum of
+    exactly 112 px searches 0-127, not 0-111); no valid GT -> ``FALLBACK_MAX_DISP``."""
+    return FALLBACK_MAX_DISP if max_gt is None else math.floor(max_gt) + 1.0
 
 
 def add_parser(sub) -> None:
@@ -47,6 +76,9 @@ def add_parser(sub) -> None:
     fo.add_argument("--right-pattern", default="right/*.png")
     fo.add_argument("--disp-pattern", default="disp/*",
                     help="ground-truth disparities (.pfm, KITTI 16-bit .png, .npy)")
+    ix = p.add_argument_group("index dataset (a manifest of mixed pairs, see docs/data.md)")
+    ix.add_argument("--manifest", default="INDEX.tsv", metavar="FILE",
+                    help="manifest file, relative to --data-root (default INDEX.tsv)")
     src = p.add_argument_group("what to score (default: a network, --model/--weights)")
     src.add_argument("--method", default="network", choices=["network", "sgbm"],
                      help="'network' (our models) or 'sgbm' (OpenCV StereoSGBM baseline)")
@@ -57,9 +89,10 @@ def add_parser(sub) -> None:
     add_device_options(p)
     add_resize_options(p)
     sg = p.add_argument_group("SGBM")
-    sg.add_argument("--max-disp", type=float, default=None, metavar="PX",
-                    help="SGBM search range in px at full resolution (rounded up to 16); default: the "
-                         "pair's calib ndisp, else 70 for motorcycle, else 192")
+    sg.add_argument("--max-disp", type=_max_disp_arg, default=None, metavar="PX|gt",
+                    help="SGBM search range in px at full resolution (rounded up to 16), or 'gt': from each "
+                         "pair's largest valid GT disparity (floor + 1, then rounded up to 16); default: gt "
+                         "for index, else the pair's calib ndisp, else 70 for motorcycle, else 192")
     sg.add_argument("--block-size", type=int, default=5, help="SGBM blockSize (odd)")
     sg.add_argument("--uniqueness", type=int, default=10, help="SGBM uniquenessRatio (%%)")
     sg.add_argument("--speckle-window", type=int, default=100, help="SGBM speckleWindowSize (0 = off)")
@@ -96,6 +129,8 @@ def _load_dataset(args):
         if args.dataset == "folder":
             kw = {"left_pattern": args.left_pattern, "right_pattern": args.right_pattern,
                   "disp_pattern": args.disp_pattern}
+        elif args.dataset == "index":
+            kw = {"manifest": args.manifest}
     if args.split is not None:
         kw["split"] = args.split
     try:
@@ -107,11 +142,22 @@ def _load_dataset(args):
     return ds
 
 
+def _max_disp_setting(args):
+    """The effective ``--max-disp``: a number, ``"gt"``, or ``None`` (calib ndisp, else a default)."""
+    if args.max_disp is None and args.dataset in GT_RANGE_DATASETS:
+        return "gt"
+    return args.max_disp
+
+
 def _max_disp_for(args):
-    fixed = args.max_disp
+    from frsnet.eval.evaluate import gt_max_disparity
+
+    fixed = _max_disp_setting(args)
     default = DEFAULT_MAX_DISP.get(args.dataset, FALLBACK_MAX_DISP)
 
     def per_item(item: dict) -> float:
+        if fixed == "gt":
+            return gt_search_range(gt_max_disparity(item))
         if fixed is not None:
             return fixed
         calib = item.get("calib") or {}
@@ -217,19 +263,27 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.dataset == "folder":
         settings.update(left_pattern=args.left_pattern, right_pattern=args.right_pattern,
                         disp_pattern=args.disp_pattern)
+    if args.dataset == "index":
+        settings["manifest"] = str(getattr(dataset, "manifest", args.manifest))
     if hasattr(predictor, "params"):
         settings["sgbm"] = predictor.params()
-        settings["sgbm_max_disp"] = args.max_disp if args.max_disp is not None else (
-            f"calib ndisp, else {DEFAULT_MAX_DISP.get(args.dataset, FALLBACK_MAX_DISP)}")
+        md = _max_disp_setting(args)
+        settings["sgbm_max_disp"] = md if md not in (None, "gt") else (
+            "per pair: floor(largest valid GT disparity) + 1 px, rounded up to 16 (per_image.csv sgbm_num_disp)"
+            if md == "gt" else f"calib ndisp, else {DEFAULT_MAX_DISP.get(args.dataset, FALLBACK_MAX_DISP)}")
     info = {**info, "dataset": args.dataset, "settings": settings,
             "machine": machine_info(info.get("device")), "pairs_in_dataset": len(dataset)}
     summary = write_reports(out, acc, info)
     if worst:
         save_error_maps(out / "errors", worst, rank_by)
     print(summary["markdown"])
+    if summary.get("markdown_pairs"):
+        print("\n" + summary["markdown_pairs"])
     print(f"\nwrote {out / 'per_image.csv'}, {out / 'summary.json'}, {out / 'summary.md'}"
           + (f", {len(worst)} error maps in {out / 'errors'}" if worst else "")
           + (f", predictions in {pred_dir}" if args.save_predictions else ""))
+    if summary.get("markdown_groups"):  # the pooled per-dataset figures are the last lines of stdout
+        print("\n" + summary["markdown_groups"], flush=True)
     if summary["n_ok"] and not any(summary.get("n_valid_pixels", {}).values()):
         print("frsnet: warning: no pair has any valid ground-truth pixel: nothing was measured",
               file=sys.stderr)

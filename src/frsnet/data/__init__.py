@@ -1,5 +1,5 @@
-"""Datasets (SceneFlow, KITTI, Middlebury, folders, Motorcycle), the synthetic stereo generator and
-augmentation. Items are dicts as fixed in docs/contracts.md.
+"""Datasets (SceneFlow, KITTI, Middlebury, folders, index manifests, Motorcycle), the synthetic stereo
+generator and augmentation. Items are dicts as fixed in docs/contracts.md.
 
 Names are resolved lazily so that ``import frsnet.data`` stays cheap.
 """
@@ -14,6 +14,7 @@ _EXPORTS = {
     "MiddleburyDataset": "datasets",
     "FolderDataset": "datasets",
     "MotorcycleDataset": "datasets",
+    "IndexDataset": "index",
     "DATASETS": "datasets",
     "SyntheticStereoDataset": "synthetic",
     "Compose": "transforms",

@@ -3,7 +3,8 @@
 Every dataset takes its root directory explicitly (no path is hard-coded) and returns items as
 fixed in docs/contracts.md: ``left``/``right`` float32 ``(3, H, W)`` in [0, 1]; ``disp`` float32
 ``(1, H, W)`` in pixels with invalid pixels set to 0; ``valid`` bool ``(1, H, W)``; ``name`` str;
-KITTI adds ``disp_noc``/``valid_noc``; Middlebury adds ``calib``.
+KITTI adds ``disp_noc``/``valid_noc``; Middlebury adds ``calib``. Mixed real data listed in an
+``INDEX.tsv`` manifest is :mod:`frsnet.data.index` (``build_dataset("index", root)``; items add ``group``).
 
 Validity conventions of the formats: 16-bit PNG disparity (KITTI) is ``value / 256`` with 0 = no
 ground truth; PFM disparity (SceneFlow, Middlebury) marks missing ground truth with ``inf``/NaN.
@@ -22,7 +23,7 @@ from torch.utils.data import Dataset
 
 from frsnet.io.pfm import read_pfm
 
-DATASETS = ("sceneflow", "kitti2012", "kitti2015", "middlebury", "folder", "motorcycle", "synthetic")
+DATASETS = ("sceneflow", "kitti2012", "kitti2015", "middlebury", "folder", "index", "motorcycle", "synthetic")
 _IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".webp", ".ppm", ".bmp", ".tif", ".tiff")
 
 
@@ -402,10 +403,11 @@ class MotorcycleDataset(Dataset):
 
 
 def build_dataset(name: str, root=None, split: str | None = None, **kw) -> Dataset:
-    """Factory: ``name`` in ``sceneflow|kitti2012|kitti2015|middlebury|folder|motorcycle|synthetic``.
+    """Factory: ``name`` in ``sceneflow|kitti2012|kitti2015|middlebury|folder|index|motorcycle|synthetic``.
 
     ``split`` defaults to each dataset's own default; ``kw`` go to the class (e.g. ``pass_`` for
-    SceneFlow, patterns for ``folder``, ``size``/``length``/``seed``/``mode`` for ``synthetic``).
+    SceneFlow, patterns for ``folder``, ``manifest`` for ``index``, ``size``/``length``/``seed``/``mode``
+    for ``synthetic``).
     """
     key = name.lower().replace("-", "").replace("_", "")
     sp = {} if split is None else {"split": split}
@@ -417,6 +419,12 @@ def build_dataset(name: str, root=None, split: str | None = None, **kw) -> Datas
         return MiddleburyDataset(root, **sp, **kw)
     if key == "folder":
         return FolderDataset(root, **kw)
+    if key == "index":
+        from frsnet.data.index import IndexDataset
+
+        if split not in (None, "all"):
+            raise ValueError(f"index: no splits (the manifest lists the pairs), got split {split!r}")
+        return IndexDataset(root, **kw)
     if key == "motorcycle":
         return MotorcycleDataset(root)
     if key == "synthetic":

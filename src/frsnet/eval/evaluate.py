@@ -11,7 +11,8 @@ the ground truth's resolution. Three kinds:
 * :class:`FilePredictor` — disparity files another program saved (16-bit KITTI PNG or PFM).
 
 :func:`evaluate` runs one over a dataset into a :class:`~frsnet.eval.metrics.MetricAccumulator`,
-keeping the worst pairs for error maps; :func:`write_reports` writes the CSV / JSON / Markdown.
+keeping the worst pairs for error maps (items with a ``group`` label, e.g. from an index manifest, are
+pooled per group too); :func:`write_reports` writes the CSV / JSON / Markdown.
 A pair that cannot be scored raises :class:`PairError` (message naming the file), or, with
 ``keep_going``, is recorded as failed.
 """
@@ -57,6 +58,13 @@ def scaled_size(h: int, w: int, max_side: int | None) -> tuple[int, int]:
     return max(1, round(h * s)), max(1, round(w * s))
 
 
+def resize_images(img: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """``(B, 3, H, W)`` -> ``(B, 3, *size)``: bilinear with antialiasing (unchanged if the size is the same)."""
+    if tuple(img.shape[-2:]) == tuple(size):
+        return img
+    return F.interpolate(img, size=size, mode="bilinear", align_corners=False, antialias=True)
+
+
 def resize_disparity(disp: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """``(B, 1, h, w)`` px at that width -> ``(B, 1, H, W)`` px at the new width (values scaled by W/w)."""
     h, w = disp.shape[-2:]
@@ -96,13 +104,17 @@ class NetworkPredictor:
         right = item["right"].unsqueeze(0).to(self.device, torch.float32)
         h, w = left.shape[-2:]
         small = scaled_size(h, w, self.max_side)
-        if small != (h, w):
-            left = F.interpolate(left, size=small, mode="bilinear", align_corners=False, antialias=True)
-            right = F.interpolate(right, size=small, mode="bilinear", align_corners=False, antialias=True)
+        left, right = resize_images(left, small), resize_images(right, small)
         disp = self._forward(left, right).float()
         disp = resize_disparity(disp, (h, w))
         _sync(self.device)
         return disp[0, 0].cpu().numpy().astype(np.float32)
+
+
+def gt_max_disparity(item: dict) -> float | None:
+    """The largest valid ground-truth disparity of an item (px), ``None`` when it has no valid pixel."""
+    d = item["disp"][item["valid"]]
+    return float(d.max()) if d.numel() else None
 
 
 class SGBMPredictor:
@@ -112,6 +124,8 @@ class SGBMPredictor:
         max_disparity: fixed range in px at the pair's full resolution, or a callable ``item -> px``.
         max_side: as in :class:`NetworkPredictor` (the range is scaled with the image).
         sgbm_kwargs: passed to :class:`~frsnet.eval.sgbm.SGBMMatcher`.
+
+    ``last_num_disparities``: the ``numDisparities`` used for the last pair (a per-pair report column).
     """
 
     def __init__(self, max_disparity: float | Callable[[dict], float] = 192, max_side: int | None = None,
@@ -121,6 +135,7 @@ class SGBMPredictor:
         self.sgbm_kwargs = sgbm_kwargs
         self._matchers: dict[int, object] = {}
         self.used_ranges: set[int] = set()
+        self.last_num_disparities: int | None = None
 
     def matcher(self, max_disparity: float):
         from .sgbm import SGBMMatcher
@@ -129,6 +144,7 @@ class SGBMPredictor:
         if n not in self._matchers:
             self._matchers[n] = SGBMMatcher(max_disparity=n, **self.sgbm_kwargs)
         self.used_ranges.add(n)
+        self.last_num_disparities = n
         return self._matchers[n]
 
     def params(self) -> dict:
@@ -311,7 +327,10 @@ def evaluate(
             extra = {"time_s": dt}
             if hasattr(predictor, "last_holes"):
                 extra["pred_holes"] = predictor.last_holes
-            row = acc.add(name, pred, gt, valid, gt_noc=gt_noc, valid_noc=valid_noc, **extra)
+            if getattr(predictor, "last_num_disparities", None) is not None:
+                extra["sgbm_num_disp"] = predictor.last_num_disparities
+            row = acc.add(name, pred, gt, valid, gt_noc=gt_noc, valid_noc=valid_noc, group=item.get("group"),
+                          **extra)
         except (PairError, OSError, ValueError, RuntimeError) as exc:
             msg = str(exc) if isinstance(exc, PairError) else f"{name}: {type(exc).__name__}: {exc}"
             if not keep_going:
@@ -360,6 +379,32 @@ def markdown_table(summary: dict, title: str = "") -> str:
     return "\n".join(lines)
 
 
+GROUP_METRICS = ("epe", "bad2", "bad3", "d1")
+"""Columns of the per-pair and per-group tables (the figures real-data reports quote)."""
+
+
+def pair_table(rows: Iterable[dict]) -> str:
+    """Markdown table, one line per scored pair: name, group, EPE, >2px, >3px, D1 (mask ``all``)."""
+    head = ["pair", "dataset"] + [METRIC_LABELS[k] for k in GROUP_METRICS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * len(head)) + "|"]
+    for r in rows:
+        if r["status"] == "ok":
+            cells = [_fmt(r.get(f"{k}_all"), k != "epe") for k in GROUP_METRICS]
+            lines.append("| " + " | ".join([r["name"], str(r.get("group", ""))] + cells) + " |")
+    return "\n".join(lines)
+
+
+def group_table(summary: dict) -> str:
+    """Markdown table of ``summary["groups"]`` (pooled per group, mask ``all``); its rows come last."""
+    head = ["dataset", "pairs", "valid px"] + [METRIC_LABELS[k] for k in GROUP_METRICS]
+    lines = ["**pooled per dataset** (every valid pixel of the group counts once; mask all)", "",
+             "| " + " | ".join(head) + " |", "|" + "|".join(["---"] * len(head)) + "|"]
+    for g, m in summary.get("groups", {}).items():
+        cells = [_fmt(m.get(k), k != "epe") for k in GROUP_METRICS]
+        lines.append("| " + " | ".join([g, str(m["pairs"]), str(m["pixels"])] + cells) + " |")
+    return "\n".join(lines)
+
+
 def _json_safe(obj):
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
@@ -378,7 +423,9 @@ def write_reports(out_dir: str | os.PathLike, acc: MetricAccumulator, info: dict
     """Write ``per_image.csv``, ``summary.json`` and ``summary.md`` into ``out_dir``; return the summary.
 
     ``info`` (method, dataset, settings, machine, …) is merged into the JSON summary, which also gets
-    ``timing`` (per pair seconds, mean, median, total).
+    ``timing`` (per pair seconds, mean, median, total). The returned summary has the Markdown too:
+    ``markdown`` (the overall table) and, for grouped data, ``markdown_pairs`` and ``markdown_groups``
+    (:func:`pair_table`, :func:`group_table`; ``summary.md`` holds all three).
     """
     from ..io.atomic import atomic_path
 
@@ -409,8 +456,12 @@ def write_reports(out_dir: str | os.PathLike, acc: MetricAccumulator, info: dict
         tmp.write_text(json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n")
     title = f"{info.get('method', '?')} on {info.get('dataset', '?')}"
     md = markdown_table(summary, title)
+    parts = [md]
+    if summary.get("groups"):
+        summary["markdown_pairs"], summary["markdown_groups"] = pair_table(acc.rows), group_table(summary)
+        parts += [summary["markdown_pairs"], summary["markdown_groups"]]
     with atomic_path(out / "summary.md") as tmp:
-        tmp.write_text(md + "\n")
+        tmp.write_text("\n\n".join(parts) + "\n")
     summary["markdown"] = md
     return summary
 

@@ -17,6 +17,9 @@ Two ways of averaging over a set, both reported by :class:`MetricAccumulator`:
   (sum of bad pixels over the set / sum of valid pixels over the set; EPE likewise);
 * **per-image mean** (``"per_image_mean"``): each image's metric first, then the plain mean over
   images (images without a single valid pixel have no metric and are left out of that mean only).
+
+Pairs added with a ``group`` label (e.g. the ``dataset`` column of an index manifest) are also
+pooled per group (mask ``all``): ``summary()["groups"]``.
 """
 from __future__ import annotations
 
@@ -145,15 +148,18 @@ class MetricAccumulator:
     """Accumulates per-image metrics over a set, for the ``"all"`` and (when given) ``"noc"`` masks.
 
     ``add`` returns the image's row; ``add_failure`` records a pair that could not be scored, so that
-    it shows up in the summary instead of silently vanishing from the average.
+    it shows up in the summary instead of silently vanishing from the average. Images added with a
+    ``group`` are pooled per group too (:meth:`pooled_group`).
     """
 
     def __init__(self) -> None:
         self.rows: list[dict] = []
         self.failures: list[dict] = []
         self._splits: dict[str, _Split] = {}
+        self._groups: dict[str, list] = {}  # group -> [ErrorCounts of mask "all", pairs]
 
-    def add(self, name: str, pred, gt, valid=None, *, gt_noc=None, valid_noc=None, **extra) -> dict:
+    def add(self, name: str, pred, gt, valid=None, *, gt_noc=None, valid_noc=None, group: str | None = None,
+            **extra) -> dict:
         """Score one image.
 
         Args:
@@ -161,12 +167,18 @@ class MetricAccumulator:
             pred, gt, valid: ``(H, W)`` maps in px (``valid`` bool), see :func:`error_counts`.
             gt_noc, valid_noc: the non-occluded ground truth / mask; ``gt_noc`` defaults to ``gt``.
                 The ``noc`` split is computed only when ``valid_noc`` (or ``gt_noc``) is given.
+            group: a label to pool this image under as well (mask ``all``); the row gets ``group``.
             extra: more columns for the row (e.g. ``time_s``).
         """
         splits = {"all": error_counts(pred, gt, valid)}
         if valid_noc is not None or gt_noc is not None:
             splits["noc"] = error_counts(pred, gt if gt_noc is None else gt_noc, valid_noc)
         row: dict = {"name": name, "status": "ok"}
+        if group is not None:
+            g = self._groups.setdefault(str(group), [ErrorCounts(), 0])
+            g[0] += splits["all"]
+            g[1] += 1
+            row["group"] = str(group)
         for split, counts in splits.items():
             acc = self._splits.setdefault(split, _Split())
             acc.pooled += counts
@@ -188,6 +200,16 @@ class MetricAccumulator:
     @property
     def splits(self) -> list[str]:
         return list(self._splits)
+
+    @property
+    def groups(self) -> list[str]:
+        """Group labels in the order they were first added."""
+        return list(self._groups)
+
+    def pooled_group(self, group: str) -> dict[str, float]:
+        """Pooled metrics (mask ``all``) of one group, plus ``pixels`` (valid) and ``pairs`` (scored)."""
+        counts, pairs = self._groups[group]
+        return {**counts.metrics(), "pixels": counts.n, "pairs": pairs}
 
     def pooled(self, split: str = "all") -> dict[str, float]:
         """Benchmark-style (KITTI) metrics: every valid pixel of the set counts once."""
@@ -229,4 +251,8 @@ class MetricAccumulator:
             out["pooled"][split] = self.pooled(split)
             out["per_image_mean"][split] = self.per_image_mean(split)
             out.setdefault("n_valid_pixels", {})[split] = self._splits[split].pooled.n
+        if self._groups:
+            out["aggregation"]["groups"] = ("per group label (e.g. the index manifest's dataset column): "
+                                            "pooled over the valid pixels of its pairs, mask all")
+            out["groups"] = {g: self.pooled_group(g) for g in self._groups}
         return out

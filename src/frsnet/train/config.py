@@ -44,6 +44,14 @@ DEFAULTS: dict = {
         "every": 500,              # steps between validations (0: only at the end)
         "batch_size": 1,
     },
+    # a second validation on real pairs listed in an index manifest (frsnet.data.index), at every
+    # validation (val.every) and at the end; validation only, never trained on. root: null disables it.
+    "val_real": {
+        "root": None,              # data root holding the manifest, e.g. ../shared/devval
+        "manifest": "INDEX.tsv",   # manifest file name in root
+        "limit": 8,                # at most this many pairs (shared out between dataset groups); null: all
+        "max_side": 384,           # the network sees each pair scaled to this longer side; null: full size
+    },
     "train": {
         "steps": 1000,             # total optimiser steps (wins over epochs when both are set)
         "epochs": None,
@@ -204,6 +212,16 @@ def validate(cfg: dict) -> None:
             if v is not None and (not isinstance(v, (list, tuple)) or len(v) != 2
                                   or not all(isinstance(x, int) and x > 0 for x in v)):
                 raise ValueError(f"{sect}.{key} must be [H, W] positive integers, got {v!r}")
+    vr = cfg.get("val_real")
+    if vr is not None:
+        if not isinstance(vr, dict):
+            raise ValueError(f"val_real must be a mapping (root, manifest, limit, max_side) or null, got {vr!r}")
+        for key, lo in (("limit", 1), ("max_side", 16)):
+            x = vr.get(key)
+            if x is not None and (not isinstance(x, int) or isinstance(x, bool) or x < lo):
+                raise ValueError(f"val_real.{key} must be an integer >= {lo} or null, got {x!r}")
+        if vr.get("root") is not None and not isinstance(vr["root"], str):
+            raise ValueError(f"val_real.root must be a directory path or null, got {vr['root']!r}")
     r = cfg["resume"]
     if not (r in (False, None, "auto", True) or isinstance(r, str)):
         raise ValueError(f"resume must be false, 'auto' or a checkpoint path, got {r!r}")

@@ -5,6 +5,7 @@ produces lives in ``cfg["out_dir"]``::
 
     checkpoints/last.pt, checkpoints/step_00001000.pt   resumable state (rank 0 writes)
     train.csv, val.csv                                   logs (one row per log step / validation)
+    val_real.csv                                         real pairs (``val_real``), one row per group
     tb/                                                  TensorBoard events (if installed)
     <model>.safetensors                                  fp16 weights + metadata, latest export
     best.safetensors                                     the weights with the lowest validation EPE
@@ -26,7 +27,6 @@ import os
 import random
 import sys
 import time
-from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +35,8 @@ from torch.utils.data import ConcatDataset, DataLoader, Dataset, Subset
 
 from . import distributed as D
 from .loss import MultiScaleLoss, valid_mask
+from .validation import RealValidation, build_real_validation, validate  # noqa: F401 (validate: API)
+from .validation import autocast as _autocast
 
 CKPT_FORMAT = 1
 _ITEM_KEYS = ("left", "right", "disp", "valid")
@@ -238,33 +240,6 @@ class _CSV:
             csv.DictWriter(f, self.fields, extrasaction="ignore").writerow(row)
 
 
-# ---------------------------------------------------------------------------------------- validation
-@torch.no_grad()
-def validate(model: torch.nn.Module, loader, device: torch.device, amp_dtype, max_disp: float | None) -> dict:
-    """Pooled EPE (px), >1px and >3px (%) of the final output over a held-out set."""
-    from frsnet.eval.metrics import MetricAccumulator
-
-    was_training = model.training
-    model.eval()
-    acc = MetricAccumulator()
-    for batch in loader:
-        left, right = batch["left"].to(device), batch["right"].to(device)
-        with _autocast(device, amp_dtype):
-            pred = model(left, right).float()
-        mask = valid_mask(batch["disp"], batch["valid"], max_disp)
-        for i in range(pred.shape[0]):
-            acc.add(batch["name"][i], pred[i, 0].cpu(), batch["disp"][i, 0], mask[i, 0])
-    model.train(was_training)
-    m = acc.pooled("all")
-    return {"epe": m["epe"], "bad1": m["bad1"], "bad3": m["bad3"], "n_pairs": len(acc.rows)}
-
-
-def _autocast(device: torch.device, dtype):
-    if dtype is None:
-        return nullcontext()
-    return torch.autocast(device_type=device.type, dtype=dtype)
-
-
 # ---------------------------------------------------------------------------------------- main loop
 def train(cfg: dict) -> dict:
     """Run (or resume) training as configured; returns a summary dict (rank 0's view)."""
@@ -351,6 +326,9 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     if info.is_main and val_enabled:
         val_loader = DataLoader(build_data(v, train=False), batch_size=int(v.get("batch_size") or 1), shuffle=False,
                                 num_workers=0, collate_fn=collate)
+    # real pairs of an index manifest, validation only (never in train_set); rank 0 scores them
+    real_enabled = bool((cfg.get("val_real") or {}).get("root"))
+    real_val = build_real_validation(cfg["val_real"]) if info.is_main and real_enabled else None
 
     logs = {}
     writer = None
@@ -361,6 +339,9 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             logs["train"] = _CSV(out / "train.csv", ["step", "epoch", "loss", "epe", "lr", "grad_norm",
                                                      "samples_per_s", "skipped"], resumed_at)
             logs["val"] = _CSV(out / "val.csv", ["step", "epe", "bad1", "bad3", "n_pairs"], resumed_at)
+            if real_val is not None:
+                logs["val_real"] = _CSV(out / "val_real.csv", ["step", "group", "epe", "bad2", "bad3", "d1",
+                                                               "pixels", "pairs", "time_s"], resumed_at)
         if cfg["log"]["tensorboard"]:
             try:
                 from torch.utils.tensorboard import SummaryWriter
@@ -373,11 +354,15 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     export_name = cfg["export"]["name"] or f"{cfg['model']['name']}.safetensors"
     export_dtype = {"float16": torch.float16, "bfloat16": torch.bfloat16, "float32": None}[cfg["export"]["dtype"]]
 
-    def export(path: Path, metrics: dict | None) -> None:
+    def export(path: Path, metrics: dict | None, real: dict | None = None) -> None:
         meta = {"recipe": cfg, "steps": state["step"], "data": describe_data(cfg["data"]),
                 "val_data": describe_data(v) if val_loader is not None else None,
                 "metrics": {"val": metrics} if metrics else {}, "trained_by": "frsnet train",
                 "world_size": info.world_size}
+        if real_val is not None:
+            meta["val_real_data"] = real_val.describe()
+            if real:
+                meta["metrics"]["val_real"] = real
         save_weights(model, path, metadata=meta, dtype=export_dtype)
 
     def checkpoint() -> None:
@@ -393,7 +378,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
                 p.unlink(missing_ok=True)
 
     def run_validation() -> dict | None:
-        metrics = None
+        metrics = real = None
         if info.is_main and val_loader is not None:
             metrics = validate(model, val_loader, device, amp_dtype, max_disp)
             state["last_val"] = metrics
@@ -402,12 +387,24 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             if writer is not None:
                 for k in ("epe", "bad1", "bad3"):
                     writer.add_scalar(f"val/{k}", metrics[k], state["step"])
-            if metrics["epe"] < state["best_epe"]:
+        if real_val is not None:
+            real = real_val.run(model, device, amp_dtype)
+            state["last_val_real"] = real
+            if "val_real" in logs:
+                for row in RealValidation.rows(state["step"], real):
+                    logs["val_real"].write(row)
+            if writer is not None:
+                for g, m in [*real["groups"].items(), ("all", real["all"])]:
+                    tag = "".join(c if c.isalnum() else "_" for c in g)
+                    for k in ("epe", "bad3", "d1"):
+                        writer.add_scalar(f"val_real/{tag}/{k}", m[k], state["step"])
+        if info.is_main and (val_loader is not None or real_val is not None):
+            if metrics is not None and metrics["epe"] < state["best_epe"]:
                 state["best_epe"] = metrics["epe"]
-                export(out / "best.safetensors", metrics)
-            export(out / export_name, metrics)
+                export(out / "best.safetensors", metrics, real)
+            export(out / export_name, metrics, real)
             if cfg["export"].get("snapshots"):  # one file per validation, to score later on real pairs
-                export(out / f"{Path(export_name).stem}_step{state['step']:07d}.safetensors", metrics)
+                export(out / f"{Path(export_name).stem}_step{state['step']:07d}.safetensors", metrics, real)
         D.barrier()
         return metrics
 
@@ -418,7 +415,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
         bar = tqdm(total=total_steps, initial=state["step"], desc="train", unit="step", dynamic_ncols=True,
                    file=sys.stderr)
     log_every, ck_every = int(t["log_every"]), int(t["checkpoint_every"])
-    val_every = int(v.get("every") or 0) if val_enabled else 0
+    val_every = int(v.get("every") or 0) if val_enabled or real_enabled else 0
     grad_clip = float(t["grad_clip"] or 0.0)
     max_nonfinite = int(t["max_nonfinite"])
     run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, time.time(), 0
@@ -507,9 +504,9 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     if bar is not None:
         bar.close()
 
-    metrics = run_validation() if val_enabled else None
+    metrics = run_validation() if val_enabled or real_enabled else None
     if info.is_main:
-        if not val_enabled:
+        if not (val_enabled or real_enabled):
             export(out / export_name, None)
         if ck_dir.joinpath("last.pt").is_file():
             checkpoint()  # records best_epe / last_val of the final validation
@@ -520,7 +517,8 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
         Path(str(dbg).format(rank=info.rank)).write_text(param_checksum(model) + "\n")
     D.barrier()
     return {"step": state["step"], "epoch": state["epoch"], "weights": str(out / export_name),
-            "val": metrics or state.get("last_val"), "best_epe": state["best_epe"], "skipped": state["skipped"]}
+            "val": metrics or state.get("last_val"), "val_real": state.get("last_val_real"),
+            "best_epe": state["best_epe"], "skipped": state["skipped"]}
 
 
 def _resume_path(cfg: dict, ck_dir: Path) -> Path | None:
