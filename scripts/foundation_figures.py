@@ -1,6 +1,6 @@
 """Figures for docs/foundation.md: parameters, FLOPs and CPU time of one forward.
 
-    PYTHONPATH=src python bench/foundation_figures.py --model frsnet_aa --size 384x1248 --runs 3
+    PYTHONPATH=src python scripts/foundation_figures.py --model frsnet_aa --size 384x1248 --runs 3
 
 FLOPs come from torch.utils.flop_counter (2 × multiply-accumulates of convolutions and matrix
 products; grid_sample, softmax, BN and element-wise ops are not counted).

@@ -1,6 +1,6 @@
 """Modulated deformable conv (ours) vs a plain 3×3 conv of the same shape, fp32 and bf16, side by side.
 
-    PYTHONPATH=src python bench/deform_conv_speed.py [--runs 5]
+    PYTHONPATH=src python scripts/deform_conv_speed.py [--runs 5]
 
 Prints a Markdown table: median ms per call and the ratio deformable / plain.
 """

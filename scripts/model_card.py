@@ -1,6 +1,6 @@
 """Figures and numbers for docs/model-card.md, all measured in one run.
 
-    PYTHONPATH=src python bench/model_card.py --weights frsnet_aa=PATH [--weights frsnet_aa_fast=PATH] \
+    PYTHONPATH=src python scripts/model_card.py --weights frsnet_aa=PATH [--weights frsnet_aa_fast=PATH] \
         --runs runs/bundled_frsnet_aa [--runs ...] -o docs/img --json docs/img/model_card.json
 
 1. Training curves (loss, train EPE, validation EPE vs step) from each run's train.csv / val.csv.

@@ -1,7 +1,7 @@
 """Time SGA (and LGA) on the GANet-sized volume and on the FRSNet-GA head shapes.
 
-Usage: PYTHONPATH=src python bench/sga_speed.py [--threads N] [--repeat R] [--skip-big]
-       PYTHONPATH=src python bench/sga_speed.py --against 449123e   # A/B vs an older sga.py
+Usage: PYTHONPATH=src python scripts/sga_speed.py [--threads N] [--repeat R] [--skip-big]
+       PYTHONPATH=src python scripts/sga_speed.py --against 449123e   # A/B vs an older sga.py
 Prints one line per shape: forward (no grad) and forward+backward milliseconds (best of R).
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Parameters, FLOPs and CPU time of frsnet_ga vs ganet_deep, side by side in one run.
 
-Usage: PYTHONPATH=src python bench/ga_models.py [--size 384x1248] [--ganet-size 384x1248] [--repeat R] [--no-time]
+Usage: PYTHONPATH=src python scripts/ga_models.py [--size 384x1248] [--ganet-size 384x1248] [--repeat R] [--no-time]
 FLOPs: torch.utils.flop_counter.FlopCounterMode (convs, matmuls) plus a hand count of the SGA/LGA
 ops it cannot see: SGA ≈ 43 FLOPs per volume element per layer (4 directions × (5 mul + 4 add +
 ~1 for the max over D) + 3 for the max over directions), LGA = 150 FLOPs (75 multiply-adds) per

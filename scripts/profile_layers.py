@@ -1,6 +1,6 @@
 """Where does a model's time go? Per-module wall time and the top operators (torch.profiler).
 
-Usage: PYTHONPATH=src python bench/profile_layers.py [--models frsnet_aa,aanet] [--size 384x1248]
+Usage: PYTHONPATH=src python scripts/profile_layers.py [--models frsnet_aa,aanet] [--size 384x1248]
                                                       [--precision fp32|bf16] [--threads N] [--top 12]
 One warm-up forward, then one profiled forward (random weights, eval, no_grad) per model. Prints the
 wall time of the extractor, each head and the refinement (forward hooks), then the operators with

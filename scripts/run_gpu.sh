@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # GPU version of the efficiency benchmark (paper Table 3 + growth figure), in under 8 minutes.
 #
-# Usage: bench/run_gpu.sh OUT_DIR
+# Usage: scripts/run_gpu.sh OUT_DIR
 #   env: MODELS (default frsnet_aa,aanet), RESOLUTIONS (default kitti,hd,4k,6k),
 #        PRECISIONS (default "fp32 fp16"), DEVICE (default cuda; cpu only to try the script),
 #        PYTHON (default .venv/bin/python if present, else python3), BUDGET_S (default 300),
@@ -12,7 +12,7 @@
 # (its log stays, its JSON/PNG are not written), so the whole script stays under 8 minutes.
 set -euo pipefail
 
-out="${1:?usage: bench/run_gpu.sh OUT_DIR}"
+out="${1:?usage: scripts/run_gpu.sh OUT_DIR}"
 here="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$here"
 py="${PYTHON:-}"
@@ -31,7 +31,7 @@ export PYTHONPATH="$here/src${PYTHONPATH:+:$PYTHONPATH}"
 
 start=$SECONDS
 {
-  echo "# bench/run_gpu.sh $(date -Is) on $(hostname)"
+  echo "# scripts/run_gpu.sh $(date -Is) on $(hostname)"
   if command -v nvidia-smi >/dev/null; then nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv; fi
   uptime
 } | tee "$log"

@@ -2,7 +2,7 @@
 metadata record: the trainer's record (recipe, steps, data, validation metrics) plus the training
 history, data sources and the model card's measured figures.
 
-    PYTHONPATH=src python bench/bundle_weights.py --model frsnet_aa --weights runs/X/best.safetensors \
+    PYTHONPATH=src python scripts/bundle_weights.py --model frsnet_aa --weights runs/X/best.safetensors \
         --card docs/img/model_card.json --history "run1: ..." [--history "run2: ..."]
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--model", required=True)
     ap.add_argument("--weights", required=True, type=Path)
-    ap.add_argument("--card", type=Path, default=None, help="model_card.json from bench/model_card.py")
+    ap.add_argument("--card", type=Path, default=None, help="model_card.json from scripts/model_card.py")
     ap.add_argument("--history", action="append", default=[], help="one line per training run")
     ap.add_argument("--total-steps", type=int, default=None, help="optimiser steps over all runs of the history")
     ap.add_argument("--hardware", default="2 CPU cores (Intel Xeon, AVX-512/AMX-bf16), bf16 autocast, 1 thread per run")

@@ -1,0 +1,110 @@
+"""Score weights on the real validation pairs (``../shared/devval``), SGBM in the same run.
+
+Every method sees every pair of the manifest; figures are pooled over valid pixels per family
+(Middlebury = the 2005/2006 half-size scenes, KITTI = 2012 + 2015, ETH3D; Middlebury 2001 "map" is
+reported on its own) and binned by ground-truth disparity. Prints a Markdown table; ``--json`` keeps
+everything, per pair included. Validation only: nothing here trains or tunes per image.
+
+    OMP_NUM_THREADS=1 python scripts/devval_score.py --sgbm \\
+        --weights round1=../shared/warmstart/frsnet_aa_fast.safetensors \\
+        --weights r2=runs/campaign_r2b/frsnet_aa_fast.safetensors --passes 1 2 --json out.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from frsnet.data.index import IndexDataset
+from frsnet.eval.evaluate import NetworkPredictor, SGBMPredictor, gt_max_disparity
+from frsnet.eval.metrics import ErrorCounts, error_counts
+
+BINS = (0, 16, 32, 64, 96, 128, math.inf)
+FAMILIES = {"Middlebury 2005/2006 half": "Middlebury", "KITTI 2015 training": "KITTI",
+            "KITTI 2012 training": "KITTI", "ETH3D two-view training": "ETH3D", "Middlebury 2001": "map"}
+
+
+def family(group: str) -> str:
+    return FAMILIES.get(group, group)
+
+
+def score(predict, ds: IndexDataset, label: str) -> dict:
+    fam: dict[str, ErrorCounts] = {}
+    bins: dict[str, ErrorCounts] = {}
+    rows = []
+    t0 = time.perf_counter()
+    for i in range(len(ds)):
+        item = ds[i]
+        pred = predict(item)
+        gt, valid = item["disp"][0].numpy(), item["valid"][0].numpy()
+        c = error_counts(pred, gt, valid)
+        f = family(item["group"])
+        fam.setdefault(f, ErrorCounts())
+        fam[f] += c
+        for lo, hi in zip(BINS[:-1], BINS[1:]):
+            m = valid & (gt >= lo) & (gt < hi)
+            if m.any():
+                key = f"{lo}-{hi}"
+                bins.setdefault(key, ErrorCounts())
+                bins[key] += error_counts(pred, gt, m)
+        rows.append({"name": item["name"], "family": f, **c.metrics()})
+    return {"label": label, "seconds": time.perf_counter() - t0,
+            "families": {k: {**v.metrics(), "pixels": v.n} for k, v in fam.items()},
+            "bins": {k: {**v.metrics(), "pixels": v.n} for k, v in bins.items()}, "pairs": rows}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", default="../shared/devval")
+    ap.add_argument("--model", default="frsnet_aa_fast")
+    ap.add_argument("--weights", action="append", default=[], metavar="LABEL=PATH")
+    ap.add_argument("--passes", type=int, nargs="+", default=[1], choices=[1, 2])
+    ap.add_argument("--sgbm", action="store_true", help="also OpenCV SGBM 3-way, range from each pair's GT")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    import frsnet
+    from frsnet.api import with_passes
+    from frsnet.models.fuse import fuse_batchnorm
+
+    ds = IndexDataset(args.root)
+    results = []
+    if args.sgbm:
+        results.append(score(SGBMPredictor(max_disparity=gt_max_disparity), ds, "sgbm"))
+        print(f"sgbm done ({results[-1]['seconds']:.0f} s)", flush=True)
+    for spec in args.weights:
+        label, path = spec.split("=", 1)
+        net = frsnet.create_model(args.model, weights=path).eval()
+        fuse_batchnorm(net)
+        for p in args.passes:
+            res = score(NetworkPredictor(with_passes(net, p)), ds, f"{label} ({p} pass{'es' if p > 1 else ''})")
+            res["weights"] = path
+            results.append(res)
+            print(f"{res['label']} done ({res['seconds']:.0f} s)", flush=True)
+    fams = ["Middlebury", "KITTI", "ETH3D", "map"]
+    print("\n| method | " + " | ".join(f"{f} EPE / bad-3 / D1" for f in fams) + " | s |")
+    print("|---|" + "---|" * (len(fams) + 1))
+    for r in results:
+        cells = []
+        for f in fams:
+            m = r["families"].get(f)
+            cells.append("–" if m is None else f"{m['epe']:.2f} / {m['bad3']:.1f} % / {m['d1']:.1f} %")
+        print(f"| {r['label']} | " + " | ".join(cells) + f" | {r['seconds']:.0f} |")
+    keys = [f"{lo}-{hi}" for lo, hi in zip(BINS[:-1], BINS[1:])]
+    print("\nbad-3 (%) by ground-truth disparity (px), all families pooled:\n")
+    print("| method | " + " | ".join(keys) + " |")
+    print("|---|" + "---|" * len(keys))
+    for r in results:
+        print(f"| {r['label']} | " + " | ".join(
+            f"{r['bins'][k]['bad3']:.1f}" if k in r["bins"] else "–" for k in keys) + " |")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1, default=float))
+
+
+if __name__ == "__main__":
+    main()
