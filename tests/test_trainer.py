@@ -179,3 +179,31 @@ def test_pseudo_gt_writes_a_kitti_folder_that_trains(tmp_path):
     item = KITTIDataset(out, year=2015, split="trainval")[0]
     assert item["left"].shape == (3, 40, 90)
     assert main(["pseudo-gt", "--data-root", str(tmp_path / "nope"), "-o", str(out)]) == 2
+
+
+def test_max_seconds_stops_cleanly_and_resumes(tmp_path, monkeypatch):
+    """``train.max_seconds``: checkpoint + export at the budget, then the same command goes on."""
+    clock = {"t": 1000.0}
+
+    def fake_time():  # every call advances 1 s: the budget of 5 s runs out after a few steps
+        clock["t"] += 1.0
+        return clock["t"]
+
+    monkeypatch.setattr(T.time, "time", fake_time)
+    cfg = _cfg(tmp_path, "train.steps=50", "train.checkpoint_every=100", "data.length=8", "val.every=0",
+               "train.max_seconds=5", "resume=auto")
+    summary = T.train(cfg)
+    assert summary["stopped_early"] and 0 < summary["step"] < 50
+    assert (tmp_path / "checkpoints" / "last.pt").is_file()
+    assert (tmp_path / "frsnet_aa_tiny.safetensors").is_file()
+    first = summary["step"]
+    summary = T.train(_cfg(tmp_path, "train.steps=50", "train.checkpoint_every=100", "data.length=8",
+                           "val.every=0", "train.max_seconds=5", "resume=auto"))
+    assert summary["step"] > first  # resumed from the checkpoint, not from 0
+
+
+@pytest.mark.parametrize("bad", ["train.lr=.nan", "train.lr=-1", "train.lr=.inf", "train.gamma=0",
+                                 "train.max_seconds=0", "train.max_seconds=.nan"])
+def test_non_finite_or_non_positive_numbers_are_refused(tmp_path, bad):
+    with pytest.raises(ValueError, match=bad.split("=")[0]):
+        _cfg(tmp_path, bad)

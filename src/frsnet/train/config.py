@@ -7,6 +7,7 @@ explicit arguments. See docs/training.md for every key.
 from __future__ import annotations
 
 import copy
+import math
 import os
 import re
 from pathlib import Path
@@ -73,6 +74,7 @@ DEFAULTS: dict = {
         "log_every": 10,
         "checkpoint_every": 100,
         "keep_checkpoints": 2,     # step-numbered checkpoints kept besides last.pt
+        "max_seconds": None,       # wall-clock budget: checkpoint, validate and export, then stop
     },
     "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto"},
     "out_dir": "runs/train",
@@ -195,8 +197,14 @@ def validate(cfg: dict) -> None:
             raise ValueError(f"train.{key} must be a positive integer, got {v!r}")
     if t["epochs"] is not None and (not isinstance(t["epochs"], int) or t["epochs"] < 1):
         raise ValueError(f"train.epochs must be a positive integer or null, got {t['epochs']!r}")
-    if not isinstance(t["lr"], (int, float)) or t["lr"] <= 0:
-        raise ValueError(f"train.lr must be a positive number, got {t['lr']!r}")
+    for key in ("lr", "gamma"):
+        v = t[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise ValueError(f"train.{key} must be a positive finite number, got {v!r}")
+    ms = t.get("max_seconds")
+    if ms is not None and (isinstance(ms, bool) or not isinstance(ms, (int, float)) or not math.isfinite(ms)
+                           or ms <= 0):
+        raise ValueError(f"train.max_seconds must be a positive number of seconds or null, got {ms!r}")
     if t["precision"] not in ("auto", "fp32", "bf16", "fp16"):
         raise ValueError(f"train.precision must be auto|fp32|bf16|fp16, got {t['precision']!r}")
     if t["device"] not in ("auto", "cpu", "cuda"):

@@ -419,8 +419,10 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     grad_clip = float(t["grad_clip"] or 0.0)
     max_nonfinite = int(t["max_nonfinite"])
     run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, time.time(), 0
+    deadline = time.time() + float(t["max_seconds"]) if t.get("max_seconds") else None
+    stop = False  # the wall-clock budget ran out (every rank agrees)
 
-    while state["step"] < total_steps:
+    while state["step"] < total_steps and not stop:
         sampler.set_position(state["epoch"], state["pos"])
         if isinstance(train_set, Augmented):
             train_set.epoch = state["epoch"]
@@ -477,7 +479,9 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             samples += batch_size * info.world_size
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(loss=f"{float(stats[0]):.3f}", epe=f"{float(stats[1]):.2f}")
+                rate = samples / max(time.time() - t_last, 1e-9)  # pairs/s since the last log row
+                bar.set_postfix(loss=f"{float(stats[0]):.3f}", epe=f"{float(stats[1]):.2f}",
+                                pairs_s=f"{rate:.2f}")
             if state["step"] % log_every == 0 or state["step"] == total_steps:
                 now = time.time()
                 row = {"step": state["step"], "epoch": state["epoch"],
@@ -493,16 +497,21 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
                 run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, now, 0
             if val_every and state["step"] % val_every == 0 and state["step"] < total_steps:
                 run_validation()
-            if state["step"] % ck_every == 0 or state["step"] == total_steps:
+            if deadline is not None:
+                stop = D.all_reduce_max(1.0 if time.time() >= deadline else 0.0, device) > 0
+            if state["step"] % ck_every == 0 or state["step"] == total_steps or stop:
                 if info.is_main:
                     checkpoint()
-            if state["step"] >= total_steps:
+            if state["step"] >= total_steps or stop:
                 break
         else:
             state["epoch"] += 1
             state["pos"] = 0
     if bar is not None:
         bar.close()
+    if stop and info.is_main:
+        print(f"frsnet train: train.max_seconds={t['max_seconds']} reached at step {state['step']}: "
+              "validating, exporting and stopping (the same command resumes)", file=sys.stderr)
 
     metrics = run_validation() if val_enabled or real_enabled else None
     if info.is_main:
@@ -518,7 +527,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     D.barrier()
     return {"step": state["step"], "epoch": state["epoch"], "weights": str(out / export_name),
             "val": metrics or state.get("last_val"), "val_real": state.get("last_val_real"),
-            "best_epe": state["best_epe"], "skipped": state["skipped"]}
+            "best_epe": state["best_epe"], "skipped": state["skipped"], "stopped_early": stop}
 
 
 def _resume_path(cfg: dict, ck_dir: Path) -> Path | None:
