@@ -44,3 +44,99 @@ def test_staged_output_never_written_is_an_error(tmp_path):
             out.stage(tmp_path / "x.png").write_bytes(b"1")
             out.stage(tmp_path / "forgotten.png")
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------------------------ publish_together
+import os  # noqa: E402
+import stat  # noqa: E402
+
+from frsnet.io.atomic import clean_stale_temps, is_temp_name, publish_together, temp_path_for  # noqa: E402
+
+
+def _staged(tmp_path, names, old=()):
+    for n in old:
+        (tmp_path / n).write_bytes(b"old " + n.encode())
+    items = []
+    for n in names:
+        t = temp_path_for(tmp_path / n)
+        t.write_bytes(b"new " + n.encode())
+        items.append((t, tmp_path / n))
+    return items
+
+
+@pytest.mark.parametrize("fail_at", [1, 2, 3])
+def test_publish_together_rolls_back_when_a_rename_fails(tmp_path, monkeypatch, fail_at):
+    names = ["a.png", "b.pfm", "c.png"]
+    items = _staged(tmp_path, names, old=["b.pfm"])  # b replaces an older file, a and c are new
+    real, calls = os.replace, []
+
+    def flaky(src, dst):
+        calls.append(dst)
+        if len(calls) == fail_at:
+            raise OSError(28, "No space left on device")
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", flaky)
+    with pytest.raises(OSError, match="No space"):
+        publish_together(items)
+    monkeypatch.setattr(os, "replace", real)
+    # exactly the state before: the new files gone, the replaced one back, no temporaries left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.pfm"]
+    assert (tmp_path / "b.pfm").read_bytes() == b"old b.pfm"
+
+
+def test_publish_together_checks_every_destination_first(tmp_path):
+    items = _staged(tmp_path, ["a.png", "b.png"])
+    (tmp_path / "b.png").mkdir()  # a directory where the second file goes
+    with pytest.raises(IsADirectoryError, match="b.png"):
+        publish_together(items)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.png"]  # a.png never published
+
+
+def test_publish_together_success_and_interrupt(tmp_path, monkeypatch):
+    items = _staged(tmp_path, ["a.png", "b.png"], old=["a.png"])
+    assert publish_together(items) == [tmp_path / "a.png", tmp_path / "b.png"]
+    assert (tmp_path / "a.png").read_bytes() == b"new a.png"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.png"]
+
+    items = _staged(tmp_path, ["a.png", "b.png"])
+    real, calls = os.replace, []
+
+    def ctrl_c(src, dst):
+        calls.append(dst)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        publish_together(items)
+    monkeypatch.setattr(os, "replace", real)
+    assert (tmp_path / "a.png").read_bytes() == b"new a.png"  # the first run's files, as they were
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.png"]
+
+
+def test_published_files_follow_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        atomic_write_bytes(tmp_path / "x.bin", b"1")
+        with StagedOutputs() as out:
+            out.stage(tmp_path / "y.png").write_bytes(b"2")
+        os.umask(0o077)
+        atomic_write_bytes(tmp_path / "z.bin", b"3")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "x.bin").stat().st_mode) == 0o644
+    assert stat.S_IMODE((tmp_path / "y.png").stat().st_mode) == 0o644
+    assert stat.S_IMODE((tmp_path / "z.bin").stat().st_mode) == 0o600
+
+
+def test_temporary_names_and_stale_cleanup(tmp_path):
+    t = temp_path_for(tmp_path / "000001.pfm")
+    assert t.name.startswith(".000001.pfm.frsnet-tmp-") and t.suffix == ".pfm" and is_temp_name(t.name)
+    dead = tmp_path / ".000002.pfm.frsnet-tmp-999999999-abcd.pfm"  # a SIGKILLed writer's (no such pid)
+    dead.write_bytes(b"")
+    keep = tmp_path / ".notes.txt"
+    keep.write_bytes(b"mine")
+    assert clean_stale_temps(tmp_path) == [dead]
+    assert t.exists() and keep.exists()  # a live process's temporary and other hidden files stay

@@ -73,7 +73,8 @@ def read_metadata(path: str | os.PathLike) -> dict:
 def load_weights(model: nn.Module, path: str | os.PathLike) -> dict:
     """Load weights into ``model`` strictly; returns the metadata record.
 
-    Raises ``ValueError`` listing missing / unexpected keys or mismatched shapes.
+    Raises ``ValueError`` listing missing / unexpected keys or mismatched shapes, or naming the file
+    when a tensor holds NaN or infinite values.
     """
     from safetensors.torch import load_file
 
@@ -91,6 +92,9 @@ def load_weights(model: nn.Module, path: str | os.PathLike) -> dict:
         if shapes:
             parts.append("shape mismatch: " + ", ".join(f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}" for k in shapes[:20]))
         raise ValueError(f"weights {path} do not fit {type(model).__name__}: " + "; ".join(parts))
+    bad = sorted(k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all()))
+    if bad:  # a diverged run or a corrupt file: it would predict NaN everywhere
+        raise ValueError(f"weights {path} contain NaN or infinite values in {len(bad)} tensor(s), e.g. {bad[0]}")
     converted = {k: v.to(own[k].dtype) for k, v in state.items()}
     model.load_state_dict(converted, strict=True)
     return read_metadata(path)

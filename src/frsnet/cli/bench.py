@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from .common import CLIError, add_device_options, fail, resolve_device
+from .guards import check_number, check_output_dir
 
 
 def add_parser(sub) -> None:
@@ -43,6 +44,11 @@ def run(args) -> int:
     from frsnet.bench.profile import parse_list, parse_resolution, run_benchmark, write_outputs
 
     try:
+        check_number("--large-mp", args.large_mp, low=0, low_open=True, allow_none=False)
+        check_number("--mem-limit", args.mem_limit, low=0, low_open=True)
+        check_number("--timeout", args.timeout, low=0, low_open=True)
+        check_number("--threads", args.threads, low=1, integer=True)
+        check_output_dir(args.output, "-o")
         device = resolve_device(args.device)
         models = parse_list(args.models)
         if not models:

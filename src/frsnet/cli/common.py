@@ -17,6 +17,13 @@ def fail(message: str, code: int = 2) -> int:
     return code
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line on stderr (exit 2), like every other error."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def add_model_options(parser: argparse.ArgumentParser, default_weights: str | None = "default") -> None:
     g = parser.add_argument_group("model")
     from frsnet.registry import DEFAULT_MODEL

@@ -10,6 +10,7 @@ Exit status: 0 all pairs scored; 1 some pairs failed under ``--keep-going`` (the
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from .common import (
     resolve_device,
     resolve_weights,
 )
+from .guards import check_number, check_output_dir, dataset_files, refuse_overwriting_inputs
 
 DATASETS = ("sceneflow", "kitti2012", "kitti2015", "middlebury", "folder", "index", "motorcycle")
 KITTI = ("kitti2012", "kitti2015")
@@ -33,6 +35,7 @@ FALLBACK_MAX_DISP = 192  # the paper's D (and our networks' max_disparity)
 # Datasets whose SGBM range comes from each pair's ground truth by default (``--max-disp gt``): a mixed
 # manifest has no one range (devval: ETH3D <= 20 px, Middlebury half size up to 116 px).
 GT_RANGE_DATASETS = ("index",)
+KITTI_MAX_PX = 65535 / 256  # the largest disparity a KITTI 16-bit PNG holds
 
 
 def _max_disp_arg(text: str):
@@ -45,8 +48,8 @@ def _max_disp_arg(text: str):
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number of px or 'gt', got {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0 or 'gt', got {text!r}")
     return v
 
 
@@ -220,6 +223,28 @@ def _build_predictor(args):
     }
 
 
+def check_destinations(args, out: Path, dataset) -> None:
+    """Before any work: no report, saved prediction or error map may replace an input file."""
+    import re
+
+    from frsnet.eval.evaluate import _sample_name, safe_stem
+
+    inputs = dataset_files(dataset)
+    if args.predictions is not None:
+        inputs += [p for p in Path(args.predictions).rglob("*") if p.is_file()]
+    w = resolve_weights(args.weights)
+    inputs.append(w if args.method == "network" and w not in (None, "default") else None)
+    dests = [out / n for n in ("per_image.csv", "summary.json", "summary.md")]
+    if args.save_predictions:
+        stems = [safe_stem(_sample_name(dataset, i)) for i in range(len(dataset))]
+        dests += [out / "predictions" / f"{s}_disp{ext}" for s in stems for ext in (".png", ".pfm")]
+    if args.save_errors:  # <rank>_<stem>_error.png: any input of that form in OUT/errors
+        errors = os.path.realpath(out / "errors")
+        dests += [p for p in inputs if p is not None and os.path.realpath(Path(p).parent) == errors
+                  and re.match(r"^\d{3}_.*_error\.png$", Path(p).name)]
+    refuse_overwriting_inputs(dests, inputs, hint="choose another -o folder")
+
+
 def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     from frsnet.eval.evaluate import (
         PairError,
@@ -236,18 +261,26 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         raise CLIError(f"--max-side must be >= 16, got {args.max_side}")
     if args.save_errors < 0:
         raise CLIError(f"--save-errors must be >= 0, got {args.save_errors}")
+    for opt in ("uniqueness", "speckle_window", "speckle_range"):
+        check_number(f"--{opt.replace('_', '-')}", getattr(args, opt), low=0, integer=True)
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CLIError(f"-o {out} exists and is not a directory")
+    check_output_dir(out, "-o")
     predictor, info = _build_predictor(args)
     dataset = _load_dataset(args)
+    check_destinations(args, out, dataset)
     rank_by = args.rank_by or ("d1" if args.dataset in KITTI else "epe")
     pred_dir = out / "predictions"
-    on_pred = (lambda name, d: save_prediction(pred_dir, name, d)) if args.save_predictions else None
+    clipped = []
+
+    def on_pred(name, d):
+        if (d > KITTI_MAX_PX).any():
+            clipped.append(name)
+        save_prediction(pred_dir, name, d)
     try:
         acc, worst = evaluate(
             dataset, predictor, limit=args.limit, keep_going=args.keep_going,
-            keep_worst=args.save_errors, rank_by=rank_by, on_prediction=on_pred, progress=not args.quiet,
+            keep_worst=args.save_errors, rank_by=rank_by, on_prediction=on_pred if args.save_predictions else None,
+            progress=not args.quiet,
         )
     except PairError as exc:
         raise CLIError(f"{exc} (--keep-going scores the other pairs and reports this one as failed)") from None
@@ -284,6 +317,9 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
           + (f", predictions in {pred_dir}" if args.save_predictions else ""))
     if summary.get("markdown_groups"):  # the pooled per-dataset figures are the last lines of stdout
         print("\n" + summary["markdown_groups"], flush=True)
+    if clipped:
+        print(f"frsnet: warning: disparities above {KITTI_MAX_PX:.3f} px saturate in the 16-bit PNG of "
+              f"{len(clipped)} saved prediction(s); the .pfm files have the full values", file=sys.stderr)
     if summary["n_ok"] and not any(summary.get("n_valid_pixels", {}).values()):
         print("frsnet: warning: no pair has any valid ground-truth pixel: nothing was measured",
               file=sys.stderr)

@@ -7,7 +7,9 @@ fast and an optional dependency of one subcommand never breaks the others.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
 
 # subcommand name -> module under frsnet.cli
@@ -23,7 +25,9 @@ SUBCOMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from frsnet.cli.common import OneLineParser
+
+    parser = OneLineParser(
         prog="frsnet",
         description="FRSNet: fast, memory-lean, scalable deep stereo matching (iCFR).",
     )
@@ -42,18 +46,47 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every ``finally`` / ``except BaseException`` removes its
+    temporary files (Python's default for SIGTERM is to die on the spot)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_raises():
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors (one line, exit 2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     from frsnet.cli.common import CLIError, fail
 
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_raises():
+            return int(args.func(args) or 0)
     except CLIError as exc:  # user errors from any subcommand: one line on stderr, exit 2
         return fail(str(exc))
+    except Terminated:
+        print("frsnet: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("frsnet: interrupted", file=sys.stderr)
         return 130

@@ -12,9 +12,12 @@ comment; quote paths containing spaces). Outputs per pair, named after the left 
     NAME_depth.png       16-bit depth in millimetres, 0 = no depth or beyond 65.535 m
     NAME_cloud.ply       coloured binary PLY point cloud in metres (with --ply)
 
-Every pair's files are written to temporary names and renamed together, so a failure never leaves
-half-written output. Errors: one line on stderr, exit status 2; with ``--keep-going`` a batch skips
-bad pairs, lists them in the summary and exits with status 1.
+Every pair's files are written to temporary names and renamed together (rolled back if a rename
+fails), so a failure never leaves half-written output; no output may be the same file as an input
+(checked, like the numbers and the destinations, before any work). Disparities above 255.996 px
+saturate in the 16-bit PNG (a warning says so); the PFM keeps them. Errors: one line on stderr, exit
+status 2; with ``--keep-going`` a batch skips bad pairs, lists them in the summary and exits with
+status 1.
 """
 from __future__ import annotations
 
@@ -36,6 +39,7 @@ from .common import (
     resolve_weights,
     wrap_passes,
 )
+from .guards import check_number
 
 
 def add_parser(sub) -> None:
@@ -66,6 +70,9 @@ def add_parser(sub) -> None:
     add_resize_options(p)
     add_pass_options(p)
     p.set_defaults(func=run)
+
+
+KITTI_MAX_PX = 65535 / 256  # the largest disparity a KITTI 16-bit PNG holds (255.996 px)
 
 
 # ------------------------------------------------------------------------------------ pairs
@@ -137,12 +144,18 @@ def output_names(lefts: list[Path]) -> list[str]:
 
 # ------------------------------------------------------------------------------------ output
 def prepare_output_dir(out: Path) -> bool:
-    """Create ``out`` if needed and check that it is writable; returns whether it was created."""
+    """Create ``out`` if needed and check that it is writable; returns whether it was created.
+
+    Temporary files a killed run left there are removed.
+    """
+    from frsnet.io.atomic import clean_stale_temps
+
     if out.exists() and not out.is_dir():
         raise CLIError(f"{out}: output path exists and is not a directory")
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
+        clean_stale_temps(out)
         fd, probe = tempfile.mkstemp(prefix=".frsnet-write-test.", dir=out)
         os.close(fd)
         os.unlink(probe)
@@ -179,13 +192,34 @@ def _depth_source(args):
         if args.ply:
             raise CLIError("--ply needs depth: give --focal and --baseline, or --calib")
         return None
-    if args.focal <= 0 or args.baseline <= 0:
-        raise CLIError(f"--focal and --baseline must be positive, got {args.focal} and {args.baseline}")
     return {"focal": args.focal, "baseline": args.baseline, "doffs": args.doffs, "cx": None, "cy": None, "fy": None}
 
 
-def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tuple[list[Path], float]:
-    """Write every output of one pair all-or-nothing; returns ``(paths, vmax)``."""
+def output_paths(out: Path, name: str, args, depth_src) -> list[Path]:
+    """Every file one pair writes, in the order :func:`write_outputs` publishes them."""
+    suffixes = ["_disp.png", "_disp.pfm", "_disp_color.png"] + (["_disp.npy"] if args.npy else [])
+    if depth_src is not None:
+        suffixes += ["_depth.pfm", "_depth.png"] + (["_cloud.ply"] if args.ply else [])
+    return [out / f"{name}{s}" for s in suffixes]
+
+
+def check_destinations(out: Path, todo, args, depth_src) -> None:
+    """Before any work: no output is an input (by name, symlink or hard link), none is a folder."""
+    from .guards import refuse_overwriting_inputs
+
+    dests = [p for _lp, _rp, name in todo for p in output_paths(out, name, args, depth_src)]
+    inputs = [p for lp, rp, _name in todo for p in (lp, rp)]
+    inputs += [args.calib, args.left if args.right is None else None]
+    w = resolve_weights(args.weights)
+    inputs.append(w if w not in (None, "default") else None)
+    refuse_overwriting_inputs(dests, inputs, hint="choose another -o folder")
+    for p in dests:
+        if p.is_dir():
+            raise CLIError(f"{p}: a directory is in the way of an output file")
+
+
+def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tuple[list[Path], float, bool]:
+    """Write every output of one pair all-or-nothing; returns ``(paths, vmax, clipped in the PNG)``."""
     import numpy as np
     from PIL import Image, PngImagePlugin
 
@@ -199,6 +233,7 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tupl
     color, vmax = colorize(disp, vmax=args.vmax)
     if args.vmax is None and not (disp > 0).any():
         vmax = 0.0  # nothing valid: report an empty range rather than colorize's placeholder
+    clipped = bool((disp > KITTI_MAX_PX).any())  # saturates in the PNG, kept in the PFM
     with StagedOutputs() as staged:
         Path(staged.stage(out / f"{name}_disp.png")).write_bytes(encode_png16(disparity_to_uint16(disp)))
         write_pfm(staged.stage(out / f"{name}_disp.pfm"), disp)
@@ -217,7 +252,7 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tupl
                 pts, cols = depth_to_points(depth, left_rgb, depth_src["focal"], depth_src.get("cx"),
                                             depth_src.get("cy"), depth_src.get("fy"))
                 Path(staged.stage(out / f"{name}_cloud.ply")).write_bytes(encode_ply(pts, cols))
-    return staged.written, vmax
+    return staged.written, vmax, clipped
 
 
 # ------------------------------------------------------------------------------------ run
@@ -263,7 +298,8 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
     try:
         return write_outputs(out, name, disp, lim, args, depth_src)
     except OSError as exc:
-        raise PairError(f"{out}: cannot write outputs for {left} ({exc.strerror or exc})") from None
+        where = exc.filename or out
+        raise PairError(f"{where}: cannot write outputs for {left} ({exc.strerror or exc})") from None
 
 
 def _load_model(args, device):
@@ -290,8 +326,10 @@ def _load_model(args, device):
 def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     from tqdm import tqdm
 
-    if args.vmax is not None and not args.vmax > 0:
-        raise CLIError(f"--vmax must be positive, got {args.vmax}")
+    check_number("--vmax", args.vmax, low=0, low_open=True)
+    check_number("--focal", args.focal, low=0, low_open=True)
+    check_number("--baseline", args.baseline, low=0, low_open=True)
+    check_number("--doffs", args.doffs, allow_none=False)
     if args.max_side is not None and args.max_side < 8:
         raise CLIError(f"--max-side must be at least 8, got {args.max_side}")
     check_pass_options(args)
@@ -314,16 +352,18 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                 raise CLIError(str(exc)) from None
             failures.append(str(exc))
             print(f"frsnet: skipping pair: {exc}", file=sys.stderr)
+    check_destinations(out, todo, args, depth_src)
     created = prepare_output_dir(out)
     written = 0
     t0 = time.perf_counter()
     vmaxes = []
+    clipped = 0
     try:
         model = wrap_passes(_load_model(args, device), args) if todo else None
         bar = tqdm(todo, desc="predict", unit="pair", file=sys.stderr, disable=True if not batch else None)
         for lp, rp, name in bar:
             try:
-                paths, vmax = _process(model, lp, rp, out, name, args, device, depth_src)
+                paths, vmax, clip = _process(model, lp, rp, out, name, args, device, depth_src)
             except PairError as exc:
                 if not (batch and args.keep_going):
                     where = f" (pair {written + len(failures) + 1} of {len(pairs)})" if batch else ""
@@ -332,6 +372,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                 tqdm.write(f"frsnet: skipping pair: {exc}", file=sys.stderr)
                 continue
             written += 1
+            clipped += clip
             vmaxes.append(vmax)
             if not batch:
                 for p in paths:
@@ -354,6 +395,9 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if failures:
         summary += f"; {len(failures)} failed: " + " | ".join(failures)
     print(summary)
+    if clipped:
+        print(f"frsnet: warning: disparities above {KITTI_MAX_PX:.3f} px saturate in the 16-bit *_disp.png of "
+              f"{clipped} pair(s); *_disp.pfm has the full values", file=sys.stderr)
     if failures and created and written == 0:
         _remove_if_empty(out)
     return 1 if failures else 0

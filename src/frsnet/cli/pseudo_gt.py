@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from .common import CLIError, add_device_options, add_model_options, autocast_dtype, fail, resolve_device, resolve_weights
+from .guards import check_output_dir, dataset_files, refuse_overwriting_inputs
 
 LAYOUT = {2012: ("colored_0", "colored_1", "disp_occ", "disp_noc"),
           2015: ("image_2", "image_3", "disp_occ_0", "disp_noc_0")}
@@ -58,27 +59,38 @@ def _link(src: Path, dst: Path, copy: bool) -> None:
     shutil.copy2(src, dst)
 
 
+def check_destinations(ds, out: Path, year: int, weights) -> None:
+    """Before any work: no prediction or image link may replace an input (e.g. ``-o`` = ``--data-root``)."""
+    lname, rname, occ, noc = LAYOUT[year]
+    dests = [out / sub / lp.name for _n, lp, _rp, _dp, _x in ds.samples for sub in (occ, noc)]
+    inputs = [*dataset_files(ds), weights if weights not in (None, "default") else None]
+    refuse_overwriting_inputs(dests, inputs, hint="-o must not hold the dataset it reads")
+
+
 def run(args) -> int:
     import torch
 
     from frsnet.data.datasets import KITTIDataset
-    from frsnet.io.png16 import write_disparity_png
+    from frsnet.io.atomic import StagedOutputs
+    from frsnet.io.png16 import disparity_to_uint16, encode_png16
     from frsnet.registry import create_model
 
     try:
         root = Path(args.data_root)
         if not root.is_dir():
             raise CLIError(f"--data-root {root} is not a directory")
+        check_output_dir(args.output, "-o")
         year = detect_year(root) if args.year == "auto" else int(args.year)
         device = resolve_device(args.device)
         amp = autocast_dtype(args.precision)
         weights = resolve_weights(args.weights)
         try:
-            model = create_model(args.model if weights in (None, "default") else None, weights=weights)
+            ds = KITTIDataset(root, year=year, split="trainval")
         except (ValueError, FileNotFoundError) as exc:
             raise CLIError(str(exc)) from None
+        check_destinations(ds, Path(args.output) / "training", year, weights)
         try:
-            ds = KITTIDataset(root, year=year, split="trainval")
+            model = create_model(args.model if weights in (None, "default") else None, weights=weights)
         except (ValueError, FileNotFoundError) as exc:
             raise CLIError(str(exc)) from None
     except CLIError as exc:
@@ -100,8 +112,10 @@ def run(args) -> int:
         with torch.no_grad(), (torch.autocast(device.type, dtype=amp) if amp else torch.autocast(device.type, enabled=False)):
             disp = model(item["left"][None].to(device), item["right"][None].to(device))
         d = disp[0, 0].float().cpu().numpy()
-        write_disparity_png(target, d)
-        write_disparity_png(out / noc / lp.name, d)
+        png = encode_png16(disparity_to_uint16(d))
+        with StagedOutputs() as staged:  # both maps or neither
+            staged.stage(target).write_bytes(png)
+            staged.stage(out / noc / lp.name).write_bytes(png)
         _link(lp, out / lname / lp.name, args.copy)
         _link(rp, out / rname / rp.name, args.copy)
         written += 1

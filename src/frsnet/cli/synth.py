@@ -9,13 +9,19 @@ also ``build_dataset("folder", OUT, disp_pattern="disp/*.pfm")``)::
     OUT/disp_png/000000.png   the same as KITTI-style 16-bit PNG (value = round(256 * d), clipped)
     OUT/noc/000000.png        8-bit mask, 255 = left pixel visible in the right view
     OUT/meta.json             the generator settings
+
+Each pair's five files are written to temporary names and published together (:mod:`frsnet.io.atomic`),
+so an interrupted run never leaves a half-written or empty file under a final name; temporaries a
+killed run left behind are hidden (the readers skip them) and removed by the next run into OUT.
 """
 from __future__ import annotations
 
 import json
 import os
+import sys
 
-from frsnet.cli.common import fail
+from frsnet.cli.common import CLIError, fail
+from frsnet.cli.guards import check_number, check_output_dir
 
 
 def add_parser(sub) -> None:
@@ -35,44 +41,68 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+MAX_SIDE = 16384  # larger renders would need tens of GiB
+
+
+def _check(args) -> None:
+    check_number("--count", args.count, low=1, integer=True)
+    check_number("--start", args.start, low=0, integer=True)
+    check_number("--seed", args.seed, low=0, integer=True)
+    check_number("--height", args.height, low=4, high=MAX_SIDE, integer=True)
+    check_number("--width", args.width, low=4, high=MAX_SIDE, integer=True)
+    check_number("--max-disp", args.max_disp, low=0, low_open=True, high=args.width)
+    check_output_dir(args.out, "OUT")
+
+
+def _write_pair(dirs: dict, stem: str, s) -> bool:
+    """Publish one pair's five files together; returns whether the PNG disparity saturated."""
     import numpy as np
     from PIL import Image
+
+    from frsnet.io.atomic import StagedOutputs
+    from frsnet.io.pfm import write_pfm
+
+    png = np.clip(np.round(s.disp * 256.0), 0, 65535).astype(np.uint16)
+    with StagedOutputs() as out:
+        Image.fromarray(np.round(s.left * 255).astype(np.uint8)).save(
+            out.stage(os.path.join(dirs["left"], stem + ".png")), format="PNG")
+        Image.fromarray(np.round(s.right * 255).astype(np.uint8)).save(
+            out.stage(os.path.join(dirs["right"], stem + ".png")), format="PNG")
+        write_pfm(out.stage(os.path.join(dirs["disp"], stem + ".pfm")), s.disp)
+        Image.fromarray(png).save(out.stage(os.path.join(dirs["disp_png"], stem + ".png")), format="PNG")
+        Image.fromarray(s.noc.astype(np.uint8) * 255).save(
+            out.stage(os.path.join(dirs["noc"], stem + ".png")), format="PNG")
+    return bool((s.disp * 256.0 > 65535.5).any())
+
+
+def run(args) -> int:
     from tqdm import tqdm
 
     from frsnet.data.synthetic import SyntheticStereoDataset
-    from frsnet.io.pfm import write_pfm
+    from frsnet.io.atomic import atomic_write_bytes, clean_stale_temps
 
-    if args.count < 1:
-        return fail(f"--count must be >= 1, got {args.count}")
-    if args.start < 0:
-        return fail(f"--start must be >= 0, got {args.start}")
-    if args.height < 4 or args.width < 4:
-        return fail(f"--height/--width must be >= 4, got {args.height}x{args.width}")
-    if args.max_disp is not None and args.max_disp <= 0:
-        return fail(f"--max-disp must be > 0, got {args.max_disp}")
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        return fail(f"output {args.out!r} exists and is not a folder")
+    try:
+        _check(args)
+    except CLIError as exc:
+        return fail(str(exc))
     ds = SyntheticStereoDataset((args.height, args.width), length=args.start + args.count, seed=args.seed,
                                 mode=args.mode, max_disp=args.max_disp, scene=args.scene,
                                 photometric=not args.no_photometric)
     dirs = {k: os.path.join(args.out, k) for k in ("left", "right", "disp", "disp_png", "noc")}
     for d in dirs.values():
         os.makedirs(d, exist_ok=True)
+        clean_stale_temps(d)
+    clean_stale_temps(args.out)
     meta = {"generator": "frsnet.data.synthetic", "seed": args.seed, "start": args.start, "count": args.count,
             "height": args.height, "width": args.width, "mode": args.mode, "scene": args.scene,
             "max_disp": ds.max_disp, "photometric": not args.no_photometric,
             "disparity": "left view, px, x_right = x_left - d"}
-    with open(os.path.join(args.out, "meta.json"), "w") as f:
-        json.dump(meta, f, indent=2)
+    atomic_write_bytes(os.path.join(args.out, "meta.json"), (json.dumps(meta, indent=2) + "\n").encode())
+    clipped = 0
     for i in tqdm(range(args.start, args.start + args.count), desc="synth", unit="pair"):
-        s = ds.sample(i)
-        stem = f"{i:06d}"
-        Image.fromarray(np.round(s.left * 255).astype(np.uint8)).save(os.path.join(dirs["left"], stem + ".png"))
-        Image.fromarray(np.round(s.right * 255).astype(np.uint8)).save(os.path.join(dirs["right"], stem + ".png"))
-        write_pfm(os.path.join(dirs["disp"], stem + ".pfm"), s.disp)
-        png = np.clip(np.round(s.disp * 256.0), 0, 65535).astype(np.uint16)
-        Image.fromarray(png).save(os.path.join(dirs["disp_png"], stem + ".png"))
-        Image.fromarray(s.noc.astype(np.uint8) * 255).save(os.path.join(dirs["noc"], stem + ".png"))
+        clipped += _write_pair(dirs, f"{i:06d}", ds.sample(i))
     print(f"wrote {args.count} pairs to {args.out}")
+    if clipped:
+        print(f"frsnet: warning: disparities above 255.996 px saturate in disp_png/ for {clipped} pair(s); "
+              "disp/*.pfm has the full values", file=sys.stderr)
     return 0

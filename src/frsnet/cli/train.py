@@ -11,7 +11,7 @@ import json
 import os
 import sys
 
-from .common import fail
+from .common import CLIError, OneLineParser, fail
 
 
 def _add_flags(p: argparse.ArgumentParser) -> None:
@@ -40,7 +40,7 @@ def add_parser(sub) -> None:
 
 def _split(args) -> tuple[argparse.Namespace, list[str]]:
     """Flags given after the first override land in ``overrides`` (REMAINDER): parse them here."""
-    flags = argparse.ArgumentParser(prog="frsnet train", add_help=False)
+    flags = OneLineParser(prog="frsnet train", add_help=False)
     _add_flags(flags)
     ns, rest = flags.parse_known_args(args.overrides)
     for k, v in vars(ns).items():
@@ -50,6 +50,22 @@ def _split(args) -> tuple[argparse.Namespace, list[str]]:
     if bad:
         raise ValueError(f"unrecognised argument(s) {' '.join(bad)} (overrides are KEY=VALUE)")
     return args, rest
+
+
+def _preflight(cfg: dict, config_path) -> None:
+    """Before building anything: the numbers, the output folder, and no export over an input file."""
+    from pathlib import Path
+
+    from .guards import check_output_dir, check_train_config, refuse_overwriting_inputs
+
+    check_train_config(cfg)
+    out = Path(str(cfg["out_dir"]))
+    check_output_dir(out, "out_dir")
+    export = cfg["export"].get("name") or f"{cfg['model']['name']}.safetensors"
+    init = cfg.get("init_weights")
+    inputs = [config_path, init if init not in (None, "none", "default") else None]
+    refuse_overwriting_inputs([out / export, out / "best.safetensors", out / "train.csv", out / "val.csv",
+                               out / "val_real.csv"], inputs, hint="choose another out_dir or export.name")
 
 
 def run(args) -> int:
@@ -64,7 +80,9 @@ def run(args) -> int:
             cfg["resume"] = True
         if args.resume_from is not None:
             cfg["resume"] = args.resume_from
-    except (ValueError, FileNotFoundError, ModuleNotFoundError) as exc:
+        if not args.print_config:
+            _preflight(cfg, args.config)
+    except (ValueError, FileNotFoundError, ModuleNotFoundError, CLIError) as exc:
         return fail(str(exc))
     if args.print_config:
         print(json.dumps(cfg, indent=2))

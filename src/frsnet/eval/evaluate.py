@@ -158,7 +158,9 @@ class SGBMPredictor:
         dmax = self.max_disparity(item) if callable(self.max_disparity) else self.max_disparity
         h, w = item["left"].shape[-2:]
         small = scaled_size(h, w, self.max_side)
-        pred = NetworkPredictor(self.matcher(max(1.0, dmax * small[1] / w)), "cpu", None, self.max_side)
+        # a range beyond the image width finds nothing more and only costs memory: capped there
+        pred = NetworkPredictor(self.matcher(min(max(1.0, dmax * small[1] / w), small[1])), "cpu", None,
+                                self.max_side)
         return pred(item)
 
 
@@ -467,15 +469,17 @@ def write_reports(out_dir: str | os.PathLike, acc: MetricAccumulator, info: dict
 
 
 def save_prediction(out_dir: str | os.PathLike, name: str, disp: np.ndarray) -> None:
-    """Write ``disp`` (H, W) px as ``<stem>_disp.png`` (KITTI 16-bit) and ``<stem>_disp.pfm``."""
+    """Write ``disp`` (H, W) px as ``<stem>_disp.png`` (KITTI 16-bit) and ``<stem>_disp.pfm``, together."""
+    from ..io.atomic import StagedOutputs
     from ..io.pfm import write_pfm
-    from ..io.png16 import write_disparity_png
+    from ..io.png16 import disparity_to_uint16, encode_png16
 
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     stem = safe_stem(name)
-    write_disparity_png(d / f"{stem}_disp.png", disp)
-    write_pfm(d / f"{stem}_disp.pfm", disp)
+    with StagedOutputs() as staged:
+        staged.stage(d / f"{stem}_disp.png").write_bytes(encode_png16(disparity_to_uint16(disp)))
+        write_pfm(staged.stage(d / f"{stem}_disp.pfm"), disp)
 
 
 def save_error_maps(out_dir: str | os.PathLike, worst: Iterable[dict], rank_by: str) -> list[Path]:

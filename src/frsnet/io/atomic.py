@@ -1,34 +1,148 @@
 """All-or-nothing file output: write to a temporary file in the target directory, then rename.
 
 ``os.replace`` within one directory is atomic on POSIX and Windows, so a reader (or a crash) never
-sees a half-written file. :class:`StagedOutputs` extends that to a *set* of files (all outputs of one
-stereo pair): every file is written to its temporary name first and the renames happen only once all
-of them succeeded; on any error the temporaries are removed and no target is touched.
+sees a half-written file. :func:`publish_together` extends that to a *set* of files (all outputs of
+one stereo pair): every destination is checked first, then the temporaries are renamed one by one,
+and if a rename fails the ones already published are rolled back (removed, or the file they replaced
+put back). :class:`StagedOutputs` stages such a set and publishes it on success.
+
+Temporary files are named ``.NAME.frsnet-tmp-PID-XXXX.EXT`` (hidden, so the readers skip them; the
+suffix is kept so writers that look at the extension pick the right format) and get the permissions
+of the umask, like any other file the user creates (``mkstemp`` alone gives 0600). They are removed
+on any error, Ctrl-C or SIGTERM; those a SIGKILL leaves behind are removed by
+:func:`clean_stale_temps` the next time a command writes into the same folder.
 """
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import re
 import tempfile
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable, Iterable, Iterator
+
+TMP_MARK = ".frsnet-tmp-"
+_TMP_RE = re.compile(r"^\..*" + re.escape(TMP_MARK) + r"(\d+)-")
+
+
+def _umask_mode() -> int:
+    """``0o666`` less the process umask (read without changing it for more than an instant)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def is_temp_name(name: str) -> bool:
+    """Whether ``name`` is one of our temporary files."""
+    return _TMP_RE.match(name) is not None
 
 
 def temp_path_for(path: str | os.PathLike) -> Path:
     """Create (empty) and return a unique hidden temporary file next to ``path``.
 
-    The temporary name keeps ``path``'s suffix (``.x.1a2b.tmp.png``) so writers that look at the
-    extension still pick the right format.
+    The name is ``.NAME.frsnet-tmp-PID-XXXX.EXT``; its mode follows the umask (0644 under 022).
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}{TMP_MARK}{os.getpid()}-", suffix=path.suffix, dir=path.parent)
+    try:
+        os.fchmod(fd, _umask_mode())
+    finally:
+        os.close(fd)
     return Path(tmp)
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists but belongs to someone else
+        return True
+    return True
+
+
+def clean_stale_temps(directory: str | os.PathLike) -> list[Path]:
+    """Remove temporary files in ``directory`` left by killed frsnet processes; returns them.
+
+    Only names of :func:`is_temp_name` whose process id no longer runs are touched, so a command
+    writing into the same folder at the same time keeps its own.
+    """
+    removed = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    for e in entries:
+        m = _TMP_RE.match(e.name)
+        if m and not _pid_alive(int(m.group(1))):
+            with contextlib.suppress(OSError):
+                if not e.is_dir(follow_symlinks=False):
+                    os.unlink(e.path)
+                    removed.append(Path(e.path))
+    return removed
 
 
 def _remove_quietly(path: Path) -> None:
     with contextlib.suppress(OSError):
         path.unlink()
+
+
+def check_destination(final: str | os.PathLike) -> None:
+    """``OSError`` naming ``final`` if a file cannot be published there (a folder, or parent not writable)."""
+    final = Path(final)
+    if final.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "a directory is in the way", str(final))
+    parent = final.parent
+    if not parent.is_dir():
+        raise FileNotFoundError(errno.ENOENT, "no such directory", str(parent))
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PermissionError(errno.EACCES, "directory is not writable", str(parent))
+
+
+def publish_together(items: Iterable[tuple[str | os.PathLike, str | os.PathLike]]) -> list[Path]:
+    """Rename each ``(temporary, final)`` into place, all or none; returns the final paths.
+
+    Every destination is checked first (:func:`check_destination`). A file a destination already
+    holds is kept under a hard-linked backup name until all renames succeeded, so when a rename
+    fails (or Ctrl-C comes) the published files are removed and the replaced ones restored; then
+    the error is raised again. Temporaries are removed in every case.
+    """
+    items = [(Path(t), Path(f)) for t, f in items]
+    backups: dict[int, Path] = {}
+    done: list[int] = []
+    try:
+        for _, final in items:
+            check_destination(final)
+        for i, (_, final) in enumerate(items):
+            if os.path.lexists(final):
+                backup = temp_path_for(final)
+                os.unlink(backup)
+                try:
+                    os.link(final, backup, follow_symlinks=False)
+                    backups[i] = backup
+                except OSError:  # no hard links here: the old file cannot be restored, go on without
+                    pass
+        for i, (tmp, final) in enumerate(items):
+            os.replace(tmp, final)
+            done.append(i)
+    except BaseException:
+        for i in reversed(done):
+            final = items[i][1]
+            with contextlib.suppress(OSError):
+                if i in backups:
+                    os.replace(backups.pop(i), final)
+                else:
+                    final.unlink()
+        raise
+    finally:
+        for tmp, _ in items:
+            _remove_quietly(tmp)
+        for b in backups.values():
+            _remove_quietly(b)
+    return [f for _, f in items]
 
 
 @contextlib.contextmanager
@@ -37,7 +151,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp = temp_path_for(path)
     try:
         yield tmp
-        os.replace(tmp, path)
+        publish_together([(tmp, path)])
     except BaseException:
         _remove_quietly(tmp)
         raise
@@ -90,9 +204,7 @@ class StagedOutputs:
             for tmp, _ in self._staged:
                 if not tmp.exists() or tmp.stat().st_size == 0:
                     raise OSError(f"output {tmp} was not written")
-            for tmp, target in self._staged:
-                os.replace(tmp, target)
-                self.written.append(target)
+            self.written = publish_together(self._staged)
         finally:
             self.discard()  # no-op for the renamed ones (already gone)
         return self.written

@@ -52,8 +52,15 @@ def _parse_middlebury(path: Path, entries: dict[str, str]) -> dict:
         doffs = _numbers(entries["cam1"])[2] - k[0, 2]
     else:
         doffs = 0.0
+    f = float(k[0, 0])
+    if not (np.isfinite(k).all() and f > 0 and k[1, 1] > 0):
+        raise CalibError(f"{path}: cam0 needs a positive, finite focal length, got {f}")
+    if not (np.isfinite(baseline_mm) and baseline_mm > 0):
+        raise CalibError(f"{path}: non-positive or non-finite baseline {baseline_mm}")
+    if not np.isfinite(doffs):
+        raise CalibError(f"{path}: non-finite doffs {doffs}")
     return {
-        "focal": float(k[0, 0]),
+        "focal": f,
         "fy": float(k[1, 1]),
         "baseline": baseline_mm / 1000.0,
         "cx": float(k[0, 2]),
@@ -68,10 +75,12 @@ def _parse_kitti(path: Path, p_left: list[float], p_right: list[float], fmt: str
         raise CalibError(f"{path}: KITTI projection matrices must have 12 numbers")
     pl, pr = np.array(p_left).reshape(3, 4), np.array(p_right).reshape(3, 4)
     f = float(pl[0, 0])
-    if f <= 0:
+    if not (np.isfinite(pl).all() and np.isfinite(pr).all()):
+        raise CalibError(f"{path}: KITTI projection matrices contain non-finite numbers")
+    if not f > 0:
         raise CalibError(f"{path}: non-positive focal length {f}")
     baseline = (pl[0, 3] - pr[0, 3]) / f
-    if baseline <= 0:
+    if not baseline > 0:
         raise CalibError(f"{path}: left/right projection matrices give a non-positive baseline")
     return {
         "focal": f,
@@ -139,7 +148,8 @@ def disparity_to_depth(disp: np.ndarray, focal: float, baseline: float, doffs: f
     """Depth ``(H, W)`` float32 in the unit of ``baseline``: ``focal * baseline / (disp + doffs)``.
 
     ``disp`` is ``(H, W)`` in px at the resolution ``focal`` refers to. Pixels with ``disp <= 0``
-    (or not finite, or ``disp + doffs <= 0``) have no depth: they are set to 0.
+    (or not finite, or ``disp + doffs <= 0``, or whose depth overflows float32) have no depth: they are
+    set to 0.
     """
     if not (focal > 0 and baseline > 0):
         raise ValueError(f"focal and baseline must be positive, got focal={focal}, baseline={baseline}")
@@ -147,4 +157,7 @@ def disparity_to_depth(disp: np.ndarray, focal: float, baseline: float, doffs: f
     valid = np.isfinite(d) & (d > 0) & (d + doffs > 0)
     z = np.zeros(d.shape, np.float64)
     z[valid] = focal * baseline / (d[valid] + doffs)
-    return z.astype(np.float32)
+    with np.errstate(over="ignore"):
+        z = z.astype(np.float32)
+    z[~np.isfinite(z)] = 0.0  # beyond float32 (an absurd focal length or baseline): no depth, not inf
+    return z
