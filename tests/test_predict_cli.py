@@ -199,11 +199,13 @@ def _bad_cases(tmp_path):
         "pass_factor": ([lp, rp, "--passes", 2, "--pass-factor", 1], "--pass-factor must be a number > 1"),
         "pass_factor_nan": ([lp, rp, "--passes", 2, "--pass-factor", "nan"], "--pass-factor must be"),
         "init_scale_one_pass": ([lp, rp, "--init-scale", 12], "--init-scale needs --passes 2"),
+        "seed_and_passes": ([lp, rp, "--seed", "sgbm", "--passes", 2], "exclude each other"),
+        "seed_range_nan": ([lp, rp, "--seed", "sgbm", "--seed-max-disp", "nan"], "--seed-max-disp must be"),
     }
 
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
-         "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass"]
+         "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -307,3 +309,21 @@ def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: ConstModel().eval())
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out2", "--passes", 2], capsys)
     assert rc == 2 and se.count("\n") == 1 and "seeded iCFR" in se
+
+
+def test_sgbm_seed_starts_the_network_at_the_init_scale(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("cv2")
+    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    calls = []
+    orig = net.forward
+
+    def forward(left, right, init_disp=None, init_scale=None):
+        calls.append((init_disp is not None, init_scale))
+        return orig(left, right, init_disp=init_disp, init_scale=init_scale)
+
+    net.forward = forward
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
+    lp, rp = make_pair(tmp_path / "in", "s")
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--seed", "sgbm", "--seed-max-disp", 16], capsys)
+    assert rc == 0, se
+    assert calls == [(True, net.scales[-2])]

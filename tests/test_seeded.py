@@ -110,3 +110,32 @@ def test_two_pass_is_the_two_calls():
         TwoPass(model, factor=1.0)
     with pytest.raises(ValueError):
         TwoPass(model, init_scale=7)
+
+
+def test_seeded_with_a_given_source_starts_from_it():
+    """With zero heads, Seeded returns its seeder's map (negative values clamped to 0)."""
+    from frsnet.models.passes import Seeded
+
+    model = _plain_model()
+    calls = _zero_heads(model)
+    seeder = lambda left, right: torch.full((left.shape[0], 1, *left.shape[-2:]), 9.0)  # noqa: E731
+    with torch.no_grad():
+        out = Seeded(model, seeder, init_scale=6)(torch.rand(1, 3, H, W), torch.rand(1, 3, H, W))
+    assert torch.allclose(out, torch.full_like(out, 9.0), atol=1e-4) and max(calls) == 6
+    with torch.no_grad():
+        out = Seeded(model, lambda l, r: torch.full((1, 1, H, W), -5.0))(torch.rand(1, 3, H, W),
+                                                                         torch.rand(1, 3, H, W))
+    assert torch.allclose(out, torch.zeros_like(out), atol=1e-4)
+    with pytest.raises(ValueError):
+        Seeded(model, seeder, init_scale=5)
+
+
+def test_sgbm_seed_runs_end_to_end():
+    pytest.importorskip("cv2")
+    from frsnet.eval.sgbm import SGBMMatcher
+    from frsnet.models.passes import Seeded
+
+    model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    with torch.no_grad():
+        out = Seeded(model, SGBMMatcher(max_disparity=32))(torch.rand(1, 3, 64, 128), torch.rand(1, 3, 64, 128))
+    assert out.shape == (1, 1, 64, 128) and torch.isfinite(out).all()

@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .registry import DEFAULT_MODEL  # noqa: E402  (one definition for API, CLI and demo)
+from .registry import DEFAULT_MODEL, DEFAULT_PASSES  # noqa: E402  (one definition for API, CLI and demo)
 
 # Peak memory of a forward pass, measured for frsnet_aa on CPU in fp32: about 1.3 kB per pixel of the
 # prediction resolution at 1280x720 and 1.0 kB at 3240x6144 (19.1 GiB, docs/benchmarks.md), plus a
@@ -153,6 +153,23 @@ def with_passes(model: nn.Module, passes: int = 1, factor: float = 2.0, init_sca
     return TwoPass(model, factor=factor, init_scale=init_scale)
 
 
+def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0,
+              init_scale: int | None = None) -> nn.Module:
+    """``model`` started from a classical disparity map (:class:`~frsnet.models.passes.Seeded`).
+
+    ``seed``: ``"sgbm"`` (OpenCV SGBM 3-way searching ``max_disparity`` px, holes filled).
+    """
+    if seed != "sgbm":
+        raise ValueError(f"unknown seed {seed!r}; choose 'sgbm'")
+    if not hasattr(model, "reach"):
+        raise ValueError(f"a seed needs an FRSNet (seeded iCFR); {type(model).__name__} is not one")
+    from .eval.sgbm import SGBMMatcher, _require_cv2
+    from .models.passes import Seeded
+
+    _require_cv2()
+    return Seeded(model, SGBMMatcher(max_disparity=int(math.ceil(max_disparity))), init_scale=init_scale)
+
+
 def resolve_device(device: torch.device | str) -> torch.device:
     if str(device) == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -227,7 +244,8 @@ def predict(
     device: torch.device | str = "auto",
     precision: str = "fp32",
     max_side: int | None = None,
-    passes: int = 1,
+    passes: int | None = None,
+    seed: str | None = None,
 ) -> np.ndarray:
     """Disparity of the left view of a rectified stereo pair.
 
@@ -243,6 +261,9 @@ def predict(
         max_side: downscale so the longer side is at most this, predict, scale the disparity back.
         passes: 1, or 2 for a half-resolution pass that seeds the full-resolution one
             (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass.
+            ``None``: :data:`frsnet.registry.DEFAULT_PASSES`.
+        seed: ``"sgbm"`` to start the network from an OpenCV SGBM map and let it correct it
+            (:func:`with_seed`; one network pass).
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution.
@@ -256,7 +277,8 @@ def predict(
     was_training = model.training if isinstance(model, nn.Module) else None
     net = load_model(model, weights, dev)
     try:
-        return predict_arrays(with_passes(net, passes), left_f, right_f, dev, precision, max_side)
+        run = with_seed(net, seed) if seed else with_passes(net, DEFAULT_PASSES if passes is None else passes)
+        return predict_arrays(run, left_f, right_f, dev, precision, max_side)
     finally:
         if was_training:
             net.train()

@@ -58,35 +58,52 @@ def add_resize_options(parser: argparse.ArgumentParser) -> None:
 
 
 def add_pass_options(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("passes (seeded iCFR)")
-    g.add_argument("--passes", type=int, default=1, choices=[1, 2],
+    from frsnet.registry import DEFAULT_PASSES
+
+    g = parser.add_argument_group("passes and seeds (seeded iCFR)")
+    g.add_argument("--passes", type=int, default=DEFAULT_PASSES, choices=[1, 2],
                    help="2: a pass at 1/--pass-factor resolution seeds the full-resolution pass, for "
-                        "disparities beyond what one pass reaches (default 1)")
+                        f"disparities beyond what one pass reaches (default {DEFAULT_PASSES})")
     g.add_argument("--pass-factor", type=float, default=2.0, metavar="F",
                    help="down-scaling of the first of two passes (default 2)")
     g.add_argument("--init-scale", type=int, default=None, metavar="S",
-                   help="iCFR scale where the second pass starts (default: the second-coarsest)")
+                   help="iCFR scale where the seeded pass starts (default: the second-coarsest for "
+                        "--passes 2, the second-finest for --seed sgbm)")
+    g.add_argument("--seed", default="none", choices=["none", "sgbm"], dest="seed_method",
+                   help="sgbm: start the network from an OpenCV SGBM map (holes filled) and let it "
+                        "correct it; implies one network pass")
+    g.add_argument("--seed-max-disp", type=float, default=192.0, metavar="PX",
+                   help="SGBM search range for --seed sgbm (px at the prediction resolution; default 192)")
 
 
 def check_pass_options(args) -> None:
-    """CLIError for bad ``--passes`` values, before any work."""
+    """CLIError for bad ``--passes`` / ``--seed`` values, before any work."""
     if not (math.isfinite(args.pass_factor) and args.pass_factor > 1):
         raise CLIError(f"--pass-factor must be a number > 1, got {args.pass_factor}")
-    if args.init_scale is not None and args.passes == 1:
-        raise CLIError("--init-scale needs --passes 2")
+    if args.seed_method != "none" and args.passes != 1:
+        raise CLIError("--seed sgbm and --passes 2 exclude each other (the seed replaces the first pass)")
+    if args.init_scale is not None and args.passes == 1 and args.seed_method == "none":
+        raise CLIError("--init-scale needs --passes 2 or --seed sgbm")
+    if not (math.isfinite(args.seed_max_disp) and 1 <= args.seed_max_disp <= 4096):
+        raise CLIError(f"--seed-max-disp must be a number in [1, 4096], got {args.seed_max_disp}")
 
 
 def wrap_passes(model, args):
-    """The model with the ``--passes`` options applied (CLIError for bad values)."""
+    """The model with the ``--passes`` / ``--seed`` options applied (CLIError for bad values)."""
     from frsnet.api import with_passes
 
     check_pass_options(args)
-    if args.passes == 1:
-        return model
     try:
+        if args.seed_method == "sgbm":
+            from frsnet.api import with_seed
+
+            return with_seed(model, "sgbm", args.seed_max_disp, args.init_scale)
+        if args.passes == 1:
+            return model
         return with_passes(model, args.passes, args.pass_factor, args.init_scale)
-    except ValueError as exc:
-        raise CLIError(f"--passes {args.passes}: {exc}") from None
+    except (ValueError, ImportError) as exc:
+        opt = "--seed sgbm" if args.seed_method == "sgbm" else f"--passes {args.passes}"
+        raise CLIError(f"{opt}: {exc}") from None
 
 
 def resolve_device(name: str) -> torch.device:

@@ -18,7 +18,10 @@ from .common import (
     CLIError,
     add_device_options,
     add_model_options,
+    add_pass_options,
     add_resize_options,
+    check_pass_options,
+    wrap_passes,
     autocast_dtype,
     resolve_device,
     resolve_weights,
@@ -91,6 +94,7 @@ def add_parser(sub) -> None:
     add_model_options(p, default_weights="default")
     add_device_options(p)
     add_resize_options(p)
+    add_pass_options(p)
     sg = p.add_argument_group("SGBM")
     sg.add_argument("--max-disp", type=_max_disp_arg, default=None, metavar="PX|gt",
                     help="SGBM search range in px at full resolution (rounded up to 16), or 'gt': from each "
@@ -213,9 +217,11 @@ def _build_predictor(args):
         model = load_model(args.model, weights, device)
     except (OSError, ValueError, KeyError) as exc:
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
-    pred = NetworkPredictor(model, device, autocast_dtype(args.precision), args.max_side)
+    pred = NetworkPredictor(wrap_passes(model, args), device, autocast_dtype(args.precision), args.max_side)
     return pred, {
         "method": args.model,
+        "passes": args.passes,
+        "seed": args.seed_method,
         "weights": weights or "none (random init)",
         "device": str(device),
         "precision": args.precision,
@@ -263,6 +269,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         raise CLIError(f"--save-errors must be >= 0, got {args.save_errors}")
     for opt in ("uniqueness", "speckle_window", "speckle_range"):
         check_number(f"--{opt.replace('_', '-')}", getattr(args, opt), low=0, integer=True)
+    check_pass_options(args)
     out = Path(args.out)
     check_output_dir(out, "-o")
     predictor, info = _build_predictor(args)

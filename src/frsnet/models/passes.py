@@ -63,3 +63,37 @@ class TwoPass(nn.Module):
             left, right = left.float() / 255.0, right.float() / 255.0
         seed = self.first_pass(left, right)
         return self.model(left, right, init_disp=seed, init_scale=self.init_scale)
+
+
+class Seeded(nn.Module):
+    """Seed the iCFR loop of ``model`` with any disparity source of the network's convention.
+
+    Args:
+        model: an FRSNet.
+        seeder: callable ``(left, right) (B, 3, H, W) -> (B, 1, H, W)`` px, e.g. an
+            :class:`~frsnet.eval.sgbm.SGBMMatcher` (holes filled): the network then corrects a
+            classical map, within ``model.reach(init_scale)``.
+        init_scale: iCFR scale at which the loop starts (default: the second-finest, so the heads
+            correct the seed's small errors at the two finest scales).
+
+    Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(B, 1, H, W)`` px (eval mode only).
+    """
+
+    def __init__(self, model: nn.Module, seeder, init_scale: int | None = None) -> None:
+        super().__init__()
+        scales = tuple(model.scales)
+        if init_scale is None:
+            init_scale = scales[-2] if len(scales) > 1 else scales[0]
+        if init_scale not in scales:
+            raise ValueError(f"init_scale must be one of the iCFR scales {scales}, got {init_scale}")
+        self.model, self.seeder, self.init_scale = model, seeder, int(init_scale)
+        self.train(model.training)
+
+    def forward(self, left: Tensor, right: Tensor) -> Tensor:
+        if self.training:
+            raise RuntimeError("Seeded is an inference wrapper; train the wrapped model itself")
+        if left.dtype == torch.uint8:
+            left, right = left.float() / 255.0, right.float() / 255.0
+        seed = torch.as_tensor(self.seeder(left, right), dtype=torch.float32, device=left.device)
+        seed = seed.clamp(min=0.0)
+        return self.model(left, right, init_disp=seed, init_scale=self.init_scale)
