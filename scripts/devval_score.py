@@ -7,7 +7,11 @@ everything, per pair included. Validation only: nothing here trains or tunes per
 
     OMP_NUM_THREADS=1 python scripts/devval_score.py --sgbm \\
         --weights round1=../shared/warmstart/frsnet_aa_fast.safetensors \\
-        --weights r2=runs/campaign_r2b/frsnet_aa_fast.safetensors --passes 1 2 --json out.json
+        --weights r2=runs/campaign_r2b/frsnet_aa_fast.safetensors --variants p1 p2 sgbm6 --json out.json
+
+Variants: ``p1`` one pass; ``p2`` two passes (half-resolution seed at the second-coarsest scale),
+``p2s6`` the same seeded at scale 6; ``sgbmN`` the network corrects the SGBM map (same per-pair
+range as the SGBM row) from scale N.
 """
 from __future__ import annotations
 
@@ -58,12 +62,24 @@ def score(predict, ds: IndexDataset, label: str) -> dict:
             "bins": {k: {**v.metrics(), "pixels": v.n} for k, v in bins.items()}, "pairs": rows}
 
 
+def _sgbm_seeded(net, sgbm, init_scale: int):
+    """item -> (H, W) px: the network started from SGBM's map (per-pair GT range) at ``init_scale``."""
+
+    def predict(item: dict) -> np.ndarray:
+        seed = torch.from_numpy(sgbm(item))[None, None]
+        with torch.inference_mode():
+            out = net(item["left"][None], item["right"][None], init_disp=seed.clamp(min=0), init_scale=init_scale)
+        return out[0, 0].numpy()
+
+    return predict
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default="../shared/devval")
     ap.add_argument("--model", default="frsnet_aa_fast")
     ap.add_argument("--weights", action="append", default=[], metavar="LABEL=PATH")
-    ap.add_argument("--passes", type=int, nargs="+", default=[1], choices=[1, 2])
+    ap.add_argument("--variants", nargs="+", default=["p1"])
     ap.add_argument("--sgbm", action="store_true", help="also OpenCV SGBM 3-way, range from each pair's GT")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
@@ -77,12 +93,21 @@ def main() -> None:
     if args.sgbm:
         results.append(score(SGBMPredictor(max_disparity=gt_max_disparity), ds, "sgbm"))
         print(f"sgbm done ({results[-1]['seconds']:.0f} s)", flush=True)
+    sgbm = SGBMPredictor(max_disparity=gt_max_disparity)
     for spec in args.weights:
         label, path = spec.split("=", 1)
         net = frsnet.create_model(args.model, weights=path).eval()
         fuse_batchnorm(net)
-        for p in args.passes:
-            res = score(NetworkPredictor(with_passes(net, p)), ds, f"{label} ({p} pass{'es' if p > 1 else ''})")
+        for var in args.variants:
+            if var == "p1":
+                predict = NetworkPredictor(net)
+            elif var.startswith("p2"):
+                predict = NetworkPredictor(with_passes(net, 2, 2.0, int(var[3:]) if "s" in var else None))
+            elif var.startswith("sgbm"):
+                predict = _sgbm_seeded(net, sgbm, int(var[4:]))
+            else:
+                raise SystemExit(f"unknown variant {var!r}")
+            res = score(predict, ds, f"{label} ({var})")
             res["weights"] = path
             results.append(res)
             print(f"{res['label']} done ({res['seconds']:.0f} s)", flush=True)
