@@ -5,6 +5,8 @@
 # hypotheses -D/2 ... D/2-1 give each scale a positive residual of at most (D/2 - 1) = 3 px, so the
 # network's positive reach is 3 * (24+12+6+3) = 135 px, and soft-argmin never quite reaches its last
 # candidate. (The first 100 steps of round 2 ran on 32-176 px before this was noticed.)
+# Devval after 200 steps on [24, 128]: Middlebury better, ETH3D (disparities < 20 px) and the
+# 0-16 px bin worse (bad-3 14 -> 32 %), so from step 250 the lower end is 8 px: more small-range pairs.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml \
 #       init_weights=../shared/warmstart/frsnet_aa_fast.safetensors data.seed=2
@@ -16,7 +18,7 @@ data:
   mode: mixed
   length: 100000
   seed: 2              # a fresh seed per round: round 1 used 0 and 1
-  max_disp: [24, 128]  # per-pair maximum, px
+  max_disp: [8, 128]   # per-pair maximum, px (steps 0-250 of round 2b: [24, 128], which hurt ETH3D)
   vflip: 0.0
 val:
   name: synthetic
@@ -29,10 +31,10 @@ val:
   every: 100
   batch_size: 4
 train:
-  steps: 700
+  steps: 600
   batch_size: 4
   lr: 1.0e-3
-  milestones: [480, 600]
+  milestones: [450, 530]
   gamma: 0.5
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
   grad_clip: 10.0

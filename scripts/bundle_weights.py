@@ -23,6 +23,10 @@ def main() -> None:
     ap.add_argument("--card", type=Path, default=None, help="model_card.json from scripts/model_card.py")
     ap.add_argument("--history", action="append", default=[], help="one line per training run")
     ap.add_argument("--total-steps", type=int, default=None, help="optimiser steps over all runs of the history")
+    ap.add_argument("--pairs-seen", type=int, default=None, help="training pairs over all runs of the history")
+    ap.add_argument("--devval", type=Path, default=None,
+                    help="JSON of scripts/devval_score.py: its figures for LABEL and SGBM go into the metrics")
+    ap.add_argument("--devval-label", default=None, help="the row of --devval that these weights are")
     ap.add_argument("--hardware", default="2 CPU cores (Intel Xeon, AVX-512/AMX-bf16), bf16 autocast, 1 thread per run")
     args = ap.parse_args()
     meta = read_metadata(args.weights)
@@ -51,6 +55,19 @@ def main() -> None:
             "motorcycle": card["motorcycle"].get("sgbm", {}).get("pooled", {}).get("all"),
         }
         meta["metrics"] = {**meta.get("metrics", {}), **measured}
+    if args.devval:
+        rows = {r["label"]: r for r in json.loads(args.devval.read_text())}
+        if args.devval_label not in rows:
+            raise SystemExit(f"{args.devval}: no row {args.devval_label!r}; rows: {sorted(rows)}")
+        fams = lambda r: {k: {m: v[m] for m in ("epe", "bad2", "bad3", "d1", "pixels")}  # noqa: E731
+                          for k, v in r["families"].items()}
+        meta["metrics"] = {**meta.get("metrics", {}), "devval": {
+            "what": "../shared/devval (30 real pairs; validation only), pooled over valid pixels per family; "
+                    "scripts/devval_score.py",
+            "this": {"row": args.devval_label, **fams(rows[args.devval_label])},
+            "sgbm_same_run": fams(rows["sgbm"]) if "sgbm" in rows else None}}
+    if args.pairs_seen is not None:
+        meta["pairs_seen_total"] = args.pairs_seen
     meta.pop("model", None)
     meta.pop("config", None)
     dest = BUNDLED_DIR / f"{args.model}.safetensors"
