@@ -73,7 +73,7 @@ def measure(model_name: str = "frsnet_aa_fast", crop: tuple[int, int] = (192, 38
         b["left"] = b["left"].contiguous(memory_format=torch.channels_last)
         b["right"] = b["right"].contiguous(memory_format=torch.channels_last)
     with torch.no_grad():
-        tags = {p.tag for p in model(b["left"][:1], b["right"][:1])} if batch >= 2 else set()
+        tags = {p.tag for p in model(b["left"], b["right"])}
     model.train()
     weights = {k: v for k, v in RECIPE_WEIGHTS.items() if k in tags}
     loss_fn = MultiScaleLoss(weights, max_disp=float(model.max_disparity))
