@@ -202,3 +202,43 @@ def test_per_pair_max_disp_range():
         SyntheticStereoDataset((H, W), max_disp=[40, 8])
     with pytest.raises(ValueError, match="range"):
         SyntheticStereoDataset((H, W), max_disp=[8, 20, 40])
+
+
+# (mode, max_disp, seed, index) -> mean left, mean right, mean disp, disp at (50, 100), noc pixels: recorded
+# at 96x192 with the single-module generator before it became a package (issue 11), so the split and
+# the new options (off by default) provably leave the pairs as they were. Tolerances absorb only
+# float-library differences between machines; any change to a draw or a formula moves these grossly.
+_FINGERPRINTS = [
+    ("layers", None, 0, 5, 0.118310, 0.132212, 9.00841, 37.45314, 14865),
+    ("photo", None, 2, 17, 0.349790, 0.401526, 15.60766, 22.28051, 13809),
+    ("mixed", [24, 128], 7, 3, 0.516601, 0.432443, 32.10343, 22.54188, 10812),
+    ("layers", [24, 128], 123, 999, 0.486040, 0.341329, 22.18078, 3.32092, 15085),
+    ("photo", [24, 128], 0, 0, 0.551546, 0.356507, 18.41917, 13.92518, 13121),
+    ("mixed", None, 100000, 11, 0.381343, 0.269994, 13.18848, 9.45364, 16109),
+]
+
+
+@pytest.mark.parametrize("mode,max_disp,seed,index,ml,mr,md,d0,noc", _FINGERPRINTS)
+def test_pairs_unchanged_since_the_single_module(mode, max_disp, seed, index, ml, mr, md, d0, noc, monkeypatch):
+    monkeypatch.setenv("FRSNET_PHOTO_DIR", "/nonexistent/frsnet-photos")  # "auto" falls back to skimage
+    kw = dict(size=(96, 192), length=1000, seed=seed, mode=mode, max_disp=max_disp)
+    s = SyntheticStereoDataset(**kw).sample(index)
+    assert float(s.left.mean()) == pytest.approx(ml, abs=2e-6)
+    assert float(s.right.mean()) == pytest.approx(mr, abs=2e-6)
+    assert float(s.disp.mean()) == pytest.approx(md, abs=2e-5)
+    assert float(s.disp[50, 100]) == pytest.approx(d0, abs=2e-5)
+    assert abs(int(s.noc.sum()) - noc) <= 10
+    # the options' "off" values are the defaults, bit for bit
+    for opts in ({"photos": "skimage", "camera": "none"}, {"photos": "auto", "camera": {}}, {"camera": {"jpeg": 0.0}}):
+        t = SyntheticStereoDataset(**kw, **opts).sample(index)
+        for k in ("left", "right", "disp", "noc"):
+            np.testing.assert_array_equal(getattr(t, k), getattr(s, k))
+
+
+def test_warp_consistency_mixed_mode():
+    """``mixed`` dispatches to the two generators tested above; its pairs are as consistent."""
+    ds = SyntheticStereoDataset((H, W), length=6, seed=3, mode="mixed", photometric=False)
+    for i in range(4):
+        s = ds.sample(i)
+        err = np.abs(_warp_right(s.right, s.disp) - s.left).mean(axis=2)
+        assert s.noc.mean() > 0.5 and err[s.noc].mean() < 0.03
