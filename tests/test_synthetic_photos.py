@@ -101,3 +101,18 @@ def test_bad_photo_folders(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="no images"):
         SyntheticStereoDataset((H, W), photos=str(tmp_path / "empty"))
+
+
+def test_synth_cli_photo_and_camera_options(tmp_path, capsys):
+    from frsnet.cli.main import main
+
+    out = tmp_path / "s"
+    assert main(["synth", str(out), "--count", "1", "--height", "48", "--width", "96", "--camera", "default",
+                 "--photos", "none"]) == 0
+    assert (out / "left" / "000000.png").is_file()
+    capsys.readouterr()
+    bad = tmp_path / "bad"
+    assert main(["synth", str(bad), "--count", "1", "--height", "48", "--width", "96",
+                 "--photos", str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--photos" in err and not bad.exists()

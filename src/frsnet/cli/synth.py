@@ -38,6 +38,11 @@ def add_parser(sub) -> None:
     p.add_argument("--max-disp", type=float, default=None,
                    help="largest disparity in px (default: 0.2 * width, i.e. 192 at 960 px)")
     p.add_argument("--no-photometric", action="store_true", help="identical photometry in both views")
+    p.add_argument("--photos", default="skimage", metavar="SRC",
+                   help="photo source: skimage (default), auto (the cache of scripts/fetch_photos.py if "
+                        "present), none, or a folder of images")
+    p.add_argument("--camera", default="none", choices=["none", "default"],
+                   help="camera effects (docs/synthetic.md): none (default) or the default probabilities")
     p.set_defaults(func=run)
 
 
@@ -85,9 +90,13 @@ def run(args) -> int:
         _check(args)
     except CLIError as exc:
         return fail(str(exc))
-    ds = SyntheticStereoDataset((args.height, args.width), length=args.start + args.count, seed=args.seed,
-                                mode=args.mode, max_disp=args.max_disp, scene=args.scene,
-                                photometric=not args.no_photometric)
+    try:
+        ds = SyntheticStereoDataset((args.height, args.width), length=args.start + args.count, seed=args.seed,
+                                    mode=args.mode, max_disp=args.max_disp, scene=args.scene,
+                                    photometric=not args.no_photometric, photos=args.photos,
+                                    camera=args.camera)
+    except (ValueError, FileNotFoundError) as exc:
+        return fail(f"--photos {args.photos}: {exc}" if "photo" in str(exc).lower() else str(exc))
     dirs = {k: os.path.join(args.out, k) for k in ("left", "right", "disp", "disp_png", "noc")}
     for d in dirs.values():
         os.makedirs(d, exist_ok=True)
