@@ -302,3 +302,25 @@ def test_cli_folder_dataset_pfm_gt_png_predictions(tmp_path):
     assert s["n_valid_pixels"]["all"] == 2 * 59
     assert s["pooled"]["all"]["epe"] == pytest.approx((0.25 + 2.0) / 2, abs=1e-6)
     assert s["pooled"]["all"]["bad1"] == pytest.approx(50.0) and s["pooled"]["all"]["d1"] == 0.0
+
+
+def test_reports_are_published_together_or_not_at_all(tmp_path):
+    """A report that cannot be placed (a folder sits at summary.md) leaves no report behind."""
+    import numpy as np
+    import pytest as _pytest
+
+    from frsnet.eval.evaluate import write_reports
+    from frsnet.eval.metrics import MetricAccumulator
+
+    acc = MetricAccumulator()
+    gt = np.full((4, 5), 3.0, np.float32)
+    acc.add("a", gt + 1, gt)
+    out = tmp_path / "rep"
+    (out / "summary.md").mkdir(parents=True)
+    with _pytest.raises(OSError):
+        write_reports(out, acc, {"method": "x", "dataset": "y"})
+    assert sorted(p.name for p in out.iterdir()) == ["summary.md"]  # only the folder that was in the way
+    (out / "summary.md").rmdir()
+    summary = write_reports(out, acc, {"method": "x", "dataset": "y"})
+    assert sorted(p.name for p in out.iterdir()) == ["per_image.csv", "summary.json", "summary.md"]
+    assert "markdown" in summary

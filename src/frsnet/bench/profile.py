@@ -571,10 +571,15 @@ def write_outputs(report: dict, out_dir: str | os.PathLike, stem: str | None = N
     out.mkdir(parents=True, exist_ok=True)
     stem = stem or f"bench-{report['meta']['device']}-{report['meta']['precision']}"
     paths = {"json": out / f"{stem}.json", "markdown": out / f"{stem}.md", "plot": out / f"{stem}.png"}
-    paths["json"].write_text(json.dumps(report, indent=1) + "\n")
-    paths["markdown"].write_text(format_markdown(report))
-    if not plot_growth(report, paths["plot"]):
-        del paths["plot"]
+    from frsnet.io.atomic import StagedOutputs
+
+    with StagedOutputs() as staged:  # the report's files appear together or not at all
+        staged.stage(paths["json"]).write_text(json.dumps(report, indent=1) + "\n")
+        staged.stage(paths["markdown"]).write_text(format_markdown(report))
+        plot_tmp = staged.stage(paths["plot"])
+        if not plot_growth(report, plot_tmp):
+            staged.unstage(paths["plot"])
+            del paths["plot"]
     return {k: str(v) for k, v in paths.items()}
 
 

@@ -429,7 +429,7 @@ def write_reports(out_dir: str | os.PathLike, acc: MetricAccumulator, info: dict
     ``markdown`` (the overall table) and, for grouped data, ``markdown_pairs`` and ``markdown_groups``
     (:func:`pair_table`, :func:`group_table`; ``summary.md`` holds all three).
     """
-    from ..io.atomic import atomic_path
+    from ..io.atomic import StagedOutputs
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -448,22 +448,23 @@ def write_reports(out_dir: str | os.PathLike, acc: MetricAccumulator, info: dict
         cols += [f"{k}_{split}" for k in METRICS] + [f"n_valid_{split}"]
     extra = sorted({k for r in acc.rows for k in r} - set(cols) - {"error"})
     cols += extra + ["error"]
-    with atomic_path(out / "per_image.csv") as tmp:
-        with open(tmp, "w", newline="") as f:
+    title = f"{info.get('method', '?')} on {info.get('dataset', '?')}"
+    md = markdown_table(summary, title)
+    parts = [md]
+    extra_md = {}
+    if summary.get("groups"):
+        extra_md = {"markdown_pairs": pair_table(acc.rows), "markdown_groups": group_table(summary)}
+        parts += list(extra_md.values())
+    with StagedOutputs() as staged:  # the three reports appear together or not at all
+        with open(staged.stage(out / "per_image.csv"), "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
             w.writeheader()
             for r in acc.rows:
                 w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    with atomic_path(out / "summary.json") as tmp:
-        tmp.write_text(json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n")
-    title = f"{info.get('method', '?')} on {info.get('dataset', '?')}"
-    md = markdown_table(summary, title)
-    parts = [md]
-    if summary.get("groups"):
-        summary["markdown_pairs"], summary["markdown_groups"] = pair_table(acc.rows), group_table(summary)
-        parts += [summary["markdown_pairs"], summary["markdown_groups"]]
-    with atomic_path(out / "summary.md") as tmp:
-        tmp.write_text("\n\n".join(parts) + "\n")
+        staged.stage(out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2,
+                                                                 allow_nan=False) + "\n")
+        staged.stage(out / "summary.md").write_text("\n\n".join(parts) + "\n")
+    summary.update(extra_md)
     summary["markdown"] = md
     return summary
 

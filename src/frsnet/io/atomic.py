@@ -190,6 +190,13 @@ class StagedOutputs:
         self._staged.append((tmp, target))
         return tmp
 
+    def unstage(self, path: str | os.PathLike) -> None:
+        """Drop ``path`` from the unit (its temporary file, if written, is removed)."""
+        target = Path(path)
+        for tmp, t in [x for x in self._staged if x[1] == target]:
+            _remove_quietly(tmp)
+            self._staged.remove((tmp, t))
+
     def write_with(self, path: str | os.PathLike, writer: Callable[[Path], object]) -> None:
         """Call ``writer(tmp_path)`` for ``path``."""
         writer(self.stage(path))
