@@ -40,7 +40,7 @@ def main() -> None:
     from frsnet.models.fuse import fuse_batchnorm
 
     ds = IndexDataset(args.root)
-    scenes = {e.scene: i for i, e in enumerate(ds.samples)}
+    scenes = {e.name.split("/", 1)[-1]: i for i, e in enumerate(ds.samples)}
     missing = [s for s in args.scenes if s not in scenes]
     if missing:
         raise SystemExit(f"scenes not in the manifest: {missing}")

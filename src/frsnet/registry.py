@@ -8,7 +8,7 @@ from torch import nn
 
 #: The model that predict, evaluate and the demo use when none is named (docs/model-card.md says why).
 DEFAULT_MODEL = "frsnet_aa_fast"
-DEFAULT_PASSES = 1
+DEFAULT_PASSES = 2
 """Network passes ``frsnet predict``/``evaluate`` and ``frsnet.predict`` use unless told (1 or 2)."""
 
 _BUILDERS: dict[str, Callable[..., nn.Module]] = {}
