@@ -109,3 +109,13 @@ def test_memory_estimate_suggests_a_max_side_that_fits(monkeypatch):
     with pytest.raises(api.InsufficientMemoryError, match="even decoding"):
         api.check_memory(100_000, 100_000, 640, "cpu", "huge.png")
     api.check_memory(40, 60, None, "cpu", "small.png")
+
+
+def test_default_passes_two_for_frsnet_one_for_other_networks():
+    from frsnet.api import default_passes
+    from frsnet.registry import DEFAULT_PASSES
+
+    assert default_passes(ShiftModel(1.0)) == 1
+    assert default_passes(frsnet.create_model("frsnet_aa_fast_tiny")) == DEFAULT_PASSES
+    with pytest.raises(ValueError, match="seeded iCFR"):
+        frsnet.predict(*_pair(), model=ShiftModel(1.0), device="cpu", passes=2)

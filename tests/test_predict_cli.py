@@ -198,7 +198,7 @@ def _bad_cases(tmp_path):
         "dir_and_file": ([tmp_path / "L", rp], "is a directory but"),
         "pass_factor": ([lp, rp, "--passes", 2, "--pass-factor", 1], "--pass-factor must be a number > 1"),
         "pass_factor_nan": ([lp, rp, "--passes", 2, "--pass-factor", "nan"], "--pass-factor must be"),
-        "init_scale_one_pass": ([lp, rp, "--init-scale", 12], "--init-scale needs --passes 2"),
+        "init_scale_one_pass": ([lp, rp, "--passes", 1, "--init-scale", 12], "--init-scale needs --passes 2"),
         "seed_and_passes": ([lp, rp, "--seed", "sgbm", "--passes", 2], "exclude each other"),
         "seed_range_nan": ([lp, rp, "--seed", "sgbm", "--seed-max-disp", "nan"], "--seed-max-disp must be"),
     }

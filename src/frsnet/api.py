@@ -140,6 +140,11 @@ def load_model(
     return model.to(device).eval()
 
 
+def default_passes(model: nn.Module) -> int:
+    """:data:`~frsnet.registry.DEFAULT_PASSES` for a model that can be seeded (an FRSNet), else 1."""
+    return DEFAULT_PASSES if hasattr(model, "reach") else 1
+
+
 def with_passes(model: nn.Module, passes: int = 1, factor: float = 2.0, init_scale: int | None = None) -> nn.Module:
     """``model`` for ``passes == 1``; for 2, a :class:`~frsnet.models.passes.TwoPass` around it."""
     if passes == 1:
@@ -261,7 +266,7 @@ def predict(
         max_side: downscale so the longer side is at most this, predict, scale the disparity back.
         passes: 1, or 2 for a half-resolution pass that seeds the full-resolution one
             (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass.
-            ``None``: :data:`frsnet.registry.DEFAULT_PASSES`.
+            ``None``: :data:`frsnet.registry.DEFAULT_PASSES` for an FRSNet, 1 for other networks.
         seed: ``"sgbm"`` to start the network from an OpenCV SGBM map and let it correct it
             (:func:`with_seed`; one network pass).
 
@@ -277,7 +282,7 @@ def predict(
     was_training = model.training if isinstance(model, nn.Module) else None
     net = load_model(model, weights, dev)
     try:
-        run = with_seed(net, seed) if seed else with_passes(net, DEFAULT_PASSES if passes is None else passes)
+        run = with_seed(net, seed) if seed else with_passes(net, default_passes(net) if passes is None else passes)
         return predict_arrays(run, left_f, right_f, dev, precision, max_side)
     finally:
         if was_training:

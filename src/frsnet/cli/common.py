@@ -61,9 +61,10 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     from frsnet.registry import DEFAULT_PASSES
 
     g = parser.add_argument_group("passes and seeds (seeded iCFR)")
-    g.add_argument("--passes", type=int, default=DEFAULT_PASSES, choices=[1, 2],
+    g.add_argument("--passes", type=int, default=None, choices=[1, 2],
                    help="2: a pass at 1/--pass-factor resolution seeds the full-resolution pass, for "
-                        f"disparities beyond what one pass reaches (default {DEFAULT_PASSES})")
+                        f"disparities beyond what one pass reaches (default {DEFAULT_PASSES} for FRSNet "
+                        "models, 1 for the single-scale baselines)")
     g.add_argument("--pass-factor", type=float, default=2.0, metavar="F",
                    help="down-scaling of the first of two passes (default 2)")
     g.add_argument("--init-scale", type=int, default=None, metavar="S",
@@ -80,7 +81,7 @@ def check_pass_options(args) -> None:
     """CLIError for bad ``--passes`` / ``--seed`` values, before any work."""
     if not (math.isfinite(args.pass_factor) and args.pass_factor > 1):
         raise CLIError(f"--pass-factor must be a number > 1, got {args.pass_factor}")
-    if args.seed_method != "none" and args.passes != 1:
+    if args.seed_method != "none" and args.passes == 2:
         raise CLIError("--seed sgbm and --passes 2 exclude each other (the seed replaces the first pass)")
     if args.init_scale is not None and args.passes == 1 and args.seed_method == "none":
         raise CLIError("--init-scale needs --passes 2 or --seed sgbm")
@@ -98,9 +99,12 @@ def wrap_passes(model, args):
             from frsnet.api import with_seed
 
             return with_seed(model, "sgbm", args.seed_max_disp, args.init_scale)
-        if args.passes == 1:
+        from frsnet.api import default_passes
+
+        passes = default_passes(model) if args.passes is None else args.passes
+        if passes == 1:
             return model
-        return with_passes(model, args.passes, args.pass_factor, args.init_scale)
+        return with_passes(model, passes, args.pass_factor, args.init_scale)
     except (ValueError, ImportError) as exc:
         opt = "--seed sgbm" if args.seed_method == "sgbm" else f"--passes {args.passes}"
         raise CLIError(f"{opt}: {exc}") from None

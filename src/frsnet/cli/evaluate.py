@@ -217,10 +217,12 @@ def _build_predictor(args):
         model = load_model(args.model, weights, device)
     except (OSError, ValueError, KeyError) as exc:
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
+    from frsnet.api import default_passes
+
     pred = NetworkPredictor(wrap_passes(model, args), device, autocast_dtype(args.precision), args.max_side)
     return pred, {
         "method": args.model,
-        "passes": args.passes,
+        "passes": 1 if args.seed_method != "none" else (args.passes or default_passes(model)),
         "seed": args.seed_method,
         "weights": weights or "none (random init)",
         "device": str(device),
