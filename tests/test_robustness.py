@@ -366,3 +366,40 @@ def test_sigterm_removes_temporaries_and_keeps_pairs_whole(tmp_path):
     assert not any(".frsnet-tmp-" in n for v in names.values() for n in v), names
     stems = {sub: [n.split(".")[0] for n in v] for sub, v in names.items()}
     assert len({tuple(v) for v in stems.values()}) == 1 and len(stems["noc"]) >= 2  # every pair whole
+
+
+def test_internal_error_is_one_line_exit_1_and_debug_shows_it(capsys, monkeypatch):
+    import frsnet.cli.main as M
+
+    def boom(args):
+        raise RuntimeError("something\nunexpected")
+
+    orig = M.build_parser
+
+    def build():  # the `models` subcommand fails with a bug-like exception
+        p = orig()
+        for action in p._subparsers._group_actions:
+            action.choices["models"].set_defaults(func=boom)
+        return p
+
+    monkeypatch.setattr(M, "build_parser", build)
+    assert M.main(["models"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error: RuntimeError: something unexpected" in err
+    assert "Traceback" not in err and "--debug" in err
+    with pytest.raises(RuntimeError):
+        M.main(["--debug", "models"])
+
+
+def test_fifo_input_is_refused_not_waited_on(tmp_path, capsys):
+    import os
+
+    from frsnet.cli.main import main as cli_main
+
+    fifo = tmp_path / "left.png"
+    os.mkfifo(fifo)
+    other = tmp_path / "right.png"
+    other.write_bytes(b"x")
+    rc = cli_main(["predict", str(fifo), str(other), "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "not a regular file" in err

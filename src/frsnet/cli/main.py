@@ -34,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     from frsnet import __version__
 
     parser.add_argument("--version", action="version", version=f"frsnet {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an internal error (default: one line, exit 1)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in SUBCOMMANDS.items():
         try:
@@ -90,6 +92,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("frsnet: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug or an unforeseen failure: one line and a hint, not a traceback
+        if args.debug:
+            raise
+        msg = " ".join(str(exc).split()) or "no message"
+        print(f"frsnet: internal error: {type(exc).__name__}: {msg} (rerun with `frsnet --debug "
+              f"{args.command} ...` for the traceback, and please report it)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -40,6 +40,8 @@ def _open(path: Path):
         raise ImageReadError(f"{path}: no such file")
     if path.is_dir():
         raise ImageReadError(f"{path}: is a directory, not an image")
+    if not path.is_file():  # a FIFO, socket or device: reading it could block forever
+        raise ImageReadError(f"{path}: not a regular file (FIFO, socket or device), not an image")
     try:
         with _no_pixel_limit():
             return Image.open(path)
