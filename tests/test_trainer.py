@@ -207,3 +207,16 @@ def test_max_seconds_stops_cleanly_and_resumes(tmp_path, monkeypatch):
 def test_non_finite_or_non_positive_numbers_are_refused(tmp_path, bad):
     with pytest.raises(ValueError, match=bad.split("=")[0]):
         _cfg(tmp_path, bad)
+
+
+def test_a_pickle_checkpoint_is_refused_without_torch_advice(tmp_path):
+    import collections
+    import pickle
+
+    p = tmp_path / "evil.pt"
+    with open(p, "wb") as f:  # an arbitrary class in the pickle: weights_only refuses it
+        pickle.dump({"format": T.CKPT_FORMAT, "x": collections.Counter("ab")}, f)
+    with pytest.raises(ValueError) as info:
+        T.load_checkpoint(p)
+    msg = str(info.value)
+    assert "not a readable frsnet checkpoint" in msg and "weights_only=False" not in msg

@@ -194,8 +194,10 @@ def load_checkpoint(path: Path) -> dict:
         raise FileNotFoundError(f"checkpoint not found: {path}")
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise ValueError(f"{path} is not a readable frsnet checkpoint: {exc}") from exc
+    except Exception as exc:  # torch's message suggests weights_only=False: never do that here
+        kind = "it holds objects other than tensors and plain data (a pickle we will not run)" \
+            if "weights_only" in str(exc) or "Unpickl" in type(exc).__name__ else type(exc).__name__
+        raise ValueError(f"{path} is not a readable frsnet checkpoint: {kind}") from None
     if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
         raise ValueError(f"{path} is not a frsnet training checkpoint (format {CKPT_FORMAT})")
     return ck
