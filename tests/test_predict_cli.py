@@ -327,3 +327,11 @@ def test_sgbm_seed_starts_the_network_at_the_init_scale(tmp_path, capsys, monkey
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--seed", "sgbm", "--seed-max-disp", 16], capsys)
     assert rc == 0, se
     assert calls == [(True, net.scales[-2])]
+
+
+def test_degenerate_pair_warns_and_gives_zeros(tmp_path, fake_model, capsys):
+    lp, rp = make_pair(tmp_path / "in", "thin", h=40, w=1)
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out"], capsys)
+    assert rc == 0 and "warning" in se and "returning 0" in se and se.count("\n") == 1
+    np.testing.assert_array_equal(read_pfm(tmp_path / "out" / "thin_l_disp.pfm"), 0.0)
+    assert fake_model.seen == []  # the network never ran on it

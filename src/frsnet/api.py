@@ -190,6 +190,14 @@ def _autocast(device: torch.device, precision: str):
     return torch.autocast(device_type=device.type, dtype=dtypes[precision])
 
 
+MIN_MATCH_SIDE = 8
+"""A pair narrower or lower than this (px) has nothing to match: :func:`predict_arrays` returns zeros."""
+
+
+class DegenerateInputWarning(UserWarning):
+    """The pair is too small to match; the disparity returned is 0 everywhere."""
+
+
 @torch.no_grad()
 def predict_arrays(
     model: nn.Module,
@@ -213,6 +221,12 @@ def predict_arrays(
         raise ValueError(f"left and right images differ in size: {left.shape} vs {right.shape}")
     device = torch.device(device)
     h, w = left.shape[:2]
+    if min(h, w) < MIN_MATCH_SIDE:  # nothing to match across: a defined result instead of noise
+        import warnings
+
+        warnings.warn(f"a {w}x{h} pair is smaller than {MIN_MATCH_SIDE} px on a side: no disparity can be "
+                      "matched, returning 0 everywhere", DegenerateInputWarning, stacklevel=2)
+        return np.zeros((h, w), np.float32)
     ph, pw = prediction_size(h, w, max_side)
     x = torch.from_numpy(np.stack([left, right])).permute(0, 3, 1, 2).to(device)  # (2, 3, H, W)
     if (ph, pw) != (h, w):

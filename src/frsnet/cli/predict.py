@@ -289,8 +289,17 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
         raise PairError(str(exc)) from None
     if lim.shape != rim.shape:
         raise PairError(f"{right}: size differs from the left image {left}")
+    import warnings
+
+    from frsnet.api import DegenerateInputWarning
+
     try:
-        disp = predict_arrays(model, lim, rim, device, args.precision, args.max_side)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", DegenerateInputWarning)
+            disp = predict_arrays(model, lim, rim, device, args.precision, args.max_side)
+        for w in caught:
+            if issubclass(w.category, DegenerateInputWarning):
+                print(f"frsnet: warning: {left}: {w.message}", file=sys.stderr)
     except (torch.cuda.OutOfMemoryError, MemoryError):
         raise PairError(f"{left}: out of memory while predicting; try a smaller --max-side") from None
     except ValueError as exc:
