@@ -90,10 +90,10 @@ def main() -> None:
 
     ds = IndexDataset(args.root)
     results = []
+    sgbm = SGBMPredictor(max_disparity=gt_max_disparity)  # the SGBM row and the sgbmN seeds alike
     if args.sgbm:
-        results.append(score(SGBMPredictor(max_disparity=gt_max_disparity), ds, "sgbm"))
+        results.append(score(sgbm, ds, "sgbm"))
         print(f"sgbm done ({results[-1]['seconds']:.0f} s)", flush=True)
-    sgbm = SGBMPredictor(max_disparity=gt_max_disparity)
     for spec in args.weights:
         label, path = spec.split("=", 1)
         net = frsnet.create_model(args.model, weights=path).eval()

@@ -13,13 +13,7 @@
 set -euo pipefail
 
 out="${1:?usage: scripts/gpu_train_burst.sh OUT_DIR}"
-here="$(cd "$(dirname "$0")/.." && pwd)"
-cd "$here"
-py="${PYTHON:-}"
-if [[ -z "$py" ]]; then
-  if [[ -x .venv/bin/python ]]; then py=.venv/bin/python; else py=python3; fi
-fi
-export PYTHONPATH="$here/src${PYTHONPATH:+:$PYTHONPATH}"
+source "$(dirname "$0")/repo_env.sh"
 mkdir -p "$out"
 log="$out/burst.log"
 model="${MODEL:-frsnet_aa_fast}"

@@ -13,12 +13,7 @@
 set -euo pipefail
 
 out="${1:?usage: scripts/run_gpu.sh OUT_DIR}"
-here="$(cd "$(dirname "$0")/.." && pwd)"
-cd "$here"
-py="${PYTHON:-}"
-if [[ -z "$py" ]]; then
-  if [[ -x .venv/bin/python ]]; then py=.venv/bin/python; else py=python3; fi
-fi
+source "$(dirname "$0")/repo_env.sh"
 models="${MODELS:-frsnet_aa,aanet}"
 resolutions="${RESOLUTIONS:-kitti,hd,4k,6k}"
 precisions="${PRECISIONS:-fp32 fp16}"
@@ -27,7 +22,6 @@ budget="${BUDGET_S:-300}"
 total="${TOTAL_S:-470}"
 mkdir -p "$out"
 log="$out/run_gpu.log"
-export PYTHONPATH="$here/src${PYTHONPATH:+:$PYTHONPATH}"
 
 start=$SECONDS
 {

@@ -175,6 +175,15 @@ def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0
     return Seeded(model, SGBMMatcher(max_disparity=int(math.ceil(max_disparity))), init_scale=init_scale)
 
 
+def with_options(model: nn.Module, passes: int | None = None, seed: str | None = None, factor: float = 2.0,
+                 init_scale: int | None = None, seed_max_disparity: float = 192.0) -> nn.Module:
+    """``model`` with the inference options of ``frsnet.predict`` / ``frsnet predict`` applied: a
+    ``seed`` (:func:`with_seed`), else ``passes`` (``None``: :func:`default_passes`; :func:`with_passes`)."""
+    if seed:
+        return with_seed(model, seed, seed_max_disparity, init_scale)
+    return with_passes(model, default_passes(model) if passes is None else passes, factor, init_scale)
+
+
 def resolve_device(device: torch.device | str) -> torch.device:
     if str(device) == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -296,8 +305,7 @@ def predict(
     was_training = model.training if isinstance(model, nn.Module) else None
     net = load_model(model, weights, dev)
     try:
-        run = with_seed(net, seed) if seed else with_passes(net, default_passes(net) if passes is None else passes)
-        return predict_arrays(run, left_f, right_f, dev, precision, max_side)
+        return predict_arrays(with_options(net, passes, seed), left_f, right_f, dev, precision, max_side)
     finally:
         if was_training:
             net.train()

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import torch
@@ -44,14 +43,10 @@ def save_weights(model: nn.Module, path: str | os.PathLike, metadata: dict | Non
         tensors[k] = v.contiguous()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        save_file(tensors, tmp, metadata={META_KEY: json.dumps(record, sort_keys=True)})
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    from .io.atomic import atomic_path
+
+    with atomic_path(path) as tmp:  # the shared writer: temporary name, umask permissions, rename
+        save_file(tensors, str(tmp), metadata={META_KEY: json.dumps(record, sort_keys=True)})
 
 
 def read_metadata(path: str | os.PathLike) -> dict:

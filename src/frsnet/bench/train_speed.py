@@ -11,27 +11,17 @@ wall-clock split into phases.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import statistics
 import time
 
 import torch
 
+from frsnet.api import _autocast
+from frsnet.eval.evaluate import _sync
+
 RECIPE_WEIGHTS = {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2,
                   "head@6/l2": 0.2}
-
-
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-def _autocast(device: torch.device, precision: str):
-    if precision == "fp32":
-        return contextlib.nullcontext()
-    dtype = {"bf16": torch.bfloat16, "fp16": torch.float16}[precision]
-    return torch.autocast(device_type=device.type, dtype=dtype)
 
 
 def make_batch(crop: tuple[int, int], batch: int, max_disp: float = 64.0, seed: int = 0) -> dict:

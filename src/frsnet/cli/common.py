@@ -91,22 +91,14 @@ def check_pass_options(args) -> None:
 
 def wrap_passes(model, args):
     """The model with the ``--passes`` / ``--seed`` options applied (CLIError for bad values)."""
-    from frsnet.api import with_passes
+    from frsnet.api import with_options
 
     check_pass_options(args)
+    seed = None if args.seed_method == "none" else args.seed_method
     try:
-        if args.seed_method == "sgbm":
-            from frsnet.api import with_seed
-
-            return with_seed(model, "sgbm", args.seed_max_disp, args.init_scale)
-        from frsnet.api import default_passes
-
-        passes = default_passes(model) if args.passes is None else args.passes
-        if passes == 1:
-            return model
-        return with_passes(model, passes, args.pass_factor, args.init_scale)
+        return with_options(model, args.passes, seed, args.pass_factor, args.init_scale, args.seed_max_disp)
     except (ValueError, ImportError) as exc:
-        opt = "--seed sgbm" if args.seed_method == "sgbm" else f"--passes {args.passes}"
+        opt = f"--seed {seed}" if seed else f"--passes {args.passes}"
         raise CLIError(f"{opt}: {exc}") from None
 
 

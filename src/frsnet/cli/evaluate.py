@@ -38,7 +38,7 @@ FALLBACK_MAX_DISP = 192  # the paper's D (and our networks' max_disparity)
 # Datasets whose SGBM range comes from each pair's ground truth by default (``--max-disp gt``): a mixed
 # manifest has no one range (devval: ETH3D <= 20 px, Middlebury half size up to 116 px).
 GT_RANGE_DATASETS = ("index",)
-KITTI_MAX_PX = 65535 / 256  # the largest disparity a KITTI 16-bit PNG holds
+from frsnet.io.png16 import MAX_DISPARITY as KITTI_MAX_PX  # noqa: E402  (255.996 px)
 
 
 def _max_disp_arg(text: str):

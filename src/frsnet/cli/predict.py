@@ -72,7 +72,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-KITTI_MAX_PX = 65535 / 256  # the largest disparity a KITTI 16-bit PNG holds (255.996 px)
+from frsnet.io.png16 import MAX_DISPARITY as KITTI_MAX_PX  # noqa: E402  (255.996 px)
 
 
 # ------------------------------------------------------------------------------------ pairs

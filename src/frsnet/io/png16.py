@@ -19,6 +19,7 @@ import numpy as np
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DISP_SCALE = 256.0  # KITTI: stored value per pixel of disparity
+MAX_DISPARITY = 65535 / DISP_SCALE  # the largest disparity the 16-bit PNG holds (255.996 px)
 DEPTH_SCALE = 1000.0  # stored value per metre (millimetres)
 
 

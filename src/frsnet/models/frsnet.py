@@ -143,11 +143,9 @@ class FRSNet(nn.Module):
                 pos += float(hyp[-1]) * s
         return neg, pos
 
-    def _seed(self, init_disp: Tensor, init_scale: int, b: int, size: tuple[int, int],
-              padded: tuple[int, int], grid: tuple[int, int]) -> Tensor:
-        """``init_disp (B, 1, h, w)`` px of its own width → ``(B, 1, *grid)`` px at scale ``init_scale``."""
-        if init_scale not in self.scales:
-            raise ValueError(f"init_scale must be one of the iCFR scales {self.scales}, got {init_scale}")
+    def _seed(self, init_disp: Tensor, b: int, size: tuple[int, int], padded: tuple[int, int],
+              grid: tuple[int, int]) -> Tensor:
+        """``init_disp (B, 1, h, w)`` px of its own width → ``(B, 1, *grid)`` px on the seeded scale's grid."""
         if not isinstance(init_disp, Tensor) or init_disp.dim() != 4 or init_disp.shape[1] != 1 \
                 or init_disp.shape[0] != b or init_disp.numel() == 0:
             shape = tuple(init_disp.shape) if isinstance(init_disp, Tensor) else type(init_disp).__name__
@@ -178,8 +176,9 @@ class FRSNet(nn.Module):
         scales = self.scales
         if init_disp is not None:
             init_scale = self.scales[0] if init_scale is None else int(init_scale)
-            grid = tuple(feats[init_scale].shape[-2:]) if init_scale in feats else (1, 1)
-            disp = self._seed(init_disp, init_scale, b, (h, w), tuple(lp.shape[-2:]), grid)
+            if init_scale not in self.scales:
+                raise ValueError(f"init_scale must be one of the iCFR scales {self.scales}, got {init_scale}")
+            disp = self._seed(init_disp, b, (h, w), tuple(lp.shape[-2:]), tuple(feats[init_scale].shape[-2:]))
             scales = tuple(s for s in self.scales if s <= init_scale)
         elif init_scale is not None:
             raise ValueError("init_scale needs init_disp")

@@ -18,7 +18,48 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 
-class TwoPass(nn.Module):
+def _check_scale(model: nn.Module, init_scale: int | None, default_index: int) -> int:
+    scales = tuple(model.scales)
+    if init_scale is None:
+        init_scale = scales[default_index] if len(scales) > 1 else scales[0]
+    if init_scale not in scales:
+        raise ValueError(f"init_scale must be one of the iCFR scales {scales}, got {init_scale}")
+    return int(init_scale)
+
+
+class Seeded(nn.Module):
+    """Seed the iCFR loop of ``model`` with any disparity source of the network's convention.
+
+    Args:
+        model: an FRSNet.
+        seeder: callable ``(left, right) (B, 3, H, W) -> (B, 1, H, W)`` px, e.g. an
+            :class:`~frsnet.eval.sgbm.SGBMMatcher` (holes filled): the network then corrects a
+            classical map, within ``model.reach(init_scale)``; negative values are clamped to 0.
+        init_scale: iCFR scale at which the loop starts (default: the second-finest, so the heads
+            correct the seed's small errors at the two finest scales).
+
+    Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(B, 1, H, W)`` px (eval mode only).
+    """
+
+    def __init__(self, model: nn.Module, seeder, init_scale: int | None = None) -> None:
+        super().__init__()
+        self.model, self.seeder, self.init_scale = model, seeder, _check_scale(model, init_scale, -2)
+        self.train(model.training)
+
+    def seed(self, left: Tensor, right: Tensor) -> Tensor:
+        """``(B, 1, H, W)`` px at full resolution: where the loop starts."""
+        seed = torch.as_tensor(self.seeder(left, right), dtype=torch.float32, device=left.device)
+        return seed.clamp(min=0.0)
+
+    def forward(self, left: Tensor, right: Tensor) -> Tensor:
+        if self.training:
+            raise RuntimeError(f"{type(self).__name__} is an inference wrapper; train the wrapped model itself")
+        if left.dtype == torch.uint8:
+            left, right = left.float() / 255.0, right.float() / 255.0
+        return self.model(left, right, init_disp=self.seed(left, right), init_scale=self.init_scale)
+
+
+class TwoPass(Seeded):
     """Wrap an :class:`~frsnet.models.frsnet.FRSNet` so that one call runs both passes.
 
     Args:
@@ -32,22 +73,16 @@ class TwoPass(nn.Module):
     """
 
     def __init__(self, model: nn.Module, factor: float = 2.0, init_scale: int | None = None) -> None:
-        super().__init__()
         if not factor > 1:
             raise ValueError(f"two-pass factor must be > 1, got {factor}")
-        scales = tuple(model.scales)
-        if init_scale is None:
-            init_scale = scales[1] if len(scales) > 1 else scales[0]
-        if init_scale not in scales:
-            raise ValueError(f"init_scale must be one of the iCFR scales {scales}, got {init_scale}")
-        self.model, self.factor, self.init_scale = model, float(factor), int(init_scale)
-        self.train(model.training)
+        super().__init__(model, None, _check_scale(model, init_scale, 1))
+        self.factor = float(factor)
 
     @property
     def max_disparity(self) -> float:
         return float(self.model.max_disparity) * self.factor
 
-    def first_pass(self, left: Tensor, right: Tensor) -> Tensor:
+    def seed(self, left: Tensor, right: Tensor) -> Tensor:
         """``(B, 1, H, W)`` px at full resolution from the pass at ``1/factor`` resolution."""
         h, w = left.shape[-2:]
         hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
@@ -55,45 +90,3 @@ class TwoPass(nn.Module):
                                antialias=True).clamp_(0, 1) for x in (left, right)]
         d = self.model(*small).float()
         return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False) * (w / ws)
-
-    def forward(self, left: Tensor, right: Tensor) -> Tensor:
-        if self.training:
-            raise RuntimeError("TwoPass is an inference wrapper; train the wrapped model itself")
-        if left.dtype == torch.uint8:
-            left, right = left.float() / 255.0, right.float() / 255.0
-        seed = self.first_pass(left, right)
-        return self.model(left, right, init_disp=seed, init_scale=self.init_scale)
-
-
-class Seeded(nn.Module):
-    """Seed the iCFR loop of ``model`` with any disparity source of the network's convention.
-
-    Args:
-        model: an FRSNet.
-        seeder: callable ``(left, right) (B, 3, H, W) -> (B, 1, H, W)`` px, e.g. an
-            :class:`~frsnet.eval.sgbm.SGBMMatcher` (holes filled): the network then corrects a
-            classical map, within ``model.reach(init_scale)``.
-        init_scale: iCFR scale at which the loop starts (default: the second-finest, so the heads
-            correct the seed's small errors at the two finest scales).
-
-    Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(B, 1, H, W)`` px (eval mode only).
-    """
-
-    def __init__(self, model: nn.Module, seeder, init_scale: int | None = None) -> None:
-        super().__init__()
-        scales = tuple(model.scales)
-        if init_scale is None:
-            init_scale = scales[-2] if len(scales) > 1 else scales[0]
-        if init_scale not in scales:
-            raise ValueError(f"init_scale must be one of the iCFR scales {scales}, got {init_scale}")
-        self.model, self.seeder, self.init_scale = model, seeder, int(init_scale)
-        self.train(model.training)
-
-    def forward(self, left: Tensor, right: Tensor) -> Tensor:
-        if self.training:
-            raise RuntimeError("Seeded is an inference wrapper; train the wrapped model itself")
-        if left.dtype == torch.uint8:
-            left, right = left.float() / 255.0, right.float() / 255.0
-        seed = torch.as_tensor(self.seeder(left, right), dtype=torch.float32, device=left.device)
-        seed = seed.clamp(min=0.0)
-        return self.model(left, right, init_disp=seed, init_scale=self.init_scale)
