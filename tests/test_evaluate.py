@@ -324,3 +324,30 @@ def test_reports_are_published_together_or_not_at_all(tmp_path):
     summary = write_reports(out, acc, {"method": "x", "dataset": "y"})
     assert sorted(p.name for p in out.iterdir()) == ["per_image.csv", "summary.json", "summary.md"]
     assert "markdown" in summary
+
+
+def test_cli_confidence_sparsification(tmp_path):
+    """--confidence: per-pair AUC columns and the summary's per-set figures; SGBM's validity mask is
+    its confidence (density < 1 where it rejects the unsearchable left band)."""
+    pytest.importorskip("cv2", reason="OpenCV (opencv-python-headless) is needed for --method sgbm")
+    from test_sgbm import synthetic_pair
+
+    left, right, gt = synthetic_pair()
+    root = _kitti_root(tmp_path / "kitti", {"000000_10": (left, right, gt, gt)})
+    r = _cli("--dataset", "kitti2015", "--data-root", root, "--method", "sgbm", "--max-disp", "32",
+             "--confidence", "-o", tmp_path / "s")
+    assert r.returncode == 0, r.stderr
+    assert "Confidence: sparsification of bad-3" in r.stdout
+    s = json.loads((tmp_path / "s" / "summary.json").read_text())
+    c = s["confidence_sparsification"]["all"]
+    assert c["pairs"] == 1 and 0 < c["conf_density"] < 1
+    assert c["conf_auc_oracle"] <= c["conf_auc"] + 1e-9 and c["conf_auc_random"] == pytest.approx(
+        s["pooled"]["all"]["bad3"], abs=1e-3)
+    assert len(c["conf_curve"]) == len(c["densities"]) == 20
+    r = _cli("--dataset", "kitti2015", "--data-root", root, "--model", "frsnet_aa_tiny", "--weights", "none",
+             "--confidence", "--lr-check", "-o", tmp_path / "n", "--device", "cpu")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "n" / "summary.json").read_text())
+    assert s["confidence"] == "cues + left-right check" and s["confidence_sparsification"]["all"]["pairs"] == 1
+    r = _cli("--dataset", "kitti2015", "--data-root", root, "--method", "sgbm", "--lr-check", "-o", tmp_path / "x")
+    assert r.returncode == 2 and "--lr-check needs --confidence" in r.stderr

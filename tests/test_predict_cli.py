@@ -201,11 +201,16 @@ def _bad_cases(tmp_path):
         "init_scale_one_pass": ([lp, rp, "--passes", 1, "--init-scale", 12], "--init-scale needs --passes 2"),
         "seed_and_passes": ([lp, rp, "--seed", "sgbm", "--passes", 2], "exclude each other"),
         "seed_range_nan": ([lp, rp, "--seed", "sgbm", "--seed-max-disp", "nan"], "--seed-max-disp must be"),
+        "min_conf_high": ([lp, rp, "--min-confidence", 1.5], "--min-confidence must be a finite number >= 0"),
+        "min_conf_neg": ([lp, rp, "--min-confidence", -0.1], "--min-confidence must be"),
+        "min_conf_nan": ([lp, rp, "--min-confidence", "nan"], "--min-confidence must be"),
+        "lr_check_alone": ([lp, rp, "--lr-check"], "--lr-check needs --confidence"),
     }
 
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
-         "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan"]
+         "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan",
+         "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_alone"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -335,3 +340,31 @@ def test_degenerate_pair_warns_and_gives_zeros(tmp_path, fake_model, capsys):
     assert rc == 0 and "warning" in se and "returning 0" in se and se.count("\n") == 1
     np.testing.assert_array_equal(read_pfm(tmp_path / "out" / "thin_l_disp.pfm"), 0.0)
     assert fake_model.seen == []  # the network never ran on it
+
+
+def test_confidence_outputs_and_masking(tmp_path, fake_model, capsys):
+    """--confidence writes the 16-bit PNG and the PFM; --min-confidence zeroes the disparity below it
+    in every output; the right view comes from the mirrored pair with --lr-check."""
+    lp, rp = make_pair(tmp_path / "in", "scene")
+    out = tmp_path / "out"
+    rc, so, se = run_cli([lp, rp, "-o", out, "--confidence", "--lr-check", "--focal", 100, "--baseline", 0.1], capsys)
+    assert rc == 0, se
+    stem = "scene_l"
+    assert {f"{stem}_conf.png", f"{stem}_conf.pfm"} <= {p.name for p in out.iterdir()}
+    conf = read_pfm(out / f"{stem}_conf.pfm")
+    assert conf.shape == (40, 60) and conf.min() >= 0 and conf.max() <= 1
+    with Image.open(out / f"{stem}_conf.png") as img:
+        q = np.asarray(img)
+    np.testing.assert_allclose(q / 65535.0, conf, atol=1 / 65535.0)
+    assert len(fake_model.seen) == 2  # the pair and the mirrored pair
+    # the threshold is a value the map takes: the pixels below it (some, not all) become 0
+    t = float(np.quantile(conf, 0.5))
+    assert 0 < (conf < t).mean() < 1
+    out2 = tmp_path / "out2"
+    rc, so, se = run_cli([lp, rp, "-o", out2, "--min-confidence", t, "--lr-check", "--focal", 100,
+                          "--baseline", 0.1], capsys)
+    assert rc == 0, se
+    assert not (out2 / f"{stem}_conf.png").exists()  # masking alone writes no confidence files
+    disp, depth = read_pfm(out2 / f"{stem}_disp.pfm"), read_pfm(out2 / f"{stem}_depth.pfm")
+    assert ((disp == 0) == (conf < t)).all() and ((depth == 0) == (conf < t)).all()
+    assert np.allclose(disp[conf >= t], 4.0)

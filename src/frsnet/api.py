@@ -16,6 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .models.confidence import WithConfidence
 from .registry import DEFAULT_MODEL, DEFAULT_PASSES  # noqa: E402  (one definition for API, CLI and demo)
 
 # Peak memory of a forward pass, measured for frsnet_aa on CPU in fp32: about 1.3 kB per pixel of the
@@ -215,7 +216,7 @@ def predict_arrays(
     device: torch.device | str = "cpu",
     precision: str = "fp32",
     max_side: int | None = None,
-) -> np.ndarray:
+):
     """Run ``model`` (already in eval mode on ``device``) on one pair.
 
     Args:
@@ -224,8 +225,11 @@ def predict_arrays(
             does not, and the predicted disparity is upsampled back and multiplied by ``W / w``.
 
     Returns:
-        float32 ``(H, W)`` disparity in pixels of the input resolution.
+        float32 ``(H, W)`` disparity in pixels of the input resolution; for a model that returns
+        ``(disp, conf)`` (:class:`~frsnet.models.confidence.WithConfidence`) the pair ``(disparity,
+        confidence)``, the confidence float32 ``(H, W)`` in [0, 1] (bilinearly up-sampled).
     """
+    with_conf = isinstance(model, WithConfidence)
     if left.shape != right.shape:
         raise ValueError(f"left and right images differ in size: {left.shape} vs {right.shape}")
     device = torch.device(device)
@@ -235,18 +239,25 @@ def predict_arrays(
 
         warnings.warn(f"a {w}x{h} pair is smaller than {MIN_MATCH_SIDE} px on a side: no disparity can be "
                       "matched, returning 0 everywhere", DegenerateInputWarning, stacklevel=2)
-        return np.zeros((h, w), np.float32)
+        zeros = np.zeros((h, w), np.float32)
+        return (zeros, zeros.copy()) if with_conf else zeros
     ph, pw = prediction_size(h, w, max_side)
     x = torch.from_numpy(np.stack([left, right])).permute(0, 3, 1, 2).to(device)  # (2, 3, H, W)
     if (ph, pw) != (h, w):
         x = F.interpolate(x, size=(ph, pw), mode="bilinear", align_corners=False, antialias=True).clamp_(0, 1)
     with _autocast(device, precision):
-        disp = model(x[:1], x[1:])  # (1, 1, ph, pw), px at the prediction resolution
+        out = model(x[:1], x[1:])  # (1, 1, ph, pw), px at the prediction resolution (+ confidence)
+    disp, conf = (out[0], out[1]) if with_conf else (out, None)
     disp = disp.float()
     if (ph, pw) != (h, w):
         # disparity is a horizontal displacement: its values scale with the width ratio
         disp = F.interpolate(disp, size=(h, w), mode="bilinear", align_corners=False) * (w / pw)
-    return disp[0, 0].cpu().numpy().astype(np.float32)
+        if conf is not None:
+            conf = F.interpolate(conf.float(), size=(h, w), mode="bilinear", align_corners=False).clamp_(0, 1)
+    disp = disp[0, 0].cpu().numpy().astype(np.float32)
+    if conf is None:
+        return disp
+    return disp, conf.float()[0, 0].cpu().numpy().astype(np.float32)
 
 
 def as_float_rgb(image, name: str) -> np.ndarray:
@@ -274,7 +285,9 @@ def predict(
     max_side: int | None = None,
     passes: int | None = None,
     seed: str | None = None,
-) -> np.ndarray:
+    return_confidence: bool = False,
+    lr_check: bool = False,
+):
     """Disparity of the left view of a rectified stereo pair.
 
     Args:
@@ -292,10 +305,17 @@ def predict(
             ``None``: :data:`frsnet.registry.DEFAULT_PASSES` for an FRSNet, 1 for other networks.
         seed: ``"sgbm"`` to start the network from an OpenCV SGBM map and let it correct it
             (:func:`with_seed`; one network pass).
+        return_confidence: also return a per-pixel confidence in [0, 1]
+            (:class:`~frsnet.models.confidence.WithConfidence`, docs/confidence.md).
+        lr_check: with ``return_confidence``, add the left-right consistency check (a second
+            prediction on the mirrored pair: about twice the time, the strongest cue).
 
     Returns:
-        float32 ``(H, W)`` disparity in pixels of the input resolution.
+        float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
+        the pair ``(disparity, confidence)``, both float32 ``(H, W)``.
     """
+    if lr_check and not return_confidence:
+        raise ValueError("lr_check needs return_confidence=True")
     left_f = as_float_rgb(left, "left")
     right_f = as_float_rgb(right, "right")
     if left_f.shape != right_f.shape:
@@ -305,7 +325,10 @@ def predict(
     was_training = model.training if isinstance(model, nn.Module) else None
     net = load_model(model, weights, dev)
     try:
-        return predict_arrays(with_options(net, passes, seed), left_f, right_f, dev, precision, max_side)
+        wrapped = with_options(net, passes, seed)
+        if return_confidence:
+            wrapped = WithConfidence(wrapped, lr_check=lr_check)
+        return predict_arrays(wrapped, left_f, right_f, dev, precision, max_side)
     finally:
         if was_training:
             net.train()

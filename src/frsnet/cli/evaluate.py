@@ -105,6 +105,13 @@ def add_parser(sub) -> None:
     sg.add_argument("--speckle-window", type=int, default=100, help="SGBM speckleWindowSize (0 = off)")
     sg.add_argument("--speckle-range", type=int, default=2, help="SGBM speckleRange")
     sg.add_argument("--sgbm-mode", default="sgbm_3way", choices=["sgbm_3way", "sgbm", "hh", "hh4"])
+    cf = p.add_argument_group("confidence (docs/confidence.md)")
+    cf.add_argument("--confidence", action="store_true",
+                    help="also score the per-pixel confidence: sparsification of bad-3 (AUC beside the oracle "
+                         "and random order, bad-3 of the 50 %% most confident); for --method sgbm its own "
+                         "validity mask (uniqueness, left-right check) is the confidence")
+    cf.add_argument("--lr-check", action="store_true",
+                    help="network: add the left-right consistency check to the confidence (twice the time)")
     o = p.add_argument_group("output")
     o.add_argument("-o", "--out", required=True, metavar="OUT_DIR", help="output directory")
     o.add_argument("--limit", type=int, default=None, metavar="N", help="score only the first N pairs")
@@ -193,7 +200,7 @@ def _build_predictor(args):
         if args.block_size < 1 or args.block_size % 2 == 0:
             raise CLIError(f"--block-size must be odd and >= 1, got {args.block_size}")
         pred = SGBMPredictor(
-            _max_disp_for(args), max_side=args.max_side, block_size=args.block_size,
+            _max_disp_for(args), max_side=args.max_side, confidence=args.confidence, block_size=args.block_size,
             uniqueness_ratio=args.uniqueness, speckle_window=args.speckle_window,
             speckle_range=args.speckle_range, mode=args.sgbm_mode,
         )
@@ -219,8 +226,14 @@ def _build_predictor(args):
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
     from frsnet.api import default_passes
 
-    pred = NetworkPredictor(wrap_passes(model, args), device, autocast_dtype(args.precision), args.max_side)
+    net = wrap_passes(model, args)
+    if args.confidence:
+        from frsnet.models.confidence import WithConfidence
+
+        net = WithConfidence(net, lr_check=args.lr_check)
+    pred = NetworkPredictor(net, device, autocast_dtype(args.precision), args.max_side)
     return pred, {
+        "confidence": ("cues + left-right check" if args.lr_check else "cues") if args.confidence else None,
         "method": args.model,
         "passes": 1 if args.seed_method != "none" else (args.passes or default_passes(model)),
         "seed": args.seed_method,
@@ -272,6 +285,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     for opt in ("uniqueness", "speckle_window", "speckle_range"):
         check_number(f"--{opt.replace('_', '-')}", getattr(args, opt), low=0, integer=True)
     check_pass_options(args)
+    if args.lr_check and not args.confidence:
+        raise CLIError("--lr-check needs --confidence")
+    if args.confidence and args.predictions is not None:
+        raise CLIError("--confidence scores a network or --method sgbm, not --predictions files")
     out = Path(args.out)
     check_output_dir(out, "-o")
     predictor, info = _build_predictor(args)
@@ -315,6 +332,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             if md == "gt" else f"calib ndisp, else {DEFAULT_MAX_DISP.get(args.dataset, FALLBACK_MAX_DISP)}")
     info = {**info, "dataset": args.dataset, "settings": settings,
             "machine": machine_info(info.get("device")), "pairs_in_dataset": len(dataset)}
+    if args.confidence:
+        from frsnet.eval.sparsification import summarize
+
+        info["confidence_sparsification"] = summarize(acc.rows)
     summary = write_reports(out, acc, info)
     if worst:
         save_error_maps(out / "errors", worst, rank_by)
@@ -324,6 +345,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     print(f"\nwrote {out / 'per_image.csv'}, {out / 'summary.json'}, {out / 'summary.md'}"
           + (f", {len(worst)} error maps in {out / 'errors'}" if worst else "")
           + (f", predictions in {pred_dir}" if args.save_predictions else ""))
+    if args.confidence and info["confidence_sparsification"]:
+        from frsnet.eval.sparsification import markdown as sparsification_markdown
+
+        print("\n" + sparsification_markdown(info["confidence_sparsification"]))
     if summary.get("markdown_groups"):  # the pooled per-dataset figures are the last lines of stdout
         print("\n" + summary["markdown_groups"], flush=True)
     if clipped:

@@ -11,6 +11,12 @@ comment; quote paths containing spaces). Outputs per pair, named after the left 
     NAME_depth.pfm       float32 depth in metres, 0 = no depth (with --focal/--baseline or --calib)
     NAME_depth.png       16-bit depth in millimetres, 0 = no depth or beyond 65.535 m
     NAME_cloud.ply       coloured binary PLY point cloud in metres (with --ply)
+    NAME_conf.png        16-bit PNG confidence (value = confidence * 65535; with --confidence)
+    NAME_conf.pfm        float32 PFM confidence in [0, 1] (with --confidence)
+
+``--min-confidence T`` sets the disparity of pixels whose confidence is below ``T`` to 0 (= invalid) in
+every output (disparity, colour preview, depth, point cloud); docs/confidence.md says what the
+confidence is made of and how well it ranks errors.
 
 Every pair's files are written to temporary names and renamed together (rolled back if a rename
 fails), so a failure never leaves half-written output; no output may be the same file as an input
@@ -63,6 +69,14 @@ def add_parser(sub) -> None:
     g.add_argument("--calib", default=None, metavar="FILE",
                    help="Middlebury calib.txt or KITTI calibration file (instead of --focal/--baseline)")
     g.add_argument("--ply", action="store_true", help="also write a coloured point cloud NAME_cloud.ply")
+    c = p.add_argument_group("confidence (docs/confidence.md)")
+    c.add_argument("--confidence", action="store_true",
+                   help="also write NAME_conf.png (16-bit) and NAME_conf.pfm: per-pixel confidence in [0, 1]")
+    c.add_argument("--lr-check", action="store_true",
+                   help="add a left-right consistency check to the confidence (a second prediction on the "
+                        "mirrored pair: about twice the time)")
+    c.add_argument("--min-confidence", type=float, default=None, metavar="T",
+                   help="mark pixels with confidence below T (in [0, 1]) invalid (0) in every output")
     p.add_argument("--keep-going", action="store_true",
                    help="in a batch, skip pairs that fail, report them at the end, exit 1")
     add_model_options(p)
@@ -198,6 +212,8 @@ def _depth_source(args):
 def output_paths(out: Path, name: str, args, depth_src) -> list[Path]:
     """Every file one pair writes, in the order :func:`write_outputs` publishes them."""
     suffixes = ["_disp.png", "_disp.pfm", "_disp_color.png"] + (["_disp.npy"] if args.npy else [])
+    if args.confidence:
+        suffixes += ["_conf.png", "_conf.pfm"]
     if depth_src is not None:
         suffixes += ["_depth.pfm", "_depth.png"] + (["_cloud.ply"] if args.ply else [])
     return [out / f"{name}{s}" for s in suffixes]
@@ -218,8 +234,11 @@ def check_destinations(out: Path, todo, args, depth_src) -> None:
             raise CLIError(f"{p}: a directory is in the way of an output file")
 
 
-def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tuple[list[Path], float, bool]:
-    """Write every output of one pair all-or-nothing; returns ``(paths, vmax, clipped in the PNG)``."""
+def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src, conf=None) -> tuple[list[Path], float, bool]:
+    """Write every output of one pair all-or-nothing; returns ``(paths, vmax, clipped in the PNG)``.
+
+    ``conf``: ``(H, W)`` confidence in [0, 1] or None; with ``--min-confidence`` the disparity below it
+    is 0 (invalid) before anything is written."""
     import numpy as np
     from PIL import Image, PngImagePlugin
 
@@ -230,6 +249,8 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tupl
     from frsnet.io.ply import depth_to_points, encode_ply
     from frsnet.io.png16 import depth_to_uint16, disparity_to_uint16, encode_png16
 
+    if conf is not None and args.min_confidence is not None:
+        disp = np.where(conf >= args.min_confidence, disp, 0.0).astype(np.float32)
     color, vmax = colorize(disp, vmax=args.vmax)
     if args.vmax is None and not (disp > 0).any():
         vmax = 0.0  # nothing valid: report an empty range rather than colorize's placeholder
@@ -244,6 +265,10 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src) -> tupl
         if args.npy:
             with open(staged.stage(out / f"{name}_disp.npy"), "wb") as f:
                 np.save(f, disp.astype(np.float32))
+        if conf is not None and args.confidence:
+            q = np.round(np.clip(conf, 0.0, 1.0) * 65535.0).astype(np.uint16)
+            Path(staged.stage(out / f"{name}_conf.png")).write_bytes(encode_png16(q))
+            write_pfm(staged.stage(out / f"{name}_conf.pfm"), conf.astype(np.float32))
         if depth_src is not None:
             depth = disparity_to_depth(disp, depth_src["focal"], depth_src["baseline"], depth_src.get("doffs") or 0.0)
             write_pfm(staged.stage(out / f"{name}_depth.pfm"), depth)
@@ -297,6 +322,9 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DegenerateInputWarning)
             disp = predict_arrays(model, lim, rim, device, args.precision, args.max_side)
+        conf = None
+        if isinstance(disp, tuple):
+            disp, conf = disp
         for w in caught:
             if issubclass(w.category, DegenerateInputWarning):
                 print(f"frsnet: warning: {left}: {w.message}", file=sys.stderr)
@@ -305,7 +333,7 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
     except ValueError as exc:
         raise PairError(f"{left}: {exc}") from None
     try:
-        return write_outputs(out, name, disp, lim, args, depth_src)
+        return write_outputs(out, name, disp, lim, args, depth_src, conf)
     except OSError as exc:
         where = exc.filename or out
         raise PairError(f"{where}: cannot write outputs for {left} ({exc.strerror or exc})") from None
@@ -342,6 +370,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.max_side is not None and args.max_side < 8:
         raise CLIError(f"--max-side must be at least 8, got {args.max_side}")
     check_pass_options(args)
+    if args.min_confidence is not None:
+        check_number("--min-confidence", args.min_confidence, low=0, high=1)
+    if args.lr_check and not (args.confidence or args.min_confidence is not None):
+        raise CLIError("--lr-check needs --confidence or --min-confidence")
     device = resolve_device(args.device)
     depth_src = _depth_source(args)
     pairs = collect_pairs(args.left, args.right)
@@ -369,6 +401,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     clipped = 0
     try:
         model = wrap_passes(_load_model(args, device), args) if todo else None
+        if model is not None and (args.confidence or args.min_confidence is not None):
+            from frsnet.models.confidence import WithConfidence
+
+            model = WithConfidence(model, lr_check=args.lr_check)
         bar = tqdm(todo, desc="predict", unit="pair", file=sys.stderr, disable=True if not batch else None)
         for lp, rp, name in bar:
             try:

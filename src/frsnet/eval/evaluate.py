@@ -91,6 +91,7 @@ class NetworkPredictor:
         self.net = net.to(self.device).eval() if hasattr(net, "eval") else net
         self.dtype = dtype
         self.max_side = max_side
+        self.last_confidence: np.ndarray | None = None  # (H, W) in [0, 1] when net returns (disp, conf)
 
     def _forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
         with torch.inference_mode():
@@ -105,9 +106,13 @@ class NetworkPredictor:
         h, w = left.shape[-2:]
         small = scaled_size(h, w, self.max_side)
         left, right = resize_images(left, small), resize_images(right, small)
-        disp = self._forward(left, right).float()
-        disp = resize_disparity(disp, (h, w))
+        out = self._forward(left, right)
+        disp, conf = (out[0], out[1]) if isinstance(out, tuple) else (out, None)
+        disp = resize_disparity(disp.float(), (h, w))
         _sync(self.device)
+        if conf is not None:  # a WithConfidence model: (disp, conf)
+            conf = F.interpolate(conf.float(), size=(h, w), mode="bilinear", align_corners=False).clamp(0, 1)
+            self.last_confidence = conf[0, 0].cpu().numpy().astype(np.float32)
         return disp[0, 0].cpu().numpy().astype(np.float32)
 
 
@@ -129,8 +134,10 @@ class SGBMPredictor:
     """
 
     def __init__(self, max_disparity: float | Callable[[dict], float] = 192, max_side: int | None = None,
-                 **sgbm_kwargs) -> None:
+                 confidence: bool = False, **sgbm_kwargs) -> None:
         self.max_disparity = max_disparity
+        self.confidence = bool(confidence)
+        self.last_confidence: np.ndarray | None = None  # with confidence: 1 where SGBM kept the pixel
         self.max_side = max_side
         self.sgbm_kwargs = sgbm_kwargs
         self._matchers: dict[int, object] = {}
@@ -159,9 +166,12 @@ class SGBMPredictor:
         h, w = item["left"].shape[-2:]
         small = scaled_size(h, w, self.max_side)
         # a range beyond the image width finds nothing more and only costs memory: capped there
-        pred = NetworkPredictor(self.matcher(min(max(1.0, dmax * small[1] / w), small[1])), "cpu", None,
-                                self.max_side)
-        return pred(item)
+        matcher = self.matcher(min(max(1.0, dmax * small[1] / w), small[1]))
+        out = NetworkPredictor(matcher, "cpu", None, self.max_side)(item)
+        if self.confidence:  # SGBM's own validity (uniqueness, left-right check, speckle filter)
+            valid = torch.from_numpy(~matcher.last_invalid).float()[None, None]
+            self.last_confidence = F.interpolate(valid, size=(h, w), mode="nearest")[0, 0].numpy()
+        return out
 
 
 PREDICTION_PATTERNS = ("{}_disp.pfm", "{}_disp.png", "{}.pfm", "{}.png")
@@ -331,6 +341,11 @@ def evaluate(
                 extra["pred_holes"] = predictor.last_holes
             if getattr(predictor, "last_num_disparities", None) is not None:
                 extra["sgbm_num_disp"] = predictor.last_num_disparities
+            conf = getattr(predictor, "last_confidence", None)
+            if conf is not None:
+                from .sparsification import pair_fields
+
+                extra.update(pair_fields(pred, gt, valid, conf))
             row = acc.add(name, pred, gt, valid, gt_noc=gt_noc, valid_noc=valid_noc, group=item.get("group"),
                           **extra)
         except (PairError, OSError, ValueError, RuntimeError) as exc:

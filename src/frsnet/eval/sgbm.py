@@ -121,6 +121,7 @@ class SGBMMatcher:
         self.pre_filter_cap = int(pre_filter_cap)
         self.mode = mode
         self.fill = bool(fill)
+        self.last_invalid: np.ndarray | None = None  # (H, W) bool of the last compute()
         self._matcher = None
 
     @property
@@ -184,6 +185,7 @@ class SGBMMatcher:
         except cv2.error as exc:
             raise ValueError(f"OpenCV StereoSGBM failed: {exc}") from None
         invalid = raw < 0
+        self.last_invalid = invalid  # SGBM's rejections of the last pair (uniqueness, LR check, speckles)
         disp = raw.astype(np.float32) / 16.0
         if self.fill:
             disp = fill_invalid_background(disp, invalid)

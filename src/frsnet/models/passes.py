@@ -51,12 +51,18 @@ class Seeded(nn.Module):
         seed = torch.as_tensor(self.seeder(left, right), dtype=torch.float32, device=left.device)
         return seed.clamp(min=0.0)
 
-    def forward(self, left: Tensor, right: Tensor) -> Tensor:
+    def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
+        """``(disp, seed)``, both ``(B, 1, H, W)`` px: the result and the seed it started from (the
+        confidence uses their disagreement)."""
         if self.training:
             raise RuntimeError(f"{type(self).__name__} is an inference wrapper; train the wrapped model itself")
         if left.dtype == torch.uint8:
             left, right = left.float() / 255.0, right.float() / 255.0
-        return self.model(left, right, init_disp=self.seed(left, right), init_scale=self.init_scale)
+        seed = self.seed(left, right)
+        return self.model(left, right, init_disp=seed, init_scale=self.init_scale), seed
+
+    def forward(self, left: Tensor, right: Tensor) -> Tensor:
+        return self.forward_with_seed(left, right)[0]
 
 
 class TwoPass(Seeded):

@@ -1,0 +1,213 @@
+"""Per-pixel confidence cues from what a stereo network already computes.
+
+All maps are ``(B, 1, H, W)`` at the resolution of the disparity they describe; disparities are px of
+that resolution, images float in [0, 1].
+
+* :func:`lr_difference`: left-right consistency. The right view's disparity is predicted by the same
+  network on the mirrored pair (:func:`right_disparity`); a left pixel ``x`` whose match ``x − d(x)``
+  sees another disparity in the right map is inconsistent (occluded, or wrong in one view).
+* :func:`photometric_error`: the mean absolute colour difference between the left image and the right
+  image warped by the disparity, box-filtered. Low where the match is plausible, but also low on
+  textureless surfaces, where any disparity fits.
+* :func:`zncc`: zero-mean normalised cross-correlation of grey patches of the left image and the
+  warped right image: high only where there is texture *and* it matches; ~0 on flat patches.
+* agreement of the two passes (:class:`~frsnet.models.passes.TwoPass`): ``|d − seed|``, how far the
+  full-resolution pass had to move the half-resolution answer.
+* :class:`HeadDistribution`: the finest iCFR head's distribution over its hypotheses (a forward hook
+  on the scoring convolution of the head's finest level); :func:`peak_mass` is the probability within
+  ±1 hypothesis of its mode. Measured on devval it ranks errors *worse than random* (the finest head
+  is sure of itself whether or not the coarser scales put it in the right place), so
+  :class:`WithConfidence` does not use it; it stays for analysis.
+
+:class:`WithConfidence` combines the cues into one confidence in [0, 1] (docs/confidence.md): the
+geometric mean of the terms
+
+    exp(−photo / 0.05),  max(zncc, 0.01),  exp(−|d − seed| / 1 px),  exp(−lr / 1 px)
+
+the agreement term only for a seeded model, the left-right term only with ``lr_check`` (it costs a
+second prediction). The scales (0.05 of the colour range, 1 px) were fixed before measuring, not
+fitted; of five fixed forms compared on the validation pairs (scripts/confidence_forms.py), this one
+(ZNCC clamped at 0 rather than mapped to [0, 1], so a flat or anti-correlated patch has no support)
+ranked errors best on every dataset. The ranking is that of the product, so a pixel that fails any one check loses its
+confidence; the geometric mean keeps the values on one scale whatever the number of terms. It is a
+ranking score, not a calibrated probability.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from frsnet.ops.warp import warp
+
+
+def right_disparity(model: nn.Module, left: Tensor, right: Tensor) -> Tensor:
+    """Disparity of the right view, ``(B, 1, H, W)`` px: ``model`` on the mirrored pair.
+
+    Mirroring both views horizontally and swapping them gives a rectified pair whose "left" view is
+    the right image, with the same sign convention, so any stereo network applies unchanged.
+    """
+    return model(torch.flip(right, dims=[-1]), torch.flip(left, dims=[-1])).flip(dims=[-1])
+
+
+def lr_difference(disp_left: Tensor, disp_right: Tensor) -> tuple[Tensor, Tensor]:
+    """``|d_L(x) − d_R(x − d_L(x))|`` px (bilinear look-up) and whether ``x − d_L(x)`` lies in the image.
+
+    Args:
+        disp_left, disp_right: ``(B, 1, H, W)`` px, the left and the right view's disparity.
+
+    Returns:
+        ``(diff, inside)``: ``(B, 1, H, W)`` float px (``inf`` where the match leaves the image) and bool.
+    """
+    if disp_left.shape != disp_right.shape or disp_left.dim() != 4 or disp_left.shape[1] != 1:
+        raise ValueError(f"lr_difference expects two (B, 1, H, W) maps of one shape, got "
+                         f"{tuple(disp_left.shape)} and {tuple(disp_right.shape)}")
+    dl, dr = disp_left.float(), disp_right.float()
+    seen, inside = warp(dr, dl)
+    diff = (dl - seen).abs()
+    inside = inside > 0.5
+    return torch.where(inside, diff, torch.full_like(diff, float("inf"))), inside
+
+
+def _box(x: Tensor, window: int) -> Tensor:
+    if window <= 1:
+        return x
+    return F.avg_pool2d(F.pad(x, [window // 2] * 4, mode="replicate"), window, stride=1)
+
+
+def photometric_error(left: Tensor, right: Tensor, disp: Tensor, window: int = 5) -> Tensor:
+    """Mean absolute RGB difference (in [0, 1]) of ``left`` and ``right`` warped by ``disp``, averaged over
+    a ``window × window`` box; 1 where the match leaves the image.
+
+    Args:
+        left, right: ``(B, 3, H, W)`` float in [0, 1]. disp: ``(B, 1, H, W)`` px.
+    """
+    warped, inside = warp(right.float(), disp.float())
+    err = (left.float() - warped).abs().mean(dim=1, keepdim=True)
+    err = torch.where(inside > 0.5, err, torch.ones_like(err))
+    return _box(err, window)
+
+
+def zncc(left: Tensor, right: Tensor, disp: Tensor, window: int = 7, eps: float = 1e-4) -> Tensor:
+    """ZNCC in [−1, 1] of grey ``window × window`` patches of ``left`` and of ``right`` warped by ``disp``.
+
+    Patches whose contrast (standard deviation) is below about ``sqrt(eps)`` score about 0: nothing to
+    match. Args: ``left, right (B, 3, H, W)`` in [0, 1], ``disp (B, 1, H, W)`` px. Returns ``(B, 1, H, W)``.
+    """
+    a = left.float().mean(dim=1, keepdim=True)
+    b, _ = warp(right.float().mean(dim=1, keepdim=True), disp.float())
+    ma, mb = _box(a, window), _box(b, window)
+    va = (_box(a * a, window) - ma * ma).clamp(min=0)
+    vb = (_box(b * b, window) - mb * mb).clamp(min=0)
+    cov = _box(a * b, window) - ma * mb
+    return (cov / (va * vb).sqrt().clamp(min=eps)).clamp(-1.0, 1.0)
+
+
+def peak_mass(logits: Tensor, radius: int = 1) -> Tensor:
+    """Probability within ``±radius`` hypotheses of the mode of ``softmax(logits)``: ``(B, 1, h, w)``
+    in ``(0, 1]``.
+
+    Args:
+        logits: ``(B, D, h, w)`` scores, larger = more likely (a similarity volume; negate a cost).
+    """
+    if logits.dim() != 4:
+        raise ValueError(f"peak_mass expects (B, D, h, w) logits, got {tuple(logits.shape)}")
+    prob = torch.softmax(logits.float(), dim=1)
+    # Σ over a window of 2·radius+1 hypotheses centred on each one, then read it at the mode.
+    window = F.avg_pool1d(prob.permute(0, 2, 3, 1).reshape(-1, 1, prob.shape[1]), 2 * radius + 1, stride=1,
+                          padding=radius, count_include_pad=True) * (2 * radius + 1)
+    window = window.reshape(prob.shape[0], prob.shape[2], prob.shape[3], -1).permute(0, 3, 1, 2)
+    mode = prob.argmax(dim=1, keepdim=True)
+    return window.gather(1, mode)
+
+
+class HeadDistribution:
+    """Context manager that records the logits of a network's finest iCFR head.
+
+    With an :class:`~frsnet.models.frsnet.FRSNet`, ``heads[finest].final[0]`` (AAHead: the finest
+    level's scoring 1×1 conv, a similarity volume) is hooked; GAHead scores costs in a way that is not
+    one module's output, so it is not supported here (``supported`` is False and ``logits`` stays None).
+    A model called more than once inside the block (two passes) leaves the last call's logits.
+
+    ``logits``: ``(B, D, h, w)`` on the finest head's grid (the padded input / scale).
+    """
+
+    def __init__(self, model: nn.Module) -> None:
+        net = getattr(model, "model", model)  # through a Seeded / TwoPass wrapper
+        self.logits: Tensor | None = None
+        self.scale = None
+        self._target = None
+        heads = getattr(net, "heads", None)
+        if heads is not None and hasattr(net, "scales"):
+            head = heads[str(net.scales[-1])]
+            final = getattr(head, "final", None)
+            if isinstance(final, nn.ModuleList) and len(final):
+                self._target, self.scale = final[0], int(net.scales[-1])
+        self._handle = None
+
+    @property
+    def supported(self) -> bool:
+        return self._target is not None
+
+    def _hook(self, module, inputs, output) -> None:
+        self.logits = output.detach()
+
+    def __enter__(self) -> "HeadDistribution":
+        if self._target is not None:
+            self._handle = self._target.register_forward_hook(self._hook)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._handle is not None:
+            self._handle.remove()
+            self._handle = None
+
+
+ZNCC_FLOOR = 0.01
+"""Smallest ZNCC term: a flat or anti-correlated patch keeps a trace of confidence for the other terms to rank."""
+PHOTO_SCALE = 0.05
+"""Photometric error (fraction of the colour range) at which its confidence term is 1/e."""
+DISP_SCALE_PX = 1.0
+"""Left-right / two-pass disagreement (px of the prediction resolution) at which a term is 1/e."""
+
+
+class WithConfidence(nn.Module):
+    """Wrap a stereo model so that it also returns a per-pixel confidence in [0, 1].
+
+    Args:
+        model: any ``(B,3,H,W) x2 -> (B,1,H,W)`` px network; a :class:`~frsnet.models.passes.Seeded`
+            model (two passes, an SGBM seed) adds the agreement of the result with its seed.
+        lr_check: also predict the right view on the mirrored pair and use left-right consistency
+            (about twice the time; the strongest cue where the network is wrong in one view).
+
+    Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(disp (B, 1, H, W) px, conf (B, 1, H, W))``;
+    with ``cues=True`` a third item, ``{name: (B, 1, H, W)}`` of each term in [0, 1].
+    """
+
+    def __init__(self, model: nn.Module, lr_check: bool = False) -> None:
+        super().__init__()
+        self.model, self.lr_check = model, bool(lr_check)
+        self.train(False)
+
+    def forward(self, left: Tensor, right: Tensor, cues: bool = False):
+        if left.dtype == torch.uint8:
+            left, right = left.float() / 255.0, right.float() / 255.0
+        if hasattr(self.model, "forward_with_seed"):
+            disp, seed = self.model.forward_with_seed(left, right)
+        else:
+            disp, seed = self.model(left, right), None
+        disp = disp.float()
+        terms = {
+            "photometric": torch.exp(-photometric_error(left, right, disp) / PHOTO_SCALE),
+            "zncc": zncc(left, right, disp).clamp(min=ZNCC_FLOOR),
+        }
+        if seed is not None:
+            terms["two_pass"] = torch.exp(-(disp - seed.float()).abs() / DISP_SCALE_PX)
+        if self.lr_check:
+            diff, _ = lr_difference(disp, right_disparity(self.model, left, right).float())
+            terms["left_right"] = torch.exp(-diff / DISP_SCALE_PX)  # 0 where the match leaves the image
+        # geometric mean: the ranking of the product, on a scale that does not shrink with the number of cues
+        log = sum(torch.log(t.clamp(min=1e-12)) for t in terms.values()) / len(terms)
+        conf = torch.where(torch.stack(list(terms.values())).amin(dim=0) > 0, torch.exp(log), torch.zeros_like(log))
+        conf = conf.clamp(0.0, 1.0)
+        return (disp, conf, terms) if cues else (disp, conf)
