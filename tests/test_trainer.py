@@ -93,9 +93,9 @@ def test_nonfinite_guard_skips_then_stops(tmp_path, monkeypatch):
     calls = {"n": 0}
     real = T.MultiScaleLoss.forward
 
-    def flaky(self, preds, gt, valid=None):
+    def flaky(self, preds, gt, valid=None, **kw):
         calls["n"] += 1
-        total, parts = real(self, preds, gt, valid)
+        total, parts = real(self, preds, gt, valid, **kw)
         return (total * float("nan") if calls["n"] in (2, 3) or calls["n"] >= 5 else total), parts
 
     monkeypatch.setattr(T.MultiScaleLoss, "forward", flaky)

@@ -108,16 +108,21 @@ class FRSNet(nn.Module):
                 x = x.float() / 255.0
             elif x.is_floating_point():
                 x = x.float()
-                if not torch.isfinite(x).all():
-                    raise ValueError(f"{name} image contains NaN or inf values")
-                lo, hi = float(x.min()), float(x.max())
-                if lo < -1e-3 or hi > 1 + 1e-3:
-                    raise ValueError(f"{name} float image must be in [0, 1], got range [{lo:.3g}, {hi:.3g}] "
-                                     "(pass uint8 or divide by 255)")
+                if not torch.compiler.is_compiling():  # torch.export / ONNX / compile: no data-dependent checks
+                    self._check_range(x, name)
             else:
                 raise ValueError(f"{name} image must be uint8 or float, got {x.dtype}")
             out.append((x - self.mean) / self.std)
         return out[0], out[1]
+
+    @staticmethod
+    def _check_range(x: Tensor, name: str) -> None:
+        if not torch.isfinite(x).all():
+            raise ValueError(f"{name} image contains NaN or inf values")
+        lo, hi = float(x.min()), float(x.max())
+        if lo < -1e-3 or hi > 1 + 1e-3:
+            raise ValueError(f"{name} float image must be in [0, 1], got range [{lo:.3g}, {hi:.3g}] "
+                             "(pass uint8 or divide by 255)")
 
     def _pad(self, x: Tensor) -> Tensor:
         h, w = x.shape[-2:]

@@ -23,6 +23,14 @@ def hypotheses(num: int, symmetric: bool = True, device=None, dtype=torch.float3
     return torch.arange(start, start + num, device=device, dtype=dtype)
 
 
+def _offsets(num: int, symmetric: bool) -> range:
+    """The hypotheses of :func:`hypotheses` as Python ints (no tensor: traceable by torch.export)."""
+    if num < 1:
+        raise ValueError(f"a cost volume needs at least one hypothesis, got {num}")
+    start = -(num // 2) if symmetric else 0
+    return range(start, start + num)
+
+
 def _check_pair(left: Tensor, right: Tensor) -> None:
     if left.dim() != 4 or left.shape != right.shape:
         raise ValueError(
@@ -62,8 +70,7 @@ def correlation_volume(left: Tensor, right: Tensor, num: int, symmetric: bool = 
     _check_pair(left, right)
     b, c, h, w = left.shape
     vol = left.new_zeros(b, num, h, w)
-    for i, d in enumerate(hypotheses(num, symmetric).tolist()):
-        d = int(d)
+    for i, d in enumerate(_offsets(num, symmetric)):
         if abs(d) >= w:
             continue
         # Slice instead of shifting a copy: only the overlapping columns are computed.
@@ -86,11 +93,9 @@ def concat_volume(left: Tensor, right: Tensor, num: int, symmetric: bool = True)
     """
     _check_pair(left, right)
     b, c, h, w = left.shape
-    ds = hypotheses(num, symmetric).tolist()
     cols = torch.arange(w, device=left.device)
     vols = []
-    for d in ds:
-        d = int(d)
+    for d in _offsets(num, symmetric):
         valid = ((cols - d >= 0) & (cols - d < w)).to(left.dtype).view(1, 1, 1, w)
         vols.append(torch.cat([left * valid, _shift_right(right, d)], dim=1))
     return torch.stack(vols, dim=2)

@@ -77,6 +77,10 @@ DEFAULTS: dict = {
         "max_seconds": None,       # wall-clock budget: checkpoint, validate and export, then stop
     },
     "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto"},
+    # seeded training (frsnet.train.seeding): with probability prob a batch starts the iCFR loop at
+    # init_scale from a corrupted ground truth, so the finer heads learn to correct a prior
+    "seeding": {"prob": 0.0, "init_scale": None, "max_down": 4, "scale_error": 0.05, "noise_px": 2.0,
+                "outliers": 0.05, "holes": 3},
     "out_dir": "runs/train",
     "resume": False,               # False | "auto" | path to a checkpoint
     "log": {"tensorboard": True, "csv": True, "progress": True},
@@ -230,6 +234,9 @@ def validate(cfg: dict) -> None:
                 raise ValueError(f"val_real.{key} must be an integer >= {lo} or null, got {x!r}")
         if vr.get("root") is not None and not isinstance(vr["root"], str):
             raise ValueError(f"val_real.root must be a directory path or null, got {vr['root']!r}")
+    from .seeding import check_config as check_seeding
+
+    check_seeding(cfg["seeding"])
     r = cfg["resume"]
     if not (r in (False, None, "auto", True) or isinstance(r, str)):
         raise ValueError(f"resume must be false, 'auto' or a checkpoint path, got {r!r}")

@@ -147,10 +147,12 @@ def default_weight(tag: str, kind: str, factor: int, finest_scale: int, finest_l
     return COARSE_LEVEL_WEIGHT if level is not None else COARSE_OUTPUT_WEIGHT
 
 
-def prediction_weights(preds, overrides: Mapping[str, float] | None = None) -> dict[str, float]:
+def prediction_weights(preds, overrides: Mapping[str, float] | None = None,
+                       allow_missing: bool = False) -> dict[str, float]:
     """``{tag: weight}`` for a list of predictions: defaults, then ``overrides`` (by tag) win.
 
-    Raises ``ValueError`` for an override naming a tag the model does not produce.
+    Raises ``ValueError`` for an override naming a tag the model does not produce, unless
+    ``allow_missing`` (a seeded forward skips the coarser heads; their overrides then do not apply).
     """
     tags = [p.tag for p in preds]
     heads = [_TAG.match(p.tag) for p in preds if p.kind in ("head", "head_final")]
@@ -160,6 +162,8 @@ def prediction_weights(preds, overrides: Mapping[str, float] | None = None) -> d
     out = {p.tag: default_weight(p.tag, p.kind, p.factor, finest, levels) for p in preds}
     for tag, wgt in (overrides or {}).items():
         if tag not in out:
+            if allow_missing:
+                continue
             raise ValueError(f"loss weight for unknown prediction {tag!r}; the model predicts {tags}")
         out[tag] = float(wgt)
     return out
@@ -183,8 +187,10 @@ class MultiScaleLoss(torch.nn.Module):
         self.max_disp = max_disp
         self.gt_resize = gt_resize
 
-    def forward(self, preds, gt: Tensor, valid: Tensor | None = None) -> tuple[Tensor, dict[str, float]]:
-        """``preds``: list of Prediction; ``gt``: ``(B, 1, H, W)`` px; ``valid``: bool like ``gt``.
+    def forward(self, preds, gt: Tensor, valid: Tensor | None = None,
+                allow_missing: bool = False) -> tuple[Tensor, dict[str, float]]:
+        """``preds``: list of Prediction; ``gt``: ``(B, 1, H, W)`` px; ``valid``: bool like ``gt``;
+        ``allow_missing``: weight overrides for predictions that are absent are ignored (seeded batches).
 
         Returns ``(total, {tag: unweighted loss})`` (the dict holds Python floats, for logging).
         """
@@ -194,7 +200,7 @@ class MultiScaleLoss(torch.nn.Module):
         mode = self.gt_resize
         if mode == "auto":
             mode = "area" if mask.float().mean().item() >= DENSE_FRACTION else "nearest"
-        weights = prediction_weights(preds, self.weights)
+        weights = prediction_weights(preds, self.weights, allow_missing)
         total = gt.new_zeros((), dtype=torch.float32)
         parts: dict[str, float] = {}
         for p in preds:

@@ -279,6 +279,19 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     model.to(device).train()
     max_disp = cfg["loss"]["max_disp"] or float(model.max_disparity)
     loss_fn = MultiScaleLoss(cfg["loss"]["weights"], max_disp=max_disp, gt_resize=cfg["loss"]["gt_resize"])
+    seeding = dict(cfg["seeding"])
+    seed_prob = float(seeding.pop("prob"))
+    seed_scale = seeding.pop("init_scale")
+    if seed_prob > 0:
+        if not hasattr(model, "reach"):
+            raise ValueError(f"seeding.prob > 0 needs an FRSNet (seeded iCFR); {m['name']} is not one")
+        if info.world_size > 1:
+            raise ValueError("seeding.prob > 0 is not supported with several processes yet (DDP needs every "
+                             "head in every step); train seeded runs on one process")
+        scales = tuple(model.scales)
+        seed_scale = int(seed_scale) if seed_scale is not None else (scales[1] if len(scales) > 1 else scales[0])
+        if seed_scale not in scales:
+            raise ValueError(f"seeding.init_scale must be one of the iCFR scales {scales}, got {seed_scale}")
 
     train_set = build_data(cfg["data"], train=True)
     batch_size = int(t["batch_size"])
@@ -436,9 +449,19 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             gt, valid = batch["disp"].to(device), batch["valid"].to(device)
             for g in opt.param_groups:
                 g["lr"] = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"]))
+            seeded = False
+            if seed_prob > 0:  # drawn from (seed, step): a resumed run seeds the same batches the same way
+                gen = torch.Generator().manual_seed(seed * 1_000_003 + state["step"])
+                seeded = bool(torch.rand((), generator=gen) < seed_prob)
             with _autocast(device, amp_dtype):
-                preds = ddp_model(left, right)
-            loss, _ = loss_fn(preds, gt, valid)
+                if seeded:
+                    from .seeding import corrupt_seed
+
+                    init = corrupt_seed(gt, valid, gen, max_disp, **seeding)
+                    preds = ddp_model(left, right, init_disp=init, init_scale=seed_scale)
+                else:
+                    preds = ddp_model(left, right)
+            loss, _ = loss_fn(preds, gt, valid, allow_missing=seeded)
             bad = D.all_reduce_max(0.0 if torch.isfinite(loss).item() else 1.0, device) > 0
             opt.zero_grad(set_to_none=True)
             grad_norm = math.nan

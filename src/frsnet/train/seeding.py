@@ -1,0 +1,120 @@
+"""Seeded training: start the iCFR loop from a corrupted ground truth (the ``seeding:`` config section).
+
+At inference a seeded loop (two passes, an SGBM seed; ``frsnet.models.passes``) starts at scale
+``init_scale`` from a disparity that is roughly right; the finer heads must *correct* it. A network
+trained only from zero learns something else at its finer scales: on pairs whose disparities fill the
+coarse heads' reach, every finer head learns to push its residual to the positive end as well. With
+probability ``prob`` a training batch therefore starts from the ground truth spoiled the way seeds are
+spoiled (:func:`corrupt_seed`); the loss then covers the heads that ran (``init_scale`` and finer) and
+the refinement.
+
+Corruptions, drawn per sample (all px at the input resolution):
+
+* **resolution**: area down-sampling by an integer factor in ``[1, max_down]`` and bilinear
+  up-sampling back (soft, displaced edges: what a low-resolution pass gives);
+* **scale**: the whole map multiplied by ``1 + u``, ``|u| <= scale_error``;
+* **noise**: a smooth random field (drawn on a 1/8 grid, up-sampled) of standard deviation up to
+  ``noise_px``;
+* **outliers**: up to a fraction ``outliers`` of the pixels replaced by uniform values in
+  ``[0, max_disp]``;
+* **holes**: up to ``holes`` rectangles (each up to 1/4 of the side) set to one random value in
+  ``[0, max_disp]`` (a region the seed knows nothing about).
+
+Pixels without ground truth take the mean valid disparity of their sample first. The result is
+clamped to ``[0, max_disp]``. Every draw comes from the ``generator`` given, so a resumed run draws
+the same seeds.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+DEFAULTS = {
+    "prob": 0.0,          # fraction of training batches that start from a corrupted ground truth
+    "init_scale": None,   # iCFR scale where a seeded batch starts (default: the second-coarsest, as TwoPass)
+    "max_down": 4,        # resolution loss: area down-sampling by 1 ... max_down, then up again
+    "scale_error": 0.05,  # |relative scale error| of the whole map
+    "noise_px": 2.0,      # largest standard deviation of the smooth noise field (px)
+    "outliers": 0.05,     # largest fraction of pixels replaced by uniform random disparities
+    "holes": 3,           # largest number of rectangles with a constant random disparity
+}
+
+
+def _uniform(generator: torch.Generator, n: int, lo: float, hi: float) -> Tensor:
+    return lo + (hi - lo) * torch.rand(n, generator=generator)
+
+
+def corrupt_seed(gt: Tensor, valid: Tensor | None, generator: torch.Generator, max_disp: float,
+                 max_down: int = 4, scale_error: float = 0.05, noise_px: float = 2.0, outliers: float = 0.05,
+                 holes: int = 3) -> Tensor:
+    """A spoiled copy of ``gt`` to seed the iCFR loop with (see the module doc).
+
+    Args:
+        gt: ``(B, 1, H, W)`` px ground truth. valid: bool like ``gt`` or None (all valid).
+        generator: a CPU ``torch.Generator`` (every random draw).
+        max_disp: px, the range outliers and holes draw from and the clamp.
+
+    Returns:
+        ``(B, 1, H, W)`` float32 px on ``gt``'s device, in ``[0, max_disp]``.
+    """
+    if gt.dim() != 4 or gt.shape[1] != 1:
+        raise ValueError(f"corrupt_seed expects a (B, 1, H, W) ground truth, got {tuple(gt.shape)}")
+    b, _, h, w = gt.shape
+    dev = gt.device
+    d = gt.float()
+    if valid is not None:
+        v = valid.bool()
+        count = v.flatten(1).sum(1).clamp(min=1).view(b, 1, 1, 1)
+        mean = (torch.where(v, d, torch.zeros_like(d)).flatten(1).sum(1).view(b, 1, 1, 1) / count)
+        d = torch.where(v, d, mean.expand_as(d))
+    out = []
+    downs = torch.randint(1, max(1, int(max_down)) + 1, (b,), generator=generator).tolist()
+    scales = 1.0 + _uniform(generator, b, -scale_error, scale_error)
+    sigmas = _uniform(generator, b, 0.0, noise_px)
+    fracs = _uniform(generator, b, 0.0, outliers)
+    n_holes = torch.randint(0, max(0, int(holes)) + 1, (b,), generator=generator).tolist()
+    for i in range(b):
+        x = d[i : i + 1]
+        f = downs[i]
+        if f > 1 and h >= f and w >= f:
+            small = F.adaptive_avg_pool2d(x, (max(1, h // f), max(1, w // f)))
+            x = F.interpolate(small, size=(h, w), mode="bilinear", align_corners=False)
+        x = x * float(scales[i])
+        field = torch.randn(1, 1, max(1, h // 8), max(1, w // 8), generator=generator).to(dev)
+        field = F.interpolate(field, size=(h, w), mode="bilinear", align_corners=False)
+        x = x + float(sigmas[i]) * field / field.std().clamp(min=1e-6)
+        pick = torch.rand(1, 1, h, w, generator=generator).to(dev) < float(fracs[i])
+        x = torch.where(pick, torch.rand(1, 1, h, w, generator=generator).to(dev) * max_disp, x)
+        for _ in range(n_holes[i]):
+            hh = int(torch.randint(1, max(2, h // 4 + 1), (1,), generator=generator))
+            ww = int(torch.randint(1, max(2, w // 4 + 1), (1,), generator=generator))
+            y0 = int(torch.randint(0, h - hh + 1, (1,), generator=generator))
+            x0 = int(torch.randint(0, w - ww + 1, (1,), generator=generator))
+            x = x.clone()
+            x[..., y0 : y0 + hh, x0 : x0 + ww] = float(torch.rand(1, generator=generator)) * max_disp
+        out.append(x)
+    return torch.cat(out).clamp_(0.0, float(max_disp))
+
+
+def check_config(sec: dict) -> None:
+    """``ValueError`` naming the key for a bad ``seeding:`` section."""
+    unknown = set(sec) - set(DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown config key(s) seeding.{sorted(unknown)[0]}")
+    p = sec.get("prob")
+    if isinstance(p, bool) or not isinstance(p, (int, float)) or not 0.0 <= p <= 1.0:
+        raise ValueError(f"seeding.prob must be a number in [0, 1], got {p!r}")
+    for key in ("max_down", "holes"):
+        v = sec.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "max_down" else 0):
+            raise ValueError(f"seeding.{key} must be an integer >= {1 if key == 'max_down' else 0}, got {v!r}")
+    for key in ("scale_error", "noise_px", "outliers"):
+        v = sec.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0 or v != v:
+            raise ValueError(f"seeding.{key} must be a number >= 0, got {v!r}")
+    if sec.get("outliers", 0) > 1:
+        raise ValueError(f"seeding.outliers must be a fraction in [0, 1], got {sec['outliers']!r}")
+    s = sec.get("init_scale")
+    if s is not None and (isinstance(s, bool) or not isinstance(s, int) or s < 1):
+        raise ValueError(f"seeding.init_scale must be an iCFR scale (a positive integer) or null, got {s!r}")
