@@ -18,6 +18,13 @@ comment; quote paths containing spaces). Outputs per pair, named after the left 
 every output (disparity, colour preview, depth, point cloud); docs/confidence.md says what the
 confidence is made of and how well it ranks errors.
 
+``--skip-existing`` leaves out the pairs whose outputs all exist already, so a stopped batch resumes.
+Launched by ``torchrun --nproc_per_node N -m frsnet.cli.main predict ...`` (one or several nodes, the
+standard rendezvous), the pairs are split across the ranks (pair ``i`` goes to rank ``i mod N``, one
+device per rank: ``cuda:LOCAL_RANK`` or the CPU), every pair is written exactly once, and rank 0 prints
+the summary of all ranks. A pair that fails there never stops the other ranks: it is reported in the
+summary and the exit status is 1 (as with ``--keep-going``).
+
 Every pair's files are written to temporary names and renamed together (rolled back if a rename
 fails), so a failure never leaves half-written output; no output may be the same file as an input
 (checked, like the numbers and the destinations, before any work). Disparities above 255.996 px
@@ -79,6 +86,8 @@ def add_parser(sub) -> None:
                    help="mark pixels with confidence below T (in [0, 1]) invalid (0) in every output")
     p.add_argument("--keep-going", action="store_true",
                    help="in a batch, skip pairs that fail, report them at the end, exit 1")
+    p.add_argument("--skip-existing", action="store_true",
+                   help="leave out pairs whose output files all exist (resume a stopped batch)")
     add_model_options(p)
     add_device_options(p)
     add_resize_options(p)
@@ -176,6 +185,13 @@ def prepare_output_dir(out: Path) -> bool:
     except OSError as exc:
         raise CLIError(f"{out}: output directory is not writable ({exc.strerror or exc})") from None
     return created
+
+
+def prepare_output_dir_no_clean(out: Path) -> None:
+    """:func:`prepare_output_dir` for the other ranks of a sharded run: the folder exists and is
+    writable; temporary files are left alone (they may be another rank's work in progress)."""
+    if not out.is_dir():
+        raise CLIError(f"{out}: output directory is missing")
 
 
 def _remove_if_empty(path: Path) -> None:
@@ -280,6 +296,26 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src, conf=No
     return staged.written, vmax, clipped
 
 
+# ------------------------------------------------------------------------------------ sharding
+def shard(items: list, rank: int, world_size: int) -> list:
+    """The items rank ``rank`` of ``world_size`` handles: every ``world_size``-th from ``rank`` (disjoint
+    across ranks, together exactly ``items``, in order)."""
+    if world_size < 1 or not 0 <= rank < world_size:
+        raise ValueError(f"rank {rank} is not in a world of {world_size}")
+    return items[rank::world_size]
+
+
+def _gather(obj, info) -> list:
+    """``[obj of rank 0, obj of rank 1, ...]`` (``[obj]`` in a single process)."""
+    if not info.enabled:
+        return [obj]
+    import torch.distributed as dist
+
+    out = [None] * info.world_size
+    dist.all_gather_object(out, obj)
+    return out
+
+
 # ------------------------------------------------------------------------------------ run
 def _precheck(left: Path, right: Path, max_side, device) -> tuple[int, int]:
     """Cheap checks from the headers only: readable, same size, fits in memory."""
@@ -370,15 +406,22 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.max_side is not None and args.max_side < 8:
         raise CLIError(f"--max-side must be at least 8, got {args.max_side}")
     check_pass_options(args)
+    import torch
+
+    from frsnet.train.distributed import barrier, cleanup, env_info, init_distributed
+
+    info = env_info()
     if args.min_confidence is not None:
         check_number("--min-confidence", args.min_confidence, low=0, high=1)
     if args.lr_check and not (args.confidence or args.min_confidence is not None):
         raise CLIError("--lr-check needs --confidence or --min-confidence")
     device = resolve_device(args.device)
+    if info.enabled and device.type == "cuda":
+        device = torch.device("cuda", info.local_rank)  # one device per rank
     depth_src = _depth_source(args)
     pairs = collect_pairs(args.left, args.right)
     names = output_names([lp for lp, _ in pairs])
-    batch = len(pairs) > 1
+    batch = len(pairs) > 1 or info.enabled
     out = Path(args.output)
 
     # Header-only checks first, so an obvious problem fails before any output directory or model exists.
@@ -393,8 +436,22 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                 raise CLIError(str(exc)) from None
             failures.append(str(exc))
             print(f"frsnet: skipping pair: {exc}", file=sys.stderr)
+    skipped = 0
+    if args.skip_existing:
+        kept = [t for t in todo if not all(p.is_file() for p in output_paths(out, t[2], args, depth_src))]
+        skipped, todo = len(todo) - len(kept), kept
     check_destinations(out, todo, args, depth_src)
-    created = prepare_output_dir(out)
+    if info.enabled:  # every rank checked the same pairs above; now each takes its share
+        keep_going = True  # one rank's bad pair must not leave the others waiting
+        init_distributed(device.type)
+        created = prepare_output_dir(out) if info.is_main else False  # rank 0 alone cleans stale temps
+        barrier()
+        if not info.is_main:
+            prepare_output_dir_no_clean(out)
+        todo = shard(todo, info.rank, info.world_size)
+    else:
+        keep_going = args.keep_going
+        created = prepare_output_dir(out)
     written = 0
     t0 = time.perf_counter()
     vmaxes = []
@@ -405,12 +462,13 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             from frsnet.models.confidence import WithConfidence
 
             model = WithConfidence(model, lr_check=args.lr_check)
-        bar = tqdm(todo, desc="predict", unit="pair", file=sys.stderr, disable=True if not batch else None)
+        bar = tqdm(todo, desc="predict" if not info.enabled else f"predict (rank {info.rank})", unit="pair",
+                   file=sys.stderr, disable=True if not batch or not info.is_main else None)
         for lp, rp, name in bar:
             try:
                 paths, vmax, clip = _process(model, lp, rp, out, name, args, device, depth_src)
             except PairError as exc:
-                if not (batch and args.keep_going):
+                if not (batch and keep_going):
                     where = f" (pair {written + len(failures) + 1} of {len(pairs)})" if batch else ""
                     raise CLIError(f"{exc}{where}") from None
                 failures.append(str(exc))
@@ -426,6 +484,15 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         if created and written == 0:
             _remove_if_empty(out)
         raise
+    if info.enabled:  # rank 0 reports for everyone
+        parts = _gather({"written": written, "failures": failures, "vmaxes": vmaxes, "clipped": clipped}, info)
+        written = sum(p["written"] for p in parts)
+        failures = [f for p in parts for f in p["failures"]]
+        vmaxes = [v for p in parts for v in p["vmaxes"]]
+        clipped = sum(p["clipped"] for p in parts)
+        cleanup()
+        if not info.is_main:
+            return 1 if failures else 0
     dt = time.perf_counter() - t0
     if args.vmax is not None:
         crange = f"colour range 0-{args.vmax:g} px"
@@ -437,6 +504,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         crange = "colour range 0-max per image (fix with --vmax)"
     per = f", {dt / written:.2f} s/pair" if written else ""
     summary = f"frsnet predict: {written}/{len(pairs)} pairs -> {out} in {dt:.1f} s{per}; {crange}"
+    if skipped:
+        summary += f"; {skipped} skipped (outputs exist)"
+    if info.enabled:
+        summary += f"; {info.world_size} ranks"
     if failures:
         summary += f"; {len(failures)} failed: " + " | ".join(failures)
     print(summary)
