@@ -298,6 +298,25 @@ def test_real_validation_matches_evaluate_with_max_side(index_root):
             assert m[k] == pytest.approx(ref[g][k], rel=1e-5, abs=1e-5), (g, k)
 
 
+def test_real_validation_with_two_passes_matches_evaluate(index_root):
+    from frsnet.eval.evaluate import NetworkPredictor, evaluate
+    from frsnet.models.passes import TwoPass
+    from frsnet.registry import create_model
+    from frsnet.train.validation import RealValidation
+
+    root, _ = index_root
+    model = create_model("frsnet_aa_tiny").train()
+    res = RealValidation(root, limit=None, max_side=48, passes=2).run(model, torch.device("cpu"))
+    assert model.training
+    model.eval()
+    acc, _ = evaluate(IndexDataset(root), NetworkPredictor(TwoPass(model), "cpu", None, max_side=48),
+                      progress=False)
+    for g, m in res["groups"].items():
+        assert m["epe"] == pytest.approx(acc.summary()["groups"][g]["epe"], rel=1e-5, abs=1e-5), g
+    with pytest.raises(ValueError, match="val_real.passes"):
+        RealValidation(root, passes=3)
+
+
 def test_trainer_val_real_logs_per_group(index_root, tmp_path):
     from frsnet.train import trainer as T
     from frsnet.train.config import load_config
@@ -323,6 +342,8 @@ def test_trainer_val_real_logs_per_group(index_root, tmp_path):
     # config checks; a bad manifest fails before training starts, naming the line
     with pytest.raises(ValueError, match="val_real.max_side"):
         load_config(ROOT / "configs" / "tiny_test.yaml", ["val_real.max_side=8"])
+    with pytest.raises(ValueError, match="val_real.passes"):
+        load_config(ROOT / "configs" / "tiny_test.yaml", ["val_real.passes=3"])
     (root / "INDEX.tsv").write_text(HEADER + "\nx\ty\n")
     with pytest.raises(ValueError, match=r"INDEX\.tsv:2: expected 9"):
         T.train(load_config(ROOT / "configs" / "tiny_test.yaml", [f"out_dir={tmp_path / 'bad'}",

@@ -52,6 +52,7 @@ DEFAULTS: dict = {
         "manifest": "INDEX.tsv",   # manifest file name in root
         "limit": 8,                # at most this many pairs (shared out between dataset groups); null: all
         "max_side": 384,           # the network sees each pair scaled to this longer side; null: full size
+        "passes": 1,               # 2: two-pass inference (what frsnet predict ships) for FRSNets
     },
     "train": {
         "steps": 1000,             # total optimiser steps (wins over epochs when both are set)
@@ -228,6 +229,8 @@ def validate(cfg: dict) -> None:
     if vr is not None:
         if not isinstance(vr, dict):
             raise ValueError(f"val_real must be a mapping (root, manifest, limit, max_side) or null, got {vr!r}")
+        if vr.get("passes", 1) not in (1, 2, None):
+            raise ValueError(f"val_real.passes must be 1 or 2, got {vr.get('passes')!r}")
         for key, lo in (("limit", 1), ("max_side", 16)):
             x = vr.get(key)
             if x is not None and (not isinstance(x, int) or isinstance(x, bool) or x < lo):

@@ -99,14 +99,20 @@ class RealValidation:
         manifest: the manifest's file name (default ``INDEX.tsv``).
         limit: at most this many pairs (``None``: all of them).
         max_side: longer image side the network sees (``None``: full size — costly on large pairs).
+        passes: 1, or 2 for the two-pass inference (:class:`~frsnet.models.passes.TwoPass`, the default
+            of ``frsnet predict`` for FRSNets) — what the shipped weights are judged by; a model that
+            cannot be seeded runs one pass.
     """
 
-    def __init__(self, root, manifest: str = "INDEX.tsv", limit: int | None = 8, max_side: int | None = 384):
+    def __init__(self, root, manifest: str = "INDEX.tsv", limit: int | None = 8, max_side: int | None = 384,
+                 passes: int = 1):
         from frsnet.data.index import IndexDataset
         from frsnet.eval.evaluate import resize_images, scaled_size
 
         ds = IndexDataset(root, manifest)
-        self.manifest, self.limit, self.max_side = str(ds.manifest), limit, max_side
+        if passes not in (1, 2):
+            raise ValueError(f"val_real.passes must be 1 or 2, got {passes!r}")
+        self.manifest, self.limit, self.max_side, self.passes = str(ds.manifest), limit, max_side, passes
         self.pairs: list[dict] = []
         for i in stratified_subset(ds.groups, limit):
             item = ds[i]
@@ -123,7 +129,7 @@ class RealValidation:
     def describe(self) -> dict:
         """What is measured (stored with exported weights): manifest, limit, max_side, pair names."""
         return {"manifest": self.manifest, "limit": self.limit, "max_side": self.max_side,
-                "pairs": [p["name"] for p in self.pairs]}
+                "passes": self.passes, "pairs": [p["name"] for p in self.pairs]}
 
     @torch.no_grad()
     def run(self, model: torch.nn.Module, device: torch.device, amp_dtype=None) -> dict:
@@ -139,11 +145,16 @@ class RealValidation:
         t0 = time.perf_counter()
         was_training = model.training
         model.eval()
+        net = model
+        if self.passes == 2 and hasattr(model, "reach"):
+            from frsnet.models.passes import TwoPass
+
+            net = TwoPass(model)
         acc = MetricAccumulator()
         try:
             for p in self.pairs:
                 with autocast(device, amp_dtype):
-                    pred = model(p["left"].to(device), p["right"].to(device)).float()
+                    pred = net(p["left"].to(device), p["right"].to(device)).float()
                 pred = resize_disparity(pred, p["disp"].shape)[0, 0].cpu().numpy().astype(np.float32)
                 acc.add(p["name"], pred, p["disp"], p["valid"], group=p["group"])
         finally:
@@ -169,4 +180,5 @@ def build_real_validation(section: dict | None) -> RealValidation | None:
     if not section or not section.get("root"):
         return None
     return RealValidation(section["root"], manifest=section.get("manifest") or "INDEX.tsv",
-                          limit=section.get("limit"), max_side=section.get("max_side"))
+                          limit=section.get("limit"), max_side=section.get("max_side"),
+                          passes=section.get("passes") or 1)
