@@ -8,6 +8,11 @@
 # hypotheses -D/2 ... D/2-1 give each scale a positive residual of at most (D/2 - 1) = 3 px, so the
 # network's positive reach is 3 * (24+12+6+3) = 135 px, and soft-argmin never quite reaches its last
 # candidate.
+# From step 550 (session 3) the run goes on with seeded training (seeding.prob 0.5: half the batches
+# start at scale 12 from a corrupted ground truth, as the second of two passes does) and scores its
+# checkpoints with the shipped two-pass inference at full size: the two-pass devval figure of the
+# snapshots swung between 45 and 74 % Middlebury bad-3 (steps 200-500) while one pass at 384 px
+# improved steadily, i.e. the seeded pass, never trained, is the fragile part.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -31,13 +36,14 @@ val:
   max_disp: [24, 128]
   every: 100
   batch_size: 4
-val_real: {root: ../shared/devval, limit: 8, max_side: 384}
+val_real: {root: ../shared/devval, limit: 8, max_side: null, passes: 2}
+seeding: {prob: 0.5}
 train:
   steps: 900
   batch_size: 4
   lr: 5.0e-4
   milestones: [600, 780]
-  max_seconds: 7800   # checkpoint, validate, export and stop; resume with the same command
+  max_seconds: 3000   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
   grad_clip: 10.0

@@ -18,6 +18,10 @@ comment; quote paths containing spaces). Outputs per pair, named after the left 
 every output (disparity, colour preview, depth, point cloud); docs/confidence.md says what the
 confidence is made of and how well it ranks errors.
 
+``--sequence``: the pairs are the frames of a video in order (two folders sorted by name, or a pair
+list); each frame's iCFR loop is seeded by the previous frame's disparity, with an unseeded pass on the
+first frame, after a scene change and after a failed frame (``frsnet.models.sequence``).
+
 ``--skip-existing`` leaves out the pairs whose outputs all exist already, so a stopped batch resumes.
 Launched by ``torchrun --nproc_per_node N -m frsnet.cli.main predict ...`` (one or several nodes, the
 standard rendezvous), the pairs are split across the ranks (pair ``i`` goes to rank ``i mod N``, one
@@ -88,6 +92,9 @@ def add_parser(sub) -> None:
                    help="in a batch, skip pairs that fail, report them at the end, exit 1")
     p.add_argument("--skip-existing", action="store_true",
                    help="leave out pairs whose output files all exist (resume a stopped batch)")
+    p.add_argument("--sequence", action="store_true",
+                   help="the pairs are the frames of a video, in order: each frame is seeded by the previous "
+                        "frame's disparity (an unseeded pass on the first frame and after a scene change)")
     add_model_options(p)
     add_device_options(p)
     add_resize_options(p)
@@ -415,6 +422,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         check_number("--min-confidence", args.min_confidence, low=0, high=1)
     if args.lr_check and not (args.confidence or args.min_confidence is not None):
         raise CLIError("--lr-check needs --confidence or --min-confidence")
+    if args.sequence and (args.seed_method != "none" or args.lr_check):
+        raise CLIError("--sequence seeds every frame from the previous one: it excludes --seed and --lr-check")
+    if args.sequence and info.enabled:
+        raise CLIError("--sequence runs its frames in order in one process; it cannot be sharded over torchrun ranks")
     device = resolve_device(args.device)
     if info.enabled and device.type == "cuda":
         device = torch.device("cuda", info.local_rank)  # one device per rank
@@ -452,12 +463,20 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     else:
         keep_going = args.keep_going
         created = prepare_output_dir(out)
-    written = 0
+    written = seeded = 0
     t0 = time.perf_counter()
     vmaxes = []
     clipped = 0
     try:
-        model = wrap_passes(_load_model(args, device), args) if todo else None
+        base = _load_model(args, device) if todo else None
+        model = wrap_passes(base, args) if todo else None
+        if model is not None and args.sequence:
+            from frsnet.models.sequence import SequencePredictor
+
+            try:
+                model = SequencePredictor(base, fallback=model)
+            except ValueError as exc:
+                raise CLIError(f"--sequence: {exc}") from None
         if model is not None and (args.confidence or args.min_confidence is not None):
             from frsnet.models.confidence import WithConfidence
 
@@ -473,7 +492,11 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                     raise CLIError(f"{exc}{where}") from None
                 failures.append(str(exc))
                 tqdm.write(f"frsnet: skipping pair: {exc}", file=sys.stderr)
+                if args.sequence:
+                    model.reset()  # the next frame starts unseeded
                 continue
+            if args.sequence:
+                seeded += bool(model.last_seeded)
             written += 1
             clipped += clip
             vmaxes.append(vmax)
@@ -506,6 +529,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     summary = f"frsnet predict: {written}/{len(pairs)} pairs -> {out} in {dt:.1f} s{per}; {crange}"
     if skipped:
         summary += f"; {skipped} skipped (outputs exist)"
+    if args.sequence:
+        summary += f"; {seeded} of {written} frames seeded by the previous one"
     if info.enabled:
         summary += f"; {info.world_size} ranks"
     if failures:
