@@ -13,6 +13,10 @@
 # checkpoints with the shipped two-pass inference at full size: the two-pass devval figure of the
 # snapshots swung between 45 and 74 % Middlebury bad-3 (steps 200-500) while one pass at 384 px
 # improved steadily, i.e. the seeded pass, never trained, is the fragile part.
+# Round 3 ended at step 900 and was bundled (devval two passes: Middlebury bad-3 36.4 %, KITTI D1
+# 13.0 %, ETH3D 4.4 %; docs/model-card.md). Ready for round 4: warm start from it, a fresh seed and
+# folder, seeded training and two-pass validation from the first step, and a long low-lr tail (the
+# best snapshots of rounds 2-3 came right after the last decay).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -22,7 +26,7 @@ data:
   size: [192, 384]
   mode: mixed
   length: 100000
-  seed: 3              # a fresh seed per round: rounds 1-2 used 0, 1 and 2
+  seed: 4              # a fresh seed per round: rounds 1-3 used 0-3
   max_disp: [8, 128]   # per-pair maximum, px
   options: {photos: auto, camera: default}
   vflip: 0.0
@@ -39,11 +43,11 @@ val:
 val_real: {root: ../shared/devval, limit: 8, max_side: null, passes: 2}
 seeding: {prob: 0.5}
 train:
-  steps: 900
+  steps: 1000
   batch_size: 4
   lr: 5.0e-4
-  milestones: [600, 780]
-  max_seconds: 3000   # checkpoint, validate, export and stop; resume with the same command
+  milestones: [500, 750]
+  max_seconds: 7800   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
   grad_clip: 10.0
@@ -56,5 +60,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r3
+out_dir: runs/campaign_r4
 resume: auto
