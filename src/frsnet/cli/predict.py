@@ -312,17 +312,6 @@ def shard(items: list, rank: int, world_size: int) -> list:
     return items[rank::world_size]
 
 
-def _gather(obj, info) -> list:
-    """``[obj of rank 0, obj of rank 1, ...]`` (``[obj]`` in a single process)."""
-    if not info.enabled:
-        return [obj]
-    import torch.distributed as dist
-
-    out = [None] * info.world_size
-    dist.all_gather_object(out, obj)
-    return out
-
-
 # ------------------------------------------------------------------------------------ run
 def _precheck(left: Path, right: Path, max_side, device) -> tuple[int, int]:
     """Cheap checks from the headers only: readable, same size, fits in memory."""
@@ -415,7 +404,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     check_pass_options(args)
     import torch
 
-    from frsnet.train.distributed import barrier, cleanup, env_info, init_distributed
+    from frsnet.train.distributed import all_gather_object, barrier, cleanup, env_info, init_distributed
 
     info = env_info()
     if args.min_confidence is not None:
@@ -470,11 +459,12 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     try:
         base = _load_model(args, device) if todo else None
         model = wrap_passes(base, args) if todo else None
+        seq = None  # the SequencePredictor with --sequence (WithConfidence may wrap it below)
         if model is not None and args.sequence:
             from frsnet.models.sequence import SequencePredictor
 
             try:
-                model = SequencePredictor(base, fallback=model)
+                model = seq = SequencePredictor(base, fallback=model)
             except ValueError as exc:
                 raise CLIError(f"--sequence: {exc}") from None
         if model is not None and (args.confidence or args.min_confidence is not None):
@@ -492,11 +482,11 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                     raise CLIError(f"{exc}{where}") from None
                 failures.append(str(exc))
                 tqdm.write(f"frsnet: skipping pair: {exc}", file=sys.stderr)
-                if args.sequence:
-                    model.reset()  # the next frame starts unseeded
+                if seq is not None:
+                    seq.reset()  # the next frame starts unseeded
                 continue
-            if args.sequence:
-                seeded += bool(model.last_seeded)
+            if seq is not None:
+                seeded += bool(seq.last_seeded)
             written += 1
             clipped += clip
             vmaxes.append(vmax)
@@ -508,7 +498,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             _remove_if_empty(out)
         raise
     if info.enabled:  # rank 0 reports for everyone
-        parts = _gather({"written": written, "failures": failures, "vmaxes": vmaxes, "clipped": clipped}, info)
+        parts = all_gather_object({"written": written, "failures": failures, "vmaxes": vmaxes, "clipped": clipped})
         written = sum(p["written"] for p in parts)
         failures = [f for p in parts for f in p["failures"]]
         vmaxes = [v for p in parts for v in p["vmaxes"]]
