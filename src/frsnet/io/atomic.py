@@ -125,7 +125,9 @@ def publish_together(items: Iterable[tuple[str | os.PathLike, str | os.PathLike]
                     backups[i] = backup
                 except OSError:  # no hard links here: the old file cannot be restored, go on without
                     pass
+        mode = _umask_mode()  # again here: a writer may have recreated the temporary file (0600)
         for i, (tmp, final) in enumerate(items):
+            os.chmod(tmp, mode)
             os.replace(tmp, final)
             done.append(i)
     except BaseException:
