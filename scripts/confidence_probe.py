@@ -23,30 +23,16 @@ from frsnet.data.index import IndexDataset
 from frsnet.eval.evaluate import gt_max_disparity
 from frsnet.eval.sgbm import SGBMMatcher
 from frsnet.eval.sparsification import auc, curve, error_at_density, oracle_curve
-from frsnet.models.confidence import HeadDistribution, lr_difference, peak_mass, photometric_error, right_disparity
+from frsnet.models.confidence import (HeadDistribution, lr_difference, peak_mass, photometric_error, right_disparity,
+                                      zncc)
 
-FAMILIES = {"Middlebury 2005/2006 half": "Middlebury", "KITTI 2015 training": "KITTI",
-            "KITTI 2012 training": "KITTI", "ETH3D two-view training": "ETH3D", "Middlebury 2001": "map"}
+from devval_score import FAMILIES  # scripts/ is on the path when run as a script
 
 
 def full_res(x: torch.Tensor, scale: int, size: tuple[int, int]) -> torch.Tensor:
     h, w = size
     x = x[..., : -(-h // scale), : -(-w // scale)]
     return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
-
-
-def zncc(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor, window: int = 7) -> torch.Tensor:
-    """ZNCC of grey ``window``-square patches of the left image and the right image warped by ``disp``;
-    patches with (almost) no contrast score 0."""
-    from frsnet.ops.warp import warp
-
-    g = lambda x: x.mean(dim=1, keepdim=True)  # noqa: E731
-    a, (b, _) = g(left), warp(g(right), disp)
-    box = lambda x: F.avg_pool2d(F.pad(x, [window // 2] * 4, mode="replicate"), window, stride=1)  # noqa: E731
-    ma, mb = box(a), box(b)
-    va, vb = (box(a * a) - ma ** 2).clamp(min=0), (box(b * b) - mb ** 2).clamp(min=0)
-    cov = box(a * b) - ma * mb
-    return cov / (va * vb).sqrt().clamp(min=1e-4)
 
 
 def main() -> None:

@@ -18,7 +18,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 
-def _check_scale(model: nn.Module, init_scale: int | None, default_index: int) -> int:
+def resolve_init_scale(model: nn.Module, init_scale: int | None, default_index: int) -> int:
+    """``init_scale``, or ``model.scales[default_index]`` when None (the only scale of a one-scale
+    model); ``ValueError`` unless it is one of the model's iCFR scales."""
     scales = tuple(model.scales)
     if init_scale is None:
         init_scale = scales[default_index] if len(scales) > 1 else scales[0]
@@ -43,7 +45,7 @@ class Seeded(nn.Module):
 
     def __init__(self, model: nn.Module, seeder, init_scale: int | None = None) -> None:
         super().__init__()
-        self.model, self.seeder, self.init_scale = model, seeder, _check_scale(model, init_scale, -2)
+        self.model, self.seeder, self.init_scale = model, seeder, resolve_init_scale(model, init_scale, -2)
         self.train(model.training)
 
     def seed(self, left: Tensor, right: Tensor) -> Tensor:
@@ -81,7 +83,7 @@ class TwoPass(Seeded):
     def __init__(self, model: nn.Module, factor: float = 2.0, init_scale: int | None = None) -> None:
         if not factor > 1:
             raise ValueError(f"two-pass factor must be > 1, got {factor}")
-        super().__init__(model, None, _check_scale(model, init_scale, 1))
+        super().__init__(model, None, resolve_init_scale(model, init_scale, 1))
         self.factor = float(factor)
 
     @property

@@ -20,7 +20,7 @@ from torch import Tensor, nn
 
 import torch.nn.functional as F
 
-from .passes import _check_scale
+from .passes import resolve_init_scale
 
 
 def frame_similarity(a: Tensor, b: Tensor, shrink: int = 8) -> float:
@@ -55,7 +55,7 @@ class SequencePredictor:
         if not -1 < min_similarity <= 1:
             raise ValueError(f"min_similarity must be in (-1, 1], got {min_similarity}")
         self.model, self.fallback = model, fallback if fallback is not None else model
-        self.init_scale = _check_scale(model, init_scale, 1)
+        self.init_scale = resolve_init_scale(model, init_scale, 1)
         self.min_similarity = float(min_similarity)
         self.reset()
 

@@ -12,6 +12,8 @@ import os
 import re
 from pathlib import Path
 
+from .seeding import DEFAULTS as SEEDING_DEFAULTS
+
 DEFAULTS: dict = {
     "model": {"name": "frsnet_aa", "overrides": {}},
     "init_weights": None,          # None | "default" | path to .safetensors (warm start)
@@ -80,8 +82,7 @@ DEFAULTS: dict = {
     "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto"},
     # seeded training (frsnet.train.seeding): with probability prob a batch starts the iCFR loop at
     # init_scale from a corrupted ground truth, so the finer heads learn to correct a prior
-    "seeding": {"prob": 0.0, "init_scale": None, "max_down": 4, "scale_error": 0.05, "noise_px": 2.0,
-                "outliers": 0.05, "holes": 3},
+    "seeding": dict(SEEDING_DEFAULTS),
     "out_dir": "runs/train",
     "resume": False,               # False | "auto" | path to a checkpoint
     "log": {"tensorboard": True, "csv": True, "progress": True},

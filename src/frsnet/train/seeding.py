@@ -85,13 +85,13 @@ def corrupt_seed(gt: Tensor, valid: Tensor | None, generator: torch.Generator, m
         field = F.interpolate(field, size=(h, w), mode="bilinear", align_corners=False)
         x = x + float(sigmas[i]) * field / field.std().clamp(min=1e-6)
         pick = torch.rand(1, 1, h, w, generator=generator).to(dev) < float(fracs[i])
-        x = torch.where(pick, torch.rand(1, 1, h, w, generator=generator).to(dev) * max_disp, x)
+        x = torch.where(pick, torch.rand(1, 1, h, w, generator=generator).to(dev) * max_disp, x)  # a new tensor:
+        # the holes below write into it, never into gt
         for _ in range(n_holes[i]):
             hh = int(torch.randint(1, max(2, h // 4 + 1), (1,), generator=generator))
             ww = int(torch.randint(1, max(2, w // 4 + 1), (1,), generator=generator))
             y0 = int(torch.randint(0, h - hh + 1, (1,), generator=generator))
             x0 = int(torch.randint(0, w - ww + 1, (1,), generator=generator))
-            x = x.clone()
             x[..., y0 : y0 + hh, x0 : x0 + ww] = float(torch.rand(1, generator=generator)) * max_disp
         out.append(x)
     return torch.cat(out).clamp_(0.0, float(max_disp))
@@ -99,9 +99,7 @@ def corrupt_seed(gt: Tensor, valid: Tensor | None, generator: torch.Generator, m
 
 def check_config(sec: dict) -> None:
     """``ValueError`` naming the key for a bad ``seeding:`` section."""
-    unknown = set(sec) - set(DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown config key(s) seeding.{sorted(unknown)[0]}")
+    # unknown keys are refused when the config is merged (frsnet.train.config.deep_update)
     p = sec.get("prob")
     if isinstance(p, bool) or not isinstance(p, (int, float)) or not 0.0 <= p <= 1.0:
         raise ValueError(f"seeding.prob must be a number in [0, 1], got {p!r}")

@@ -288,10 +288,12 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
         if info.world_size > 1:
             raise ValueError("seeding.prob > 0 is not supported with several processes yet (DDP needs every "
                              "head in every step); train seeded runs on one process")
-        scales = tuple(model.scales)
-        seed_scale = int(seed_scale) if seed_scale is not None else (scales[1] if len(scales) > 1 else scales[0])
-        if seed_scale not in scales:
-            raise ValueError(f"seeding.init_scale must be one of the iCFR scales {scales}, got {seed_scale}")
+        from frsnet.models.passes import resolve_init_scale
+
+        try:  # the default is where two passes start: the second-coarsest scale
+            seed_scale = resolve_init_scale(model, seed_scale, 1)
+        except ValueError as exc:
+            raise ValueError(f"seeding.{exc}") from None
 
     train_set = build_data(cfg["data"], train=True)
     batch_size = int(t["batch_size"])
