@@ -99,16 +99,19 @@ def test_bad_inputs():
         frsnet.predict(left, right, model="no_such_model", weights=None, device="cpu")
 
 
-def test_memory_estimate_suggests_a_max_side_that_fits(monkeypatch):
+def test_memory_check_returns_the_tiling_budget_and_refuses_what_cannot_run(monkeypatch):
     monkeypatch.setattr(api, "available_memory", lambda device="cpu": 8 * 2**30)
-    with pytest.raises(api.InsufficientMemoryError, match=r"6000x8000.*--max-side (\d+)") as exc:
-        api.check_memory(8000, 6000, None, "cpu", "big.png")
-    side = int(str(exc.value).rsplit("--max-side ", 1)[1])
-    assert 256 <= side < 8000
-    api.check_memory(8000, 6000, side, "cpu", "big.png")  # the suggestion really fits
+    host = api.FULL_RES_BYTES_PER_PIXEL * 8000 * 6000
+    budget = api.check_memory(8000, 6000, None, "cpu", "big.png")  # too big whole: tiles get the rest
+    assert budget == 8 * 2**30 - host
+    assert api.model_bytes(8000 * 6000) > budget >= api.model_bytes(api.MIN_TILE_PIXELS)
+    assert api.check_memory(8000, 6000, None, "cpu", "big.png", 6 * 2**30) == 6 * 2**30 - host
+    with pytest.raises(api.InsufficientMemoryError, match=r"big.png: a 6000x8000 pair needs at least .* tile") as exc:
+        api.check_memory(8000, 6000, None, "cpu", "big.png", 4 * 2**30)
+    assert "\n" not in str(exc.value)
     with pytest.raises(api.InsufficientMemoryError, match="even decoding"):
         api.check_memory(100_000, 100_000, 640, "cpu", "huge.png")
-    api.check_memory(40, 60, None, "cpu", "small.png")
+    assert api.check_memory(40, 60, None, "cpu", "small.png") == 8 * 2**30 - api.FULL_RES_BYTES_PER_PIXEL * 2400
 
 
 def test_default_passes_two_for_frsnet_one_for_other_networks():

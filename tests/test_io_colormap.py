@@ -49,3 +49,15 @@ def test_auto_range_and_errors():
     assert colorize(np.zeros((2, 2)))[1] == 1.0  # nothing valid: a harmless default range
     with pytest.raises(ValueError):
         colorize(d, vmax=-1.0)
+
+
+def test_colorize_by_blocks_matches_the_per_pixel_lookup():
+    rng = np.random.default_rng(4)
+    d = rng.uniform(-5, 100, (600, 6)).astype(np.float32)  # taller than one 256-row block
+    d[0, 0] = np.inf
+    rgb, vmax = colorize(d)
+    lut = ember_lut()
+    assert vmax == float(d[np.isfinite(d) & (d > 0)].max())
+    for (y, x), v in np.ndenumerate(d):
+        want = lut[int(np.rint(min(max(v / vmax, 0), 1) * 255))] if np.isfinite(v) and v > 0 else (0, 0, 0)
+        assert tuple(rgb[y, x]) == tuple(want)

@@ -88,3 +88,25 @@ def test_text_chunk_and_errors(tmp_path):
     Image.fromarray(np.zeros((2, 2, 3), np.uint8)).save(tmp_path / "rgb.png")
     with pytest.raises(ValueError, match="greyscale"):
         read_png16(tmp_path / "rgb.png")
+
+
+def test_maps_taller_than_one_block_round_trip_exactly(tmp_path):
+    """The encoders work ROWS rows at a time (bounded memory): seams between blocks must not show."""
+    from frsnet.io import png16
+
+    rng = np.random.default_rng(5)
+    h = 2 * png16.ROWS + 37
+    disp = rng.uniform(-2, 300, (h, 9)).astype(np.float32)
+    disp[rng.random(disp.shape) < 0.1] = np.nan
+    expect = np.zeros(disp.shape, np.uint16)  # the KITTI encoding, pixel by pixel
+    for (y, x), d in np.ndenumerate(disp):
+        if np.isfinite(d) and d > 0:
+            expect[y, x] = min(max(int(np.rint(np.float64(d) * 256)), 1), 65535)
+    got = png16.disparity_to_uint16(disp)
+    np.testing.assert_array_equal(got, expect)
+    png16.write_png16(tmp_path / "d.png", got)
+    np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "d.png")).astype(np.uint16), expect)
+    depth = rng.uniform(0.1, 80, (h, 4))
+    mm = png16.depth_to_uint16(depth)
+    ref = np.where(np.rint(depth * 1000) > 65535, 0, np.rint(depth * 1000)).astype(np.uint16)
+    np.testing.assert_array_equal(mm, ref)

@@ -51,3 +51,9 @@ def test_errors(tmp_path):
         read_pfm(tmp_path / "missing.pfm")
     with pytest.raises(ValueError):
         write_pfm(tmp_path / "y.pfm", np.zeros((2, 2, 2)))
+
+
+def test_tall_map_round_trips_across_write_blocks(tmp_path):
+    a = np.random.default_rng(2).standard_normal((600, 7)).astype(np.float32)  # > 2 blocks of 256 rows
+    write_pfm(tmp_path / "a.pfm", a)
+    np.testing.assert_array_equal(read_pfm(tmp_path / "a.pfm"), a)

@@ -432,3 +432,27 @@ def test_torchrun_two_processes_write_every_pair_once(tmp_path):
     for n in names:
         if n.endswith(".pfm"):
             np.testing.assert_array_equal(read_pfm(tmp_path / "one" / n), read_pfm(tmp_path / "two" / n))
+
+
+# ------------------------------------------------------------------------------------ memory budget
+def test_max_memory_tiles_a_pair_that_does_not_fit_and_says_so(tmp_path, capsys, monkeypatch):
+    from frsnet import memory
+
+    lp, rp = make_pair(tmp_path / "in", "big", h=384, w=768)
+    common = ["--model", "frsnet_aa_fast_tiny", "--weights", "none", "--npy"]
+    rc, _, se = run_cli([lp, rp, "-o", tmp_path / "whole", *common], capsys)
+    assert rc == 0 and "tiles" not in se, se
+    # pretend the network needs 20 kB a pixel, so that 384 x 768 needs 5.7 GiB whole and 4G forces tiles
+    monkeypatch.setattr(memory, "MODEL_BYTES_PER_PIXEL", 20_000)
+    monkeypatch.setattr(memory, "MIN_TILE_PIXELS", 64)
+    rc, _, se = run_cli([lp, rp, "-o", tmp_path / "tiled", *common, "--max-memory", "4G", "--halo", "0"], capsys)
+    assert rc == 0, se
+    assert "frsnet: note:" in se and "tiles of up to" in se
+    tiled = np.load(tmp_path / "tiled" / "big_l_disp.npy")
+    assert tiled.shape == (384, 768) and np.isfinite(tiled).all()
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "none", *common, "--max-memory", "300M"], capsys)
+    errors = [line for line in se.splitlines() if line.startswith("frsnet: error")]
+    assert rc == 2 and so == "" and len(errors) == 1 and "cannot be tiled" in errors[0], se
+    assert not (tmp_path / "none").exists()
+    rc, _, se = run_cli([lp, rp, "-o", tmp_path / "bad", *common, "--max-memory", "lots"], capsys)
+    assert rc == 2 and "--max-memory" in se and len(se.strip().splitlines()) == 1

@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -19,17 +18,10 @@ from torch import nn
 from .models.confidence import WithConfidence
 from .registry import DEFAULT_MODEL, DEFAULT_PASSES  # noqa: E402  (one definition for API, CLI and demo)
 
-# Peak memory of a forward pass, measured for frsnet_aa on CPU in fp32: about 1.3 kB per pixel of the
-# prediction resolution at 1280x720 and 1.0 kB at 3240x6144 (19.1 GiB, docs/benchmarks.md), plus a
-# fixed allowance for the framework. 1.05 kB keeps 6K inside a 24 GiB machine, which it really fits. The per-pixel cost at full resolution covers the decoded images
-# (uint8 + float32, both views) and the outputs (disparity, depth, colour image, encoders, PLY).
-MODEL_BYTES_PER_PIXEL = 1050
-FIXED_BYTES = 256 * 2**20
-FULL_RES_BYTES_PER_PIXEL = 80
-
-
-class InsufficientMemoryError(MemoryError):
-    """The estimated peak memory of a prediction exceeds what is available (message says how much)."""
+from . import memory
+from .memory import (FIXED_BYTES, FULL_RES_BYTES_PER_PIXEL, MIN_TILE_PIXELS,  # noqa: F401 (re-exported)
+                     MODEL_BYTES_PER_PIXEL, InsufficientMemoryError, available_memory, gib as _gib, model_bytes,
+                     parse_size)
 
 
 # ------------------------------------------------------------------------------------------ sizes
@@ -53,72 +45,40 @@ def estimate_peak_bytes(height: int, width: int, max_side: int | None = None) ->
     return FULL_RES_BYTES_PER_PIXEL * height * width, FIXED_BYTES + MODEL_BYTES_PER_PIXEL * ph * pw
 
 
-def available_memory(device: torch.device | str = "cpu") -> int | None:
-    """Bytes that can still be allocated on ``device`` (host RAM honouring cgroup limits); None if unknown."""
+def check_memory(height: int, width: int, max_side: int | None, device: torch.device | str, name: str,
+                 max_memory: int | None = None) -> int:
+    """Bytes of working memory the network may use for this pair (the budget for
+    :class:`~frsnet.models.tiling.Budgeted`: over it, the pair is predicted in tiles).
+
+    ``max_memory``: bytes the prediction may use on the device the network runs on (the host's RAM,
+    the decoded images and outputs included, on a CPU; the GPU's memory on CUDA); default: what is
+    free there. Raises :class:`InsufficientMemoryError` (naming ``name``) when not even tiles fit.
+    """
     device = torch.device(device)
-    if device.type == "cuda":
-        free, _ = torch.cuda.mem_get_info(device)
-        return int(free)
-    avail = None
-    with contextlib.suppress(OSError, ValueError):
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    avail = int(line.split()[1]) * 1024
-                    break
-    # a container's memory limit (cgroup v2, then v1) can be far below the machine's free memory
-    for limit_file, usage_file in (
-        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
-    ):
-        with contextlib.suppress(OSError, ValueError):
-            limit = Path(limit_file).read_text().strip()
-            if limit != "max" and int(limit) < 2**60:
-                left = int(limit) - int(Path(usage_file).read_text().strip())
-                avail = left if avail is None else min(avail, left)
-                break
-    return avail
-
-
-def _gib(n: float) -> str:
-    return f"{n / 2**30:.1f} GiB"
-
-
-def suggest_max_side(height: int, width: int, budget: int) -> int:
-    """Largest ``max_side`` (a multiple of 32) whose model memory fits in ``budget`` bytes (>= 32)."""
-    px = max(budget - FIXED_BYTES, 0) / MODEL_BYTES_PER_PIXEL  # pixels we can afford
-    aspect = min(height, width) / max(height, width)
-    side = int(math.sqrt(px / aspect)) if aspect > 0 else 0
-    return max(32, side // 32 * 32)
-
-
-def check_memory(height: int, width: int, max_side: int | None, device: torch.device | str, name: str) -> None:
-    """Raise :class:`InsufficientMemoryError` (naming ``name``) if the pair will not fit in memory."""
-    device = torch.device(device)
-    host, model = estimate_peak_bytes(height, width, max_side)
+    host, _ = estimate_peak_bytes(height, width, max_side)  # decoded images and outputs
     host_avail = available_memory("cpu")
-    model_avail = available_memory(device) if device.type == "cuda" else None
-    model_on_host = model_avail is None
-    if model_on_host:  # the network runs on the host too
-        host += model
-        model = 0
-    if host_avail is not None and host > host_avail:
-        decode = FULL_RES_BYTES_PER_PIXEL * height * width
-        if decode >= host_avail:
-            raise InsufficientMemoryError(
-                f"{name}: even decoding a {width}x{height} image needs about {_gib(decode)} of memory but only "
-                f"{_gib(host_avail)} is available; downscale the image first"
-            )
-        hint = f"; try --max-side {suggest_max_side(height, width, host_avail - decode)}" if model_on_host else ""
+    on_host = device.type != "cuda"
+    if host_avail is not None and host >= host_avail:
         raise InsufficientMemoryError(
-            f"{name}: a {width}x{height} image needs about {_gib(host)} of memory but only "
-            f"{_gib(host_avail)} is available{hint}"
+            f"{name}: even decoding a {width}x{height} image needs about {_gib(host)} of memory but only "
+            f"{_gib(host_avail)} is available; downscale the image first"
         )
-    if model_avail is not None and model > model_avail:
+    free = available_memory(device) if not on_host else host_avail
+    limit = max_memory if max_memory is not None else free
+    if limit is None:
+        return 2**62  # unknown: run whole
+    if max_memory is not None and free is not None:
+        limit = min(limit, free)
+    budget = limit - host if on_host else limit
+    need = model_bytes(memory.MIN_TILE_PIXELS)
+    if budget < need:
+        what = f"{_gib(host)} for the images and outputs and " if on_host else ""
+        src = f"--max-memory {_gib(max_memory)}" if max_memory is not None else f"{_gib(limit)} free"
         raise InsufficientMemoryError(
-            f"{name}: predicting at {width}x{height} needs about {_gib(model)} of {device} memory but only "
-            f"{_gib(model_avail)} is free; try --max-side {suggest_max_side(height, width, model_avail)}"
+            f"{name}: a {width}x{height} pair needs at least {what}{_gib(need)} for the smallest tile, "
+            f"but {src} leaves {_gib(max(budget, 0))}"
         )
+    return int(budget)
 
 
 # ------------------------------------------------------------------------------------------ model
@@ -220,7 +180,7 @@ def predict_arrays(
     """Run ``model`` (already in eval mode on ``device``) on one pair.
 
     Args:
-        left, right: float32 ``(H, W, 3)`` in [0, 1], the same size.
+        left, right: float32 ``(H, W, 3)`` in [0, 1] (or uint8 ``(H, W, 3)``), the same size.
         max_side: if the longer side exceeds it, the pair is downscaled (antialiased bilinear) so it
             does not, and the predicted disparity is upsampled back and multiplied by ``W / w``.
 
@@ -242,11 +202,13 @@ def predict_arrays(
         zeros = np.zeros((h, w), np.float32)
         return (zeros, zeros.copy()) if with_conf else zeros
     ph, pw = prediction_size(h, w, max_side)
-    x = torch.from_numpy(np.stack([left, right])).permute(0, 3, 1, 2).to(device)  # (2, 3, H, W)
+    # (1, 3, H, W) views of the arrays (no copy on the CPU: at 16K each float32 view is 1.6 GB)
+    xl, xr = (torch.from_numpy(a).permute(2, 0, 1)[None].to(device) for a in (left, right))
     if (ph, pw) != (h, w):
-        x = F.interpolate(x, size=(ph, pw), mode="bilinear", align_corners=False, antialias=True).clamp_(0, 1)
+        xl, xr = (F.interpolate(x.float() / 255.0 if x.dtype == torch.uint8 else x, size=(ph, pw), mode="bilinear",
+                                align_corners=False, antialias=True).clamp_(0, 1) for x in (xl, xr))
     with _autocast(device, precision):
-        out = model(x[:1], x[1:])  # (1, 1, ph, pw), px at the prediction resolution (+ confidence)
+        out = model(xl, xr)  # (1, 1, ph, pw), px at the prediction resolution (+ confidence)
     disp, conf = (out[0], out[1]) if with_conf else (out, None)
     disp = disp.float()
     if (ph, pw) != (h, w):
@@ -254,7 +216,7 @@ def predict_arrays(
         disp = F.interpolate(disp, size=(h, w), mode="bilinear", align_corners=False) * (w / pw)
         if conf is not None:
             conf = F.interpolate(conf.float(), size=(h, w), mode="bilinear", align_corners=False).clamp_(0, 1)
-    disp = disp[0, 0].cpu().numpy().astype(np.float32)
+    disp = disp[0, 0].cpu().numpy().astype(np.float32, copy=False)
     if conf is None:
         return disp
     return disp, conf.float()[0, 0].cpu().numpy().astype(np.float32)
@@ -287,6 +249,7 @@ def predict(
     seed: str | None = None,
     return_confidence: bool = False,
     lr_check: bool = False,
+    max_memory: int | str | None = None,
 ):
     """Disparity of the left view of a rectified stereo pair.
 
@@ -309,6 +272,11 @@ def predict(
             (:class:`~frsnet.models.confidence.WithConfidence`, docs/confidence.md).
         lr_check: with ``return_confidence``, add the left-right consistency check (a second
             prediction on the mirrored pair: about twice the time, the strongest cue).
+        max_memory: bytes (or a size such as ``"8G"``) the prediction may use on the device (the host's
+            RAM on a CPU, images included; default: what is free). A pair whose estimate exceeds it is
+            predicted in tiles (:class:`~frsnet.models.tiling.Budgeted`; a
+            :class:`~frsnet.models.tiling.TiledPredictionNotice` warning says so); a budget too small
+            even for tiles raises :class:`InsufficientMemoryError`.
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
@@ -321,11 +289,16 @@ def predict(
     if left_f.shape != right_f.shape:
         raise ValueError(f"left and right images differ in size: {left_f.shape[:2]} vs {right_f.shape[:2]}")
     dev = resolve_device(device)
-    check_memory(*left_f.shape[:2], max_side, dev, "left")
+    limit = parse_size(max_memory) if max_memory is not None else None
+    budget = check_memory(*left_f.shape[:2], max_side, dev, "left", limit)
     was_training = model.training if isinstance(model, nn.Module) else None
     net = load_model(model, weights, dev)
     try:
         wrapped = with_options(net, passes, seed)
+        if hasattr(net, "pad_multiple"):  # an FRSNet: tiles when the pair does not fit whole
+            from .models.tiling import Budgeted
+
+            wrapped = Budgeted(wrapped, budget)
         if return_confidence:
             wrapped = WithConfidence(wrapped, lr_check=lr_check)
         return predict_arrays(wrapped, left_f, right_f, dev, precision, max_side)

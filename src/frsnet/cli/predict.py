@@ -98,6 +98,13 @@ def add_parser(sub) -> None:
     add_model_options(p)
     add_device_options(p)
     add_resize_options(p)
+    p.add_argument("--max-memory", default=None, metavar="SIZE",
+                   help="memory the prediction may use on its device, e.g. 8G or 512M (the host's RAM, images "
+                        "included, on a CPU; default: what is free). A pair that needs more is predicted in "
+                        "overlapping tiles (docs/scaling.md)")
+    p.add_argument("--halo", type=int, default=None, metavar="PX",
+                   help="rows/columns each tile adds around its core when tiling (default 192; more is "
+                        "closer to the whole-image result, slower)")
     add_pass_options(p)
     p.set_defaults(func=run)
 
@@ -287,7 +294,7 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src, conf=No
         Image.fromarray(color).save(staged.stage(out / f"{name}_disp_color.png"), format="PNG", pnginfo=info)
         if args.npy:
             with open(staged.stage(out / f"{name}_disp.npy"), "wb") as f:
-                np.save(f, disp.astype(np.float32))
+                np.save(f, disp.astype(np.float32, copy=False))
         if conf is not None and args.confidence:
             q = np.round(np.clip(conf, 0.0, 1.0) * 65535.0).astype(np.uint16)
             Path(staged.stage(out / f"{name}_conf.png")).write_bytes(encode_png16(q))
@@ -313,8 +320,9 @@ def shard(items: list, rank: int, world_size: int) -> list:
 
 
 # ------------------------------------------------------------------------------------ run
-def _precheck(left: Path, right: Path, max_side, device) -> tuple[int, int]:
-    """Cheap checks from the headers only: readable, same size, fits in memory."""
+def _precheck(left: Path, right: Path, max_side, device, max_memory=None) -> int:
+    """Cheap checks from the headers only: readable, same size, fits in memory (tiled if need be).
+    Returns the network's memory budget for the pair (bytes)."""
     from frsnet.api import InsufficientMemoryError, check_memory
     from frsnet.io.images import ImageReadError, image_size
 
@@ -327,10 +335,19 @@ def _precheck(left: Path, right: Path, max_side, device) -> tuple[int, int]:
             f"{right}: size {rsize[1]}x{rsize[0]} differs from the left image {left} ({lsize[1]}x{lsize[0]})"
         )
     try:
-        check_memory(lsize[0], lsize[1], max_side, device, str(left))
+        return check_memory(lsize[0], lsize[1], max_side, device, str(left), max_memory)
     except InsufficientMemoryError as exc:
         raise PairError(str(exc)) from None
-    return lsize
+
+
+def memory_tiles(budgeted, left: Path, max_side) -> bool:
+    """Whether ``budgeted`` will predict the pair of ``left`` in tiles (from the header's size)."""
+    from frsnet.api import prediction_size
+    from frsnet.io.images import image_size
+    from frsnet.memory import model_bytes
+
+    ph, pw = prediction_size(*image_size(left), max_side)
+    return model_bytes(ph * pw) > budgeted.budget
 
 
 def _process(model, left: Path, right: Path, out: Path, name: str, args, device, depth_src):
@@ -339,20 +356,26 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
     from frsnet.api import predict_arrays
     from frsnet.io.images import ImageReadError, read_image
 
-    _precheck(left, right, args.max_side, device)
+    budget = _precheck(left, right, args.max_side, device, args.max_memory_bytes)
+    if args.budgeted is not None:
+        args.budgeted.budget = budget
+    # a pair that will be tiled is held as decoded (uint8 for 8-bit files: a quarter of float32)
+    compact = args.budgeted is not None and memory_tiles(args.budgeted, left, args.max_side)
     try:
-        lim, rim = read_image(left), read_image(right)
+        lim, rim = read_image(left, compact), read_image(right, compact)
     except ImageReadError as exc:
         raise PairError(str(exc)) from None
     if lim.shape != rim.shape:
         raise PairError(f"{right}: size differs from the left image {left}")
     import warnings
 
-    from frsnet.api import DegenerateInputWarning
+    from frsnet.api import DegenerateInputWarning, InsufficientMemoryError
+    from frsnet.models.tiling import TiledPredictionNotice
 
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DegenerateInputWarning)
+            warnings.simplefilter("always", TiledPredictionNotice)
             disp = predict_arrays(model, lim, rim, device, args.precision, args.max_side)
         conf = None
         if isinstance(disp, tuple):
@@ -360,8 +383,12 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
         for w in caught:
             if issubclass(w.category, DegenerateInputWarning):
                 print(f"frsnet: warning: {left}: {w.message}", file=sys.stderr)
+            elif issubclass(w.category, TiledPredictionNotice):
+                print(f"frsnet: note: {left}: {w.message}", file=sys.stderr)
+    except InsufficientMemoryError as exc:
+        raise PairError(f"{left}: {exc}") from None
     except (torch.cuda.OutOfMemoryError, MemoryError):
-        raise PairError(f"{left}: out of memory while predicting; try a smaller --max-side") from None
+        raise PairError(f"{left}: out of memory while predicting; try a smaller --max-memory or --max-side") from None
     except ValueError as exc:
         raise PairError(f"{left}: {exc}") from None
     try:
@@ -402,6 +429,16 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.max_side is not None and args.max_side < 8:
         raise CLIError(f"--max-side must be at least 8, got {args.max_side}")
     check_pass_options(args)
+    args.max_memory_bytes, args.budgeted = None, None
+    if args.max_memory is not None:
+        from frsnet.memory import parse_size
+
+        try:
+            args.max_memory_bytes = parse_size(args.max_memory)
+        except ValueError as exc:
+            raise CLIError(f"--max-memory: {exc}") from None
+    if args.halo is not None and args.halo < 0:
+        raise CLIError(f"--halo must be >= 0, got {args.halo}")
     import torch
 
     from frsnet.train.distributed import all_gather_object, barrier, cleanup, env_info, init_distributed
@@ -429,7 +466,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     todo = []
     for (lp, rp), name in zip(pairs, names):
         try:
-            _precheck(lp, rp, args.max_side, device)
+            _precheck(lp, rp, args.max_side, device, args.max_memory_bytes)
             todo.append((lp, rp, name))
         except PairError as exc:
             if not (batch and args.keep_going):
@@ -459,6 +496,11 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     try:
         base = _load_model(args, device) if todo else None
         model = wrap_passes(base, args) if todo else None
+        if model is not None and hasattr(base, "pad_multiple") and not args.sequence:
+            from frsnet.models.tiling import DEFAULT_HALO, Budgeted
+
+            # tiles when a pair needs more than its budget (set per pair in _process)
+            model = args.budgeted = Budgeted(model, 2**62, DEFAULT_HALO if args.halo is None else args.halo)
         seq = None  # the SequencePredictor with --sequence (WithConfidence may wrap it below)
         if model is not None and args.sequence:
             from frsnet.models.sequence import SequencePredictor

@@ -68,7 +68,7 @@ def auto_vmax(disp: np.ndarray) -> float:
     """Default upper end of the colour range: the largest valid disparity (1.0 if there is none)."""
     d = np.asarray(disp)
     valid = np.isfinite(d) & (d > 0)
-    return float(d[valid].max()) if valid.any() else 1.0
+    return float(d.max(where=valid, initial=-np.inf)) if valid.any() else 1.0
 
 
 def colorize(disp: np.ndarray, vmax: float | None = None, vmin: float = 0.0) -> tuple[np.ndarray, float]:
@@ -82,17 +82,20 @@ def colorize(disp: np.ndarray, vmax: float | None = None, vmin: float = 0.0) -> 
     Returns:
         ``(rgb, vmax)``: uint8 ``(H, W, 3)`` image and the ``vmax`` that was used.
     """
-    d = np.asarray(disp, dtype=np.float64)
-    if d.ndim != 2:
-        raise ValueError(f"colorize expects (H, W), got {d.shape}")
+    disp = np.asarray(disp)
+    if disp.ndim != 2:
+        raise ValueError(f"colorize expects (H, W), got {disp.shape}")
     if vmax is None:
-        vmax = auto_vmax(d)
+        vmax = auto_vmax(disp)
     if not np.isfinite(vmax) or vmax <= vmin:
         raise ValueError(f"colour range needs vmax > vmin, got vmin={vmin}, vmax={vmax}")
     lut = ember_lut()
-    valid = np.isfinite(d) & (d > 0)
-    t = np.clip((np.where(valid, d, vmin) - vmin) / (vmax - vmin), 0.0, 1.0)
-    idx = np.rint(t * (len(lut) - 1)).astype(np.intp)
-    rgb = lut[idx]
-    rgb[~valid] = 0
+    rgb = np.empty((*disp.shape, 3), np.uint8)
+    for y0 in range(0, disp.shape[0], 256):  # by row blocks: bounded scratch memory on huge maps
+        d = disp[y0:y0 + 256].astype(np.float64)
+        valid = np.isfinite(d) & (d > 0)
+        t = np.clip((np.where(valid, d, vmin) - vmin) / (vmax - vmin), 0.0, 1.0)
+        block = lut[np.rint(t * (len(lut) - 1)).astype(np.intp)]
+        block[~valid] = 0
+        rgb[y0:y0 + 256] = block
     return rgb, float(vmax)

@@ -155,8 +155,14 @@ def pil_to_float_rgb(img, name: str = "image") -> np.ndarray:
     return to_float_rgb(arr, name)
 
 
-def read_image(path: str | os.PathLike) -> np.ndarray:
+_COMPACT_MODES = ("1", "L", "LA", "P", "PA", "RGB", "RGBA", "CMYK", "YCbCr", "LAB", "HSV")
+
+
+def read_image(path: str | os.PathLike, compact: bool = False) -> np.ndarray:
     """Read an image file as float32 ``(H, W, 3)`` in [0, 1].
+
+    ``compact``: an 8-bit file comes back as uint8 ``(H, W, 3)`` as decoded (a quarter of the memory;
+    tiled prediction of very large images uses it); other depths stay float32.
 
     Raises :class:`ImageReadError` (a ``ValueError``) naming the file for a missing, unreadable,
     corrupt or truncated file.
@@ -178,6 +184,8 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
                 raise ImageReadError(
                     f"{path}: not enough memory to decode a {img.width}x{img.height} image"
                 ) from None
+            if compact and img.mode in _COMPACT_MODES:
+                return np.asarray(img if img.mode == "RGB" else img.convert("RGB"))
             return pil_to_float_rgb(img, str(path))
     except ValueError as exc:
         if isinstance(exc, ImageReadError):

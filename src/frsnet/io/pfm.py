@@ -82,8 +82,8 @@ def write_pfm(path: str | os.PathLike, array: np.ndarray, little_endian: bool = 
     if a.shape[0] == 0 or a.shape[1] == 0:
         raise ValueError(f"write_pfm: empty array {a.shape}")
     dtype = np.dtype("<f4") if little_endian else np.dtype(">f4")
-    data = np.ascontiguousarray(a[::-1], dtype=dtype)
     h, w = a.shape[:2]
     with open(os.fspath(path), "wb") as f:
         f.write(magic + b"\n" + f"{w} {h}\n".encode() + (b"-1\n" if little_endian else b"1\n"))
-        f.write(data.tobytes())
+        for y1 in range(h, 0, -256):  # bottom-up, 256 rows at a time: no full-size copy
+            f.write(np.ascontiguousarray(a[max(0, y1 - 256):y1][::-1], dtype=dtype).tobytes())

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+ROWS = 256
+"""Rows converted / encoded at a time (bounded scratch memory for maps of any size)."""
 DISP_SCALE = 256.0  # KITTI: stored value per pixel of disparity
 MAX_DISPARITY = 65535 / DISP_SCALE  # the largest disparity the 16-bit PNG holds (255.996 px)
 DEPTH_SCALE = 1000.0  # stored value per metre (millimetres)
@@ -35,17 +37,25 @@ def encode_png16(values: np.ndarray, text: dict[str, str] | None = None) -> byte
     h, w = a.shape
     if h == 0 or w == 0:
         raise ValueError(f"encode_png16: empty array {a.shape}")
-    raw = a.astype(">u2").view(np.uint8).reshape(h, 2 * w)
     # "Up" filter (type 2): each byte minus the byte above, modulo 256; the first row is unfiltered
     # relative to an implicit zero row. Smooth disparity maps compress far better this way.
-    up = raw.copy()
-    up[1:] -= raw[:-1]
-    rows = np.concatenate([np.full((h, 1), 2, np.uint8), up], axis=1)
+    # Streamed ROWS rows at a time, so a 16K map needs a few MB of scratch, not a few copies of itself.
+    z = zlib.compressobj(6)
+    parts = []
+    prev = np.zeros((1, 2 * w), np.uint8)
+    for y0 in range(0, h, ROWS):
+        raw = a[y0:y0 + ROWS].astype(">u2").view(np.uint8).reshape(-1, 2 * w)
+        up = raw.copy()
+        up[0] -= prev[0]
+        up[1:] -= raw[:-1]
+        prev = raw[-1:]
+        parts.append(z.compress(np.concatenate([np.full((len(raw), 1), 2, np.uint8), up], axis=1).tobytes()))
+    parts.append(z.flush())
     ihdr = struct.pack(">IIBBBBB", w, h, 16, 0, 0, 0, 0)  # 16-bit, greyscale, deflate, no interlace
     out = [_PNG_SIGNATURE, _chunk(b"IHDR", ihdr)]
     for key, val in (text or {}).items():
         out.append(_chunk(b"tEXt", key.encode("latin-1") + b"\0" + val.encode("latin-1")))
-    out += [_chunk(b"IDAT", zlib.compress(rows.tobytes(), 6)), _chunk(b"IEND", b"")]
+    out += [_chunk(b"IDAT", b"".join(parts)), _chunk(b"IEND", b"")]
     return b"".join(out)
 
 
@@ -78,12 +88,14 @@ def disparity_to_uint16(disp: np.ndarray) -> np.ndarray:
     Invalid = not finite or ``<= 0``. Valid disparities below 1/256 px are stored as 1 (so they stay
     valid) and those above 65535/256 px saturate at 65535.
     """
-    d = np.asarray(disp, dtype=np.float64)
-    if d.ndim != 2:
-        raise ValueError(f"disparity must be (H, W), got {d.shape}")
-    valid = np.isfinite(d) & (d > 0)
-    out = np.zeros(d.shape, np.uint16)
-    out[valid] = np.clip(np.rint(d[valid] * DISP_SCALE), 1, 65535).astype(np.uint16)
+    disp = np.asarray(disp)
+    if disp.ndim != 2:
+        raise ValueError(f"disparity must be (H, W), got {disp.shape}")
+    out = np.zeros(disp.shape, np.uint16)
+    for y0 in range(0, disp.shape[0], ROWS):  # by row blocks: bounded scratch memory on huge maps
+        d = disp[y0:y0 + ROWS].astype(np.float64)
+        valid = np.isfinite(d) & (d > 0)
+        out[y0:y0 + ROWS][valid] = np.clip(np.rint(d[valid] * DISP_SCALE), 1, 65535).astype(np.uint16)
     return out
 
 
@@ -103,14 +115,18 @@ def depth_to_uint16(depth_m: np.ndarray) -> np.ndarray:
 
     Depths out of range are dropped rather than clamped: a clamped value would be a wrong depth.
     """
-    z = np.asarray(depth_m, dtype=np.float64)
-    if z.ndim != 2:
-        raise ValueError(f"depth must be (H, W), got {z.shape}")
-    mm = np.zeros(z.shape, np.float64)
-    ok = np.isfinite(z) & (z > 0)
-    mm[ok] = np.rint(z[ok] * DEPTH_SCALE)
-    mm[mm > 65535] = 0
-    return mm.astype(np.uint16)
+    depth_m = np.asarray(depth_m)
+    if depth_m.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got {depth_m.shape}")
+    out = np.zeros(depth_m.shape, np.uint16)
+    for y0 in range(0, depth_m.shape[0], ROWS):  # by row blocks: bounded scratch memory on huge maps
+        z = depth_m[y0:y0 + ROWS].astype(np.float64)
+        mm = np.zeros(z.shape, np.float64)
+        ok = np.isfinite(z) & (z > 0)
+        mm[ok] = np.rint(z[ok] * DEPTH_SCALE)
+        mm[mm > 65535] = 0
+        out[y0:y0 + ROWS] = mm.astype(np.uint16)
+    return out
 
 
 def write_depth_png(path: str | os.PathLike, depth_m: np.ndarray) -> None:

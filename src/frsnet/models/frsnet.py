@@ -119,7 +119,7 @@ class FRSNet(nn.Module):
     def _check_range(x: Tensor, name: str) -> None:
         if not torch.isfinite(x).all():
             raise ValueError(f"{name} image contains NaN or inf values")
-        lo, hi = float(x.min()), float(x.max())
+        lo, hi = float(x.detach().min()), float(x.detach().max())
         if lo < -1e-3 or hi > 1 + 1e-3:
             raise ValueError(f"{name} float image must be in [0, 1], got range [{lo:.3g}, {hi:.3g}] "
                              "(pass uint8 or divide by 255)")

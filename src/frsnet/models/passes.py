@@ -94,7 +94,9 @@ class TwoPass(Seeded):
         """``(B, 1, H, W)`` px at full resolution from the pass at ``1/factor`` resolution."""
         h, w = left.shape[-2:]
         hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
-        small = [F.interpolate(x.float(), size=(hs, ws), mode="bilinear", align_corners=False,
-                               antialias=True).clamp_(0, 1) for x in (left, right)]
+        # one view at a time: a uint8 view's float copy (tiled prediction of huge images) is transient
+        small = [F.interpolate(x.float() / 255.0 if x.dtype == torch.uint8 else x.float(), size=(hs, ws),
+                               mode="bilinear", align_corners=False, antialias=True).clamp_(0, 1)
+                 for x in (left, right)]
         d = self.model(*small).float()
-        return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False) * (w / ws)
+        return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
