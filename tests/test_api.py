@@ -107,11 +107,17 @@ def test_memory_check_returns_the_tiling_budget_and_refuses_what_cannot_run(monk
     assert api.model_bytes(8000 * 6000) > budget >= api.model_bytes(api.MIN_TILE_PIXELS)
     assert api.check_memory(8000, 6000, None, "cpu", "big.png", 6 * 2**30) == 6 * 2**30 - host
     with pytest.raises(api.InsufficientMemoryError, match=r"big.png: a 6000x8000 pair needs at least .* tile") as exc:
-        api.check_memory(8000, 6000, None, "cpu", "big.png", 4 * 2**30)
+        api.check_memory(8000, 6000, None, "cpu", "big.png", 2 * 2**30)
     assert "\n" not in str(exc.value)
     with pytest.raises(api.InsufficientMemoryError, match="even decoding"):
         api.check_memory(100_000, 100_000, 640, "cpu", "huge.png")
     assert api.check_memory(40, 60, None, "cpu", "small.png") == 8 * 2**30 - api.FULL_RES_BYTES_PER_PIXEL * 2400
+    # a network that cannot be tiled must fit whole: the error suggests a --max-side that does
+    with pytest.raises(api.InsufficientMemoryError, match=r"cannot be tiled; try --max-side (\d+)") as exc:
+        api.check_whole(8000, 6000, None, budget, "big.png")
+    side = int(str(exc.value).rsplit("--max-side ", 1)[1])
+    assert 256 <= side < 8000
+    api.check_whole(8000, 6000, side, budget, "big.png")
 
 
 def test_default_passes_two_for_frsnet_one_for_other_networks():
@@ -122,3 +128,15 @@ def test_default_passes_two_for_frsnet_one_for_other_networks():
     assert default_passes(frsnet.create_model("frsnet_aa_fast_tiny")) == DEFAULT_PASSES
     with pytest.raises(ValueError, match="seeded iCFR"):
         frsnet.predict(*_pair(), model=ShiftModel(1.0), device="cpu", passes=2)
+
+
+def test_uint8_images_give_exactly_the_float_result():
+    import frsnet
+
+    rng = np.random.default_rng(1)
+    left = rng.integers(0, 256, (48, 96, 3), dtype=np.uint8)
+    right = np.roll(left, -2, axis=1)
+    m = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    a = frsnet.predict(left, right, model=m, device="cpu")  # kept uint8 inside
+    b = frsnet.predict(left.astype(np.float32) / 255, right.astype(np.float32) / 255, model=m, device="cpu")
+    np.testing.assert_array_equal(a, b)

@@ -98,3 +98,20 @@ def test_list_images_sorted_and_filtered(tmp_path):
     for n in ("b.png", "a.jpg", "c.txt", ".hidden.png", "d.TIF"):
         (tmp_path / n).write_bytes(b"x")
     assert [p.name for p in list_images(tmp_path)] == ["a.jpg", "b.png", "d.TIF"]
+
+
+def test_compact_read_keeps_8_bit_files_as_decoded(tmp_path):
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (5, 7, 3), dtype=np.uint8)
+    Image.fromarray(rgb).save(tmp_path / "c.png")
+    Image.fromarray(rgb[..., 0]).save(tmp_path / "g.png")
+    Image.fromarray((rgb[..., 0].astype(np.uint16) * 257)).save(tmp_path / "g16.png")
+    got = read_image(tmp_path / "c.png", compact=True)
+    assert got.dtype == np.uint8 and got.shape == (5, 7, 3)
+    np.testing.assert_array_equal(got, rgb)
+    # the same values the float reader gives, once divided by 255 as FRSNet does
+    np.testing.assert_array_equal(got.astype(np.float32) / np.float32(255), read_image(tmp_path / "c.png"))
+    grey = read_image(tmp_path / "g.png", compact=True)
+    assert grey.dtype == np.uint8 and grey.shape == (5, 7, 3) and (grey == rgb[..., :1]).all()
+    deep = read_image(tmp_path / "g16.png", compact=True)  # not 8-bit: float as usual
+    assert deep.dtype == np.float32

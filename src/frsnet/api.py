@@ -45,6 +45,24 @@ def estimate_peak_bytes(height: int, width: int, max_side: int | None = None) ->
     return FULL_RES_BYTES_PER_PIXEL * height * width, FIXED_BYTES + MODEL_BYTES_PER_PIXEL * ph * pw
 
 
+def suggest_max_side(height: int, width: int, budget: int) -> int:
+    """Largest ``max_side`` (a multiple of 32) whose model memory fits in ``budget`` bytes (>= 32)."""
+    px = memory.pixels_for(budget)  # pixels we can afford
+    aspect = min(height, width) / max(height, width)
+    side = int(math.sqrt(px / aspect)) if aspect > 0 else 0
+    return max(32, side // 32 * 32)
+
+
+def check_whole(height: int, width: int, max_side: int | None, budget: int, name: str) -> None:
+    """For a network that cannot be tiled: :class:`InsufficientMemoryError` with a ``--max-side``
+    that fits unless the whole-image pass fits in ``budget`` bytes."""
+    ph, pw = prediction_size(height, width, max_side)
+    if model_bytes(ph * pw) > budget:
+        raise InsufficientMemoryError(
+            f"{name}: predicting at {pw}x{ph} needs about {_gib(model_bytes(ph * pw))} but {_gib(budget)} is "
+            f"left and this network cannot be tiled; try --max-side {suggest_max_side(height, width, budget)}")
+
+
 def check_memory(height: int, width: int, max_side: int | None, device: torch.device | str, name: str,
                  max_memory: int | None = None) -> int:
     """Bytes of working memory the network may use for this pair (the budget for
@@ -222,13 +240,19 @@ def predict_arrays(
     return disp, conf.float()[0, 0].cpu().numpy().astype(np.float32)
 
 
-def as_float_rgb(image, name: str) -> np.ndarray:
-    """numpy array / PIL image / path → float32 ``(H, W, 3)`` in [0, 1]."""
+def as_float_rgb(image, name: str, compact: bool = False) -> np.ndarray:
+    """numpy array / PIL image / path → float32 ``(H, W, 3)`` in [0, 1].
+
+    ``compact``: an 8-bit source (file, or a uint8 ``(H, W, 3)`` array, not copied) stays uint8
+    ``(H, W, 3)``: a quarter of the memory, the same values once divided by 255 (FRSNet does so).
+    """
     from .io.images import pil_to_float_rgb, read_image, to_float_rgb
 
     if isinstance(image, (str, os.PathLike)):
-        return read_image(image)
+        return read_image(image, compact)
     if isinstance(image, np.ndarray):
+        if compact and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3 and image.size:
+            return image
         return to_float_rgb(image, name)
     if hasattr(image, "mode") and hasattr(image, "size") and hasattr(image, "getbands"):  # PIL image
         return pil_to_float_rgb(image, name)
@@ -284,8 +308,8 @@ def predict(
     """
     if lr_check and not return_confidence:
         raise ValueError("lr_check needs return_confidence=True")
-    left_f = as_float_rgb(left, "left")
-    right_f = as_float_rgb(right, "right")
+    left_f = as_float_rgb(left, "left", compact=True)  # uint8 stays uint8 until the network needs floats
+    right_f = as_float_rgb(right, "right", compact=True)
     if left_f.shape != right_f.shape:
         raise ValueError(f"left and right images differ in size: {left_f.shape[:2]} vs {right_f.shape[:2]}")
     dev = resolve_device(device)
@@ -299,6 +323,12 @@ def predict(
             from .models.tiling import Budgeted
 
             wrapped = Budgeted(wrapped, budget)
+        else:  # other networks run whole, on floats
+            check_whole(*left_f.shape[:2], max_side, budget, "left")
+            if left_f.dtype == np.uint8:
+                from .io.images import to_float_rgb
+
+                left_f, right_f = to_float_rgb(left_f, "left"), to_float_rgb(right_f, "right")
         if return_confidence:
             wrapped = WithConfidence(wrapped, lr_check=lr_check)
         return predict_arrays(wrapped, left_f, right_f, dev, precision, max_side)

@@ -16,9 +16,10 @@ import torch
 # fixed allowance for the framework. 1.05 kB keeps 6K inside a 24 GiB machine, which it really fits.
 MODEL_BYTES_PER_PIXEL = 1050
 FIXED_BYTES = 256 * 2**20
-# What stays whole at full resolution: the decoded images (float32, both views), the disparity, the
-# seed and the outputs written from them (colour image, encoders, PLY).
-FULL_RES_BYTES_PER_PIXEL = 80
+# What stays whole at full resolution: the decoded images (uint8 as decoded, both views: 6 B), the
+# seed and the disparity (float32: 8 B), a view's transient float copy for the first pass (12 B) and
+# the outputs written from them in row blocks (colour image, encoders, PLY). docs/scaling.md.
+FULL_RES_BYTES_PER_PIXEL = 32
 MIN_TILE_PIXELS = 1024 * 768
 """The smallest network pass (px) a memory budget must allow: below it even tiles (whose windows
 carry a halo and the disparity search) are refused with :class:`InsufficientMemoryError`."""

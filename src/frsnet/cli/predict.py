@@ -340,16 +340,6 @@ def _precheck(left: Path, right: Path, max_side, device, max_memory=None) -> int
         raise PairError(str(exc)) from None
 
 
-def memory_tiles(budgeted, left: Path, max_side) -> bool:
-    """Whether ``budgeted`` will predict the pair of ``left`` in tiles (from the header's size)."""
-    from frsnet.api import prediction_size
-    from frsnet.io.images import image_size
-    from frsnet.memory import model_bytes
-
-    ph, pw = prediction_size(*image_size(left), max_side)
-    return model_bytes(ph * pw) > budgeted.budget
-
-
 def _process(model, left: Path, right: Path, out: Path, name: str, args, device, depth_src):
     import torch
 
@@ -359,8 +349,16 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
     budget = _precheck(left, right, args.max_side, device, args.max_memory_bytes)
     if args.budgeted is not None:
         args.budgeted.budget = budget
-    # a pair that will be tiled is held as decoded (uint8 for 8-bit files: a quarter of float32)
-    compact = args.budgeted is not None and memory_tiles(args.budgeted, left, args.max_side)
+    else:  # baselines and --sequence run whole
+        from frsnet.api import InsufficientMemoryError, check_whole
+        from frsnet.io.images import image_size
+
+        try:
+            check_whole(*image_size(left), args.max_side, budget, str(left))
+        except InsufficientMemoryError as exc:
+            raise PairError(str(exc)) from None
+    # FRSNet takes images as decoded (uint8 for 8-bit files: a quarter of float32, the same values)
+    compact = args.budgeted is not None
     try:
         lim, rim = read_image(left, compact), read_image(right, compact)
     except ImageReadError as exc:
@@ -377,6 +375,7 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
             warnings.simplefilter("always", DegenerateInputWarning)
             warnings.simplefilter("always", TiledPredictionNotice)
             disp = predict_arrays(model, lim, rim, device, args.precision, args.max_side)
+            rim = None  # the outputs need the left image only (PLY colours)
         conf = None
         if isinstance(disp, tuple):
             disp, conf = disp
