@@ -21,6 +21,7 @@ SUBCOMMANDS = {
     "synth": "synth",
     "pseudo-gt": "pseudo_gt",
     "models": "models",
+    "export": "export",
 }
 
 

@@ -106,6 +106,12 @@ def add_parser(sub) -> None:
                    help="rows/columns each tile adds around its core when tiling (default 192; more is "
                         "closer to the whole-image result, slower)")
     add_pass_options(p)
+    b = p.add_argument_group("backend (docs/deploy.md)")
+    b.add_argument("--backend", default="torch", choices=["torch", "onnxruntime", "openvino"],
+                   help="run the network in PyTorch (default) or as an ONNX graph (extras [onnx] / [openvino])")
+    b.add_argument("--onnx", default=None, metavar="FILE.onnx",
+                   help="the graph for --backend onnxruntime/openvino, from `frsnet export` (default: export "
+                        "--model/--weights to a temporary file first)")
     p.set_defaults(func=run)
 
 
@@ -418,6 +424,53 @@ def _load_model(args, device):
     return model
 
 
+def _onnx_model(args, device):
+    """The network as an :class:`~frsnet.deploy.runtimes.OnnxStereo` on ``--backend``."""
+    import tempfile
+
+    import torch
+
+    from frsnet.deploy.runtimes import BackendUnavailable, OnnxStereo
+
+    if device.type != "cpu":
+        raise CLIError(f"--backend {args.backend} runs on the CPU; drop --device {args.device}")
+    if args.precision == "fp16" or (args.precision == "bf16" and args.backend == "onnxruntime"):
+        raise CLIError(f"--backend {args.backend} has no --precision {args.precision} (openvino takes bf16)")
+    path, tmp = args.onnx, None
+    try:
+        if path is None:
+            from frsnet.deploy.onnx_export import export_onnx
+            from frsnet.registry import DEFAULT_PASSES
+
+            try:
+                import onnx  # noqa: F401
+            except ImportError:
+                raise CLIError(f"--backend {args.backend} needs the onnx package: pip install frsnet[onnx]") from None
+            base = _load_model(args, "cpu")
+            if not hasattr(base, "pad_multiple"):
+                raise CLIError(f"--backend {args.backend}: only FRSNet models can be exported")
+            tmp = tempfile.TemporaryDirectory(prefix="frsnet_onnx_")
+            path = str(Path(tmp.name) / "model.onnx")
+            print(f"frsnet: note: exporting {args.model} to ONNX for --backend {args.backend} (save it with "
+                  "`frsnet export` and pass --onnx to skip this)", file=sys.stderr)
+            export_onnx(base, path, passes=DEFAULT_PASSES if args.passes is None else args.passes)
+        try:
+            model = OnnxStereo(path, args.backend, threads=torch.get_num_threads(), precision=args.precision)
+        except BackendUnavailable as exc:
+            raise CLIError(f"--backend {args.backend}: {exc}") from None
+        except ValueError as exc:
+            raise CLIError(f"--onnx {path}: {exc}") from None
+        except Exception as exc:  # the runtime's own error types
+            raise CLIError(f"--onnx {path}: {args.backend} cannot load it: {' '.join(str(exc).split())}") from None
+        graph_passes = int(model.metadata.get("frsnet.passes", "0"))
+        if args.passes is not None and args.passes != graph_passes:
+            raise CLIError(f"--passes {args.passes}: the graph {path} runs {graph_passes} pass(es); export another")
+        return model
+    finally:
+        if tmp is not None:
+            tmp.cleanup()  # the runtime holds the graph in memory
+
+
 def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     from tqdm import tqdm
 
@@ -438,6 +491,13 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             raise CLIError(f"--max-memory: {exc}") from None
     if args.halo is not None and args.halo < 0:
         raise CLIError(f"--halo must be >= 0, got {args.halo}")
+    if args.backend != "torch":
+        if args.sequence or args.seed_method != "none":
+            raise CLIError(f"--backend {args.backend} runs an exported graph: --sequence and --seed need --backend torch")
+        if args.onnx is not None and not Path(args.onnx).is_file():
+            raise CLIError(f"--onnx {args.onnx}: no such file")
+    elif args.onnx is not None:
+        raise CLIError("--onnx needs --backend onnxruntime or openvino")
     import torch
 
     from frsnet.train.distributed import all_gather_object, barrier, cleanup, env_info, init_distributed
@@ -493,8 +553,11 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     vmaxes = []
     clipped = 0
     try:
-        base = _load_model(args, device) if todo else None
-        model = wrap_passes(base, args) if todo else None
+        if todo and args.backend != "torch":
+            base, model = None, _onnx_model(args, device)
+        else:
+            base = _load_model(args, device) if todo else None
+            model = wrap_passes(base, args) if todo else None
         if model is not None and hasattr(base, "pad_multiple") and not args.sequence:
             from frsnet.models.tiling import DEFAULT_HALO, Budgeted
 

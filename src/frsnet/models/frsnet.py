@@ -42,11 +42,20 @@ class Prediction(NamedTuple):
     tag: str
 
 
+def _exporting() -> bool:
+    """True while torch.compile / torch.export / the ONNX exporter trace the model."""
+    return torch.compiler.is_compiling() or torch.jit.is_tracing()
+
+
 def _resize_disparity(disp: Tensor, size: tuple[int, int]) -> Tensor:
     """Resize a disparity map to ``size`` (area when shrinking), values scaled with the width."""
     if tuple(disp.shape[-2:]) == tuple(size):
         return disp
     if size[0] <= disp.shape[-2] and size[1] <= disp.shape[-1]:
+        h, w = disp.shape[-2:]
+        k = h // size[0]
+        if h == k * size[0] and w == k * size[1]:  # whole blocks: the same mean, and size-generic when traced
+            return F.avg_pool2d(disp, k) * (1.0 / k)
         out = F.adaptive_avg_pool2d(disp, size)
         return out * (size[1] / disp.shape[-1])
     return upsample_disparity(disp, size)
@@ -108,7 +117,7 @@ class FRSNet(nn.Module):
                 x = x.float() / 255.0
             elif x.is_floating_point():
                 x = x.float()
-                if not torch.compiler.is_compiling():  # torch.export / ONNX / compile: no data-dependent checks
+                if not _exporting():  # torch.export / ONNX / compile: no data-dependent checks
                     self._check_range(x, name)
             else:
                 raise ValueError(f"{name} image must be uint8 or float, got {x.dtype}")
@@ -156,7 +165,7 @@ class FRSNet(nn.Module):
             shape = tuple(init_disp.shape) if isinstance(init_disp, Tensor) else type(init_disp).__name__
             raise ValueError(f"init_disp must be a (B={b}, 1, h, w) tensor, got {shape}")
         d = init_disp.float()
-        if not torch.isfinite(d).all():
+        if not _exporting() and not torch.isfinite(d).all():
             raise ValueError("init_disp contains NaN or inf values")
         d = _resize_disparity(d, size)  # px of the input width
         d = F.pad(d, (0, padded[1] - size[1], 0, padded[0] - size[0]), mode="replicate")

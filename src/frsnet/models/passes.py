@@ -17,6 +17,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from frsnet.ops.resample import half_antialiased
+
 
 def resolve_init_scale(model: nn.Module, init_scale: int | None, default_index: int) -> int:
     """``init_scale``, or ``model.scales[default_index]`` when None (the only scale of a one-scale
@@ -91,12 +93,25 @@ class TwoPass(Seeded):
         return float(self.model.max_disparity) * self.factor
 
     def seed(self, left: Tensor, right: Tensor) -> Tensor:
-        """``(B, 1, H, W)`` px at full resolution from the pass at ``1/factor`` resolution."""
+        """``(B, 1, H, W)`` px at full resolution from the pass at ``1/factor`` resolution.
+
+        At the default factor 2 the views are first padded (bottom/right, replicated) to multiples of
+        twice the model's pad multiple, so the first pass sees exactly half of them and its result is
+        up-sampled exactly 2x: no sub-pixel stretch of the seed for odd sizes, and the same
+        computation in convolutions that an exported graph runs (docs/deploy.md).
+        """
         h, w = left.shape[-2:]
-        hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
         # one view at a time: a uint8 view's float copy (tiled prediction of huge images) is transient
-        small = [F.interpolate(x.float() / 255.0 if x.dtype == torch.uint8 else x.float(), size=(hs, ws),
-                               mode="bilinear", align_corners=False, antialias=True).clamp_(0, 1)
-                 for x in (left, right)]
+        views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
+        if self.factor == 2.0:
+            m = 2 * int(getattr(self.model, "pad_multiple", 1))
+            ph, pw = (-h) % m, (-w) % m
+            small = [half_antialiased(F.pad(x, (0, pw, 0, ph), mode="replicate") if ph or pw else x).clamp_(0, 1)
+                     for x in views]
+            d = self.model(*small).float()
+            return F.interpolate(d, scale_factor=2.0, mode="bilinear", align_corners=False)[..., :h, :w].mul_(2.0)
+        hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
+        small = [F.interpolate(x, size=(hs, ws), mode="bilinear", align_corners=False,
+                               antialias=True).clamp_(0, 1) for x in views]
         d = self.model(*small).float()
         return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)

@@ -11,6 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from frsnet.ops.resample import half_antialiased
 from frsnet.ops.warp import warp
 
 from .blocks import Hourglass, conv_bn_act
@@ -70,9 +71,10 @@ class HourglassRefinement(nn.Module):
         for factor, stage in zip(self.factors, self.stages):
             if factor == 1:
                 l, r = left, right
+            elif factor == 2:  # anti-aliased: keeps the photometric error meaningful at 1/2
+                l, r = half_antialiased(left), half_antialiased(right)  # = F.interpolate(antialias=True), exportable
             else:
                 size = (left.shape[-2] // factor, left.shape[-1] // factor)
-                # Anti-aliased down-sampling keeps the photometric error meaningful at 1/2.
                 l = F.interpolate(left, size=size, mode="bilinear", align_corners=False, antialias=True)
                 r = F.interpolate(right, size=size, mode="bilinear", align_corners=False, antialias=True)
             disp = stage(disp, l, r)
