@@ -308,7 +308,10 @@ def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
     rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 2, "--init-scale", 6], capsys)
     assert rc == 0, se
-    assert calls == [((20, 30), None), ((40, 60), 6)]
+    # the first pass sees exactly half of the pair padded to twice the pad multiple (96 px here):
+    # 40x60 -> 192x192 -> 96x96, what FRSNet would pad the 20x30 half to anyway
+    m2 = 2 * net.pad_multiple
+    assert calls == [((-(-40 // m2) * m2 // 2, -(-60 // m2) * m2 // 2), None), ((40, 60), 6)]
     assert np.isfinite(read_pfm(out / "p_l_disp.pfm")).all()
     # a network that cannot be seeded gets a one-line error
     monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: ConstModel().eval())
