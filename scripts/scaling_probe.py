@@ -24,17 +24,25 @@ from pathlib import Path
 import numpy as np
 
 
-def make_pair(folder: Path, width: int, height: int) -> tuple[Path, Path]:
+def make_pair(folder: Path, width: int, height: int, pattern: str = "resize") -> tuple[Path, Path]:
+    """``resize``: Motorcycle resized to ``width x height`` (its disparities grow with the width);
+    ``mosaic``: Motorcycle repeated at its own size (741x500, disparities up to ~70 px), as a wide
+    scene far away."""
     from PIL import Image
     from skimage import data
 
     folder.mkdir(parents=True, exist_ok=True)
-    paths = (folder / f"l_{width}x{height}.png", folder / f"r_{width}x{height}.png")
+    tag = "" if pattern == "resize" else f"_{pattern}"
+    paths = (folder / f"l_{width}x{height}{tag}.png", folder / f"r_{width}x{height}{tag}.png")
     if all(p.is_file() for p in paths):
         return paths
     left, right, _ = data.stereo_motorcycle()
     for img, path in zip((left, right), paths):
-        Image.fromarray(img).resize((width, height), Image.BICUBIC).save(path, compress_level=1)
+        if pattern == "mosaic":
+            reps = (-(-height // img.shape[0]), -(-width // img.shape[1]), 1)
+            Image.fromarray(np.tile(img, reps)[:height, :width]).save(path, compress_level=1)
+        else:
+            Image.fromarray(img).resize((width, height), Image.BICUBIC).save(path, compress_level=1)
     return paths
 
 
@@ -45,7 +53,8 @@ def run_predict(left: Path, right: Path, out: Path, args: list[str], threads: in
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
-    stdout, stderr = proc.stdout.read(), proc.stderr.read()
+    proc.stdout.read()
+    stderr = proc.stderr.read()
     rc = os.waitstatus_to_exitcode(status)
     note = next((line for line in stderr.splitlines() if "tiles" in line), "")
     return {"rc": rc, "wall_s": wall, "peak_rss_gib": usage.ru_maxrss * 1024 / 2**30, "note": note,
@@ -58,6 +67,8 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", nargs="+", default=["whole", "tiled"], choices=["whole", "tiled"])
     ap.add_argument("--max-memory", default="8G", help="the budget of the tiled runs")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--pattern", default="resize", choices=["resize", "mosaic"],
+                    help="how a size is made from Motorcycle (make_pair)")
     ap.add_argument("--work", default=None, help="folder for the images and outputs (default: a temp dir)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--plot", default=None)
@@ -68,7 +79,7 @@ def main(argv=None) -> int:
     rows = []
     for size in args.sizes:
         w, h = map(int, size.lower().split("x"))
-        lp, rp = make_pair(work / "pairs", w, h)
+        lp, rp = make_pair(work / "pairs", w, h, args.pattern)
         outs = {}
         for mode in args.modes:
             if mode == "whole":
@@ -83,7 +94,7 @@ def main(argv=None) -> int:
                 extra = ["--max-memory", args.max_memory]
             out = work / f"out_{size}_{mode}"
             r = run_predict(lp, rp, out, extra, args.threads)
-            r.update(size=size, mode=mode, pixels=w * h)
+            r.update(size=size, mode=mode, pixels=w * h, pattern=args.pattern)
             if r["rc"] == 0:
                 outs[mode] = out / f"{lp.stem}_disp.npy"
             rows.append(r)

@@ -95,21 +95,56 @@ def test_bad_seeds_are_refused():
 
 
 def test_two_pass_is_the_two_calls():
+    torch.manual_seed(0)
     model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    with torch.no_grad():  # a positive output bias: random weights alone give relu(...) = 0 almost everywhere
+        model.refinement.stages[-1].final.bias.add_(5.0)
     left, right = torch.rand(1, 3, 70, 130), torch.rand(1, 3, 70, 130)
     tp = TwoPass(model, factor=2, init_scale=12)
     with torch.no_grad():
         out = tp(left, right)
-        small = [F.interpolate(x, size=(35, 65), mode="bilinear", align_corners=False, antialias=True).clamp(0, 1)
-                 for x in (left, right)]
-        seed = F.interpolate(model(*small), size=(70, 130), mode="bilinear", align_corners=False) * (130 / 65)
+        # the definition: pad to multiples of twice the pad multiple, halve (anti-aliased), predict,
+        # up-sample exactly 2x (values x2), crop; then the seeded full-resolution pass
+        m2 = 2 * model.pad_multiple
+        ph, pw = (-70) % m2, (-130) % m2
+        small = [F.interpolate(F.pad(x, (0, pw, 0, ph), mode="replicate"), size=((70 + ph) // 2, (130 + pw) // 2),
+                               mode="bilinear", align_corners=False, antialias=True).clamp(0, 1) for x in (left, right)]
+        d = model(*small)
+        seed = 2 * F.interpolate(d, size=(70 + ph, 130 + pw), mode="bilinear", align_corners=False)[..., :70, :130]
         ref = model(left, right, init_disp=seed, init_scale=12)
-    assert out.shape == (1, 1, 70, 130) and torch.allclose(out, ref)
+    assert float(ref.abs().mean()) > 1.0  # a real signal
+    assert out.shape == (1, 1, 70, 130)
+    torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-5)
+    torch.testing.assert_close(tp.seed(left, right), seed, atol=1e-5, rtol=1e-5)
     assert tp.max_disparity == 2 * model.max_disparity
     with pytest.raises(ValueError):
         TwoPass(model, factor=1.0)
     with pytest.raises(ValueError):
         TwoPass(model, init_scale=7)
+
+
+class _Ramp(torch.nn.Module):
+    """Stand-in first pass: disparity = its own column index (px of the size it sees)."""
+
+    pad_multiple = 8
+    max_disparity = 10.0
+    scales = (4,)
+
+    def reach(self, init_scale=None):
+        return (-1.0, 1.0)
+
+    def forward(self, left, right, init_disp=None, init_scale=None):
+        w = left.shape[-1]
+        return torch.arange(w, dtype=torch.float32).expand(left.shape[0], 1, left.shape[-2], w).clone()
+
+
+def test_two_pass_seed_is_exactly_twice_the_half_pass_for_odd_sizes():
+    """No sub-pixel stretch: the half-size column i lies at full-size 2i + 0.5, for any width."""
+    tp = TwoPass(_Ramp(), factor=2, init_scale=4)
+    for w in (37, 40, 741):
+        seed = tp.seed(torch.rand(1, 3, 9, w), torch.rand(1, 3, 9, w))[0, 0, 0]
+        x = torch.arange(1, w - 1, dtype=torch.float32)  # bilinear (align_corners=False) of i -> 2 * (x/2 - 1/4)
+        torch.testing.assert_close(seed[1:w - 1], x - 0.5)
 
 
 def test_seeded_with_a_given_source_starts_from_it():
