@@ -17,6 +17,12 @@
 # 13.0 %, ETH3D 4.4 %; docs/model-card.md). Ready for round 4: warm start from it, a fresh seed and
 # folder, seeded training and two-pass validation from the first step, and a long low-lr tail (the
 # best snapshots of rounds 2-3 came right after the last decay).
+# Round 4 (session 4, runs/campaign_r4) did exactly that and got worse on every family (end: 73.3 /
+# 14.3 / 6.0 %; one pass lost every disparity beyond 32 px; synthetic val EPE 7.4 -> 10.3 px): half
+# the batches seeded from step 0 at lr 5e-4 starve the coarsest head and the unseeded path that the
+# first of the two passes is. Not bundled (docs/model-card.md). Round 5: warm start from the bundled
+# round-3 file again, a fresh seed, seeding 0.2, lr 2.5e-4 halved at 600 and 850, so the recipe stays
+# close to the one that produced the bundled weights (round 3's seeded tail at low lr).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -26,7 +32,7 @@ data:
   size: [192, 384]
   mode: mixed
   length: 100000
-  seed: 4              # a fresh seed per round: rounds 1-3 used 0-3
+  seed: 5              # a fresh seed per round: rounds 1-4 used 0-4
   max_disp: [8, 128]   # per-pair maximum, px
   options: {photos: auto, camera: default}
   vflip: 0.0
@@ -41,13 +47,13 @@ val:
   every: 100
   batch_size: 4
 val_real: {root: ../shared/devval, limit: 8, max_side: null, passes: 2}
-seeding: {prob: 0.5}
+seeding: {prob: 0.2}
 train:
   steps: 1000
   batch_size: 4
-  lr: 5.0e-4
-  milestones: [500, 750]
-  max_seconds: 7800   # checkpoint, validate, export and stop; resume with the same command
+  lr: 2.5e-4
+  milestones: [600, 850]
+  max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
   grad_clip: 10.0
@@ -60,5 +66,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r4
+out_dir: runs/campaign_r5
 resume: auto
