@@ -82,6 +82,15 @@ def read_png16(path: str | os.PathLike) -> np.ndarray:
     return arr
 
 
+def _by_row_blocks(values: np.ndarray, encode) -> np.ndarray:
+    """``encode`` (float64 block -> uint16 block) applied ROWS rows at a time: bounded scratch memory
+    on maps of any size."""
+    out = np.empty(values.shape, np.uint16)
+    for y0 in range(0, values.shape[0], ROWS):
+        out[y0:y0 + ROWS] = encode(values[y0:y0 + ROWS].astype(np.float64))
+    return out
+
+
 def disparity_to_uint16(disp: np.ndarray) -> np.ndarray:
     """KITTI encoding of a float disparity ``(H, W)`` in px: ``round(d * 256)``, 0 where invalid.
 
@@ -91,12 +100,14 @@ def disparity_to_uint16(disp: np.ndarray) -> np.ndarray:
     disp = np.asarray(disp)
     if disp.ndim != 2:
         raise ValueError(f"disparity must be (H, W), got {disp.shape}")
-    out = np.zeros(disp.shape, np.uint16)
-    for y0 in range(0, disp.shape[0], ROWS):  # by row blocks: bounded scratch memory on huge maps
-        d = disp[y0:y0 + ROWS].astype(np.float64)
+
+    def encode(d: np.ndarray) -> np.ndarray:
+        out = np.zeros(d.shape, np.uint16)
         valid = np.isfinite(d) & (d > 0)
-        out[y0:y0 + ROWS][valid] = np.clip(np.rint(d[valid] * DISP_SCALE), 1, 65535).astype(np.uint16)
-    return out
+        out[valid] = np.clip(np.rint(d[valid] * DISP_SCALE), 1, 65535).astype(np.uint16)
+        return out
+
+    return _by_row_blocks(disp, encode)
 
 
 def write_disparity_png(path: str | os.PathLike, disp: np.ndarray) -> None:
@@ -118,15 +129,15 @@ def depth_to_uint16(depth_m: np.ndarray) -> np.ndarray:
     depth_m = np.asarray(depth_m)
     if depth_m.ndim != 2:
         raise ValueError(f"depth must be (H, W), got {depth_m.shape}")
-    out = np.zeros(depth_m.shape, np.uint16)
-    for y0 in range(0, depth_m.shape[0], ROWS):  # by row blocks: bounded scratch memory on huge maps
-        z = depth_m[y0:y0 + ROWS].astype(np.float64)
+
+    def encode(z: np.ndarray) -> np.ndarray:
         mm = np.zeros(z.shape, np.float64)
         ok = np.isfinite(z) & (z > 0)
         mm[ok] = np.rint(z[ok] * DEPTH_SCALE)
         mm[mm > 65535] = 0
-        out[y0:y0 + ROWS] = mm.astype(np.uint16)
-    return out
+        return mm.astype(np.uint16)
+
+    return _by_row_blocks(depth_m, encode)
 
 
 def write_depth_png(path: str | os.PathLike, depth_m: np.ndarray) -> None:

@@ -251,15 +251,15 @@ class Budgeted(nn.Module):
             factor = max(self.inner.factor, math.sqrt(height * width / max(pixels, 1.0)) * 1.05)
         return Tiled(self.inner, halo=self.halo, window_pixels=pixels, seed_factor=factor)
 
-    def _run(self, fn_name: str, left: Tensor, right: Tensor):
+    def _run(self, left: Tensor, right: Tensor, with_seed: bool):
         h, w = left.shape[-2:]
         tiler = self.tiler(h, w)
         self.last_tiles, self.last_message = [], ""
         if tiler is None:
-            fn = getattr(self.inner, fn_name, None)
-            if fn is None:  # an unseeded inner asked for its seed
-                return self.inner(left, right), None
-            return fn(left, right)
+            if not with_seed:
+                return self.inner(left, right)
+            fn = getattr(self.inner, "forward_with_seed", None)
+            return fn(left, right) if fn is not None else (self.inner(left, right), None)
         out = tiler.forward_with_seed(left, right)
         self.last_tiles = tiler.last_tiles
         th = max(t.core[1] - t.core[0] for t in self.last_tiles)
@@ -269,18 +269,13 @@ class Budgeted(nn.Module):
                              f"over the {memory.gib(self.budget)} budget: predicting in {len(self.last_tiles)} "
                              f"tiles of up to {tw}x{th} px (halo {self.halo} px){extra}")
         warnings.warn(self.last_message, TiledPredictionNotice, stacklevel=3)
-        return out
+        return out if with_seed else out[0]
 
     def forward_with_seed(self, left: Tensor, right: Tensor):
-        return self._run("forward_with_seed", left, right)
+        return self._run(left, right, with_seed=True)
 
     def forward(self, left: Tensor, right: Tensor) -> Tensor:
-        h, w = left.shape[-2:]
-        if self.tiler(h, w) is None:
-            self.last_tiles, self.last_message = [], ""
-            return self.inner(left, right)
-        return self._run("forward_with_seed", left, right)[0]
-
+        return self._run(left, right, with_seed=False)
 
 def gradient_extent(model: nn.Module, size: tuple[int, int], seed: float | None = None,
                     init_scale: int | None = None, generator: torch.Generator | None = None,
