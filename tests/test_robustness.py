@@ -355,8 +355,12 @@ def test_sigterm_removes_temporaries_and_keeps_pairs_whole(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "frsnet.cli.main", "synth", "s", "--count", "500",
                              "--height", "48", "--width", "64"], cwd=tmp_path, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    def finished_pairs() -> int:  # pathlib's glob also matches the hidden temporaries: skip them
+        noc = tmp_path / "s" / "noc"
+        return sum(not p.name.startswith(".") for p in noc.glob("*.png")) if noc.is_dir() else 0
+
     deadline = time.time() + 120
-    while time.time() < deadline and len(list((tmp_path / "s" / "noc").glob("*.png")) if (tmp_path / "s" / "noc").is_dir() else []) < 2:
+    while time.time() < deadline and finished_pairs() < 2:
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
