@@ -81,8 +81,12 @@ def test_row_chunking_is_exact(monkeypatch):
     off = torch.randn(1, 18, 10, 8, dtype=torch.float64)
     mask = torch.rand(1, 9, 10, 8, dtype=torch.float64)
     full = deform_conv2d(x, off, wgt, None, mask, 1, 1, 1)
-    monkeypatch.setattr(dc, "_MAX_COLUMN_ELEMS", 4 * 9 * 8 * 3)  # 3 rows per chunk
+    monkeypatch.setattr(dc, "_MAX_COLUMN_ELEMS", 4 * 9 * 8 * 3)  # 3 rows per chunk (autograd: listed, joined)
+    monkeypatch.setattr(dc, "_MAX_COLUMN_ELEMS_NO_GRAD", 4 * 9 * 8 * 4)  # 4 rows (no graph: written in place)
     torch.testing.assert_close(deform_conv2d(x, off, wgt, None, mask, 1, 1, 1), full)
+    xg = x.clone().requires_grad_(True)
+    torch.testing.assert_close(deform_conv2d(xg, off, wgt, None, mask, 1, 1, 1).detach(), full)
+    torch.testing.assert_close(deform_conv2d(x, off, wgt, None, mask, 1, 1, 1), _ref(x, off, wgt, None, mask, 1, 1, 1))
 
 
 def test_gradcheck():

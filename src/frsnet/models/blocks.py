@@ -1,11 +1,14 @@
 """Small convolution blocks shared by the extractor, heads and refinement."""
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from frsnet.ops.deform_conv import ModulatedDeformConv2d
+from frsnet.ops.strips import map_row_strips
 
 
 def conv_bn_act(cin: int, cout: int, k: int = 3, stride: int = 1, padding: int | None = None,
@@ -93,3 +96,61 @@ class Hourglass(nn.Module):
             y = layer(y, enc[3 - i])
             outs.append(y)
         return outs[::-1]  # finest first
+
+    def forward_finest(self, x: Tensor, tail: Callable[..., Tensor] | None = None,
+                       extra: Sequence[tuple[Tensor, int]] = (), tail_halo: int = 0,
+                       rows: int | None = None) -> Tensor:
+        """Eval, lean: ``tail(forward(x)[0], *extra)`` (the finest output itself without ``tail``).
+
+        The steps that touch the two finest levels run in row strips
+        (:func:`frsnet.ops.strips.map_row_strips`; each is a stride-2 3×3 or 4×4 convolution plus a 3×3
+        fusion, a field of ±3 rows of its finer level, so the halo is exact), the coarser levels whole
+        (the deformable steps among them see the whole map); every skip is released after its last use.
+        Besides ``x``, only the first decoder's finest output is ever whole at the input's resolution,
+        where :meth:`forward` holds five such maps plus their concatenations. ``extra``:
+        ``(tensor, factor)`` inputs of ``tail`` on ``x``'s grid (factor 1 = ``x``'s resolution);
+        ``tail_halo``: its receptive field in rows. The caller should not keep a reference to ``x``.
+        """
+        skips: list[Tensor | None] = [x]
+        del x
+        for i, layer in enumerate(self.down_a):  # level i -> i + 1
+            skips.append(_step(layer, [(skips[-1], i)], i + 1, rows))
+        y = skips[4]
+        dec: list[Tensor | None] = [y]
+        for i, layer in enumerate(self.up_a):  # level 4 - i -> 3 - i, fused with skip 3 - i
+            y = _step(layer, [(y, 4 - i), (skips[3 - i], 3 - i)], 3 - i, rows)
+            skips[3 - i] = None
+            dec.append(y)
+        enc: list[Tensor | None] = [dec[4]]
+        for i, layer in enumerate(self.down_b):  # level i -> i + 1, fused with decoder output i + 1
+            enc.append(_step(layer, [(enc[-1], i), (dec[3 - i], i + 1)], i + 1, rows))
+            dec[3 - i] = None
+        del dec
+        y = enc[4]
+        for i, layer in enumerate(self.up_b[:-1]):
+            y = _step(layer, [(y, 4 - i), (enc[3 - i], 3 - i)], 3 - i, rows)
+            enc[3 - i] = None
+
+        def last(y_strip: Tensor, skip_strip: Tensor, *extra_strips: Tensor) -> Tensor:
+            out = self.up_b[-1](y_strip, skip_strip)
+            return out if tail is None else tail(out, *extra_strips)
+
+        return map_row_strips(last, [(y, 2), (enc[0], 1), *extra], 1, halo=4 + tail_halo, rows=rows)
+
+
+#: Hourglass levels (0 = the input's resolution) whose steps :meth:`Hourglass.forward_finest` runs in strips.
+_STRIP_LEVELS = 1
+
+
+def _step(layer: nn.Module, inputs: list[tuple[Tensor, int]], out_level: int, rows: int | None) -> Tensor:
+    """One hourglass step on ``(tensor, level)`` inputs; in row strips when it touches a fine level.
+
+    A step between levels ``l`` and ``l + 1`` (3×3 or 4×4 stride-2 resampling, then a 3×3 fusion) sees
+    ±3 rows of level ``l``: a halo of ``4·2^l`` input-resolution rows is exact. Deformable layers (their
+    offsets reach anywhere) always run whole.
+    """
+    finest = min(out_level, *(lv for _, lv in inputs))
+    if finest > _STRIP_LEVELS or any(isinstance(m, ModulatedDeformConv2d) for m in layer.modules()):
+        return layer(*(t for t, _ in inputs))
+    return map_row_strips(layer, [(t, 2 ** lv) for t, lv in inputs], 2 ** out_level,
+                          halo=4 * 2 ** finest, rows=rows)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from torch import Tensor, nn
 
+from frsnet.ops.strips import map_row_strips, use_strips
+
 from .blocks import Hourglass, conv_bn_act
 
 #: Down-sampling factor of each output, finest first.
@@ -37,5 +39,9 @@ class FeatureExtractor(nn.Module):
         h, w = image.shape[-2:]
         if h % 48 or w % 48:
             raise ValueError(f"FeatureExtractor needs H, W divisible by 48, got {h}x{w} (FRSNet pads for you)")
-        feats = self.hourglass(self.conv_start(image))
+        if use_strips(self):  # eval: the full-resolution convolutions in row strips (exact, ±3 px field)
+            x = self.conv_start[2](map_row_strips(self.conv_start[:2], [(image, 1)], 3, halo=6))
+        else:
+            x = self.conv_start(image)
+        feats = self.hourglass(x)
         return dict(zip(SCALES, feats))

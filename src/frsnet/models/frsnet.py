@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from frsnet.ops.cost_volume import hypotheses
+from frsnet.ops.strips import use_strips
 from frsnet.ops.warp import warp
 
 from .refinement import upsample_disparity
@@ -184,7 +185,12 @@ class FRSNet(nn.Module):
         h, w = left.shape[-2:]
         lp, rp = self._pad(left), self._pad(right)
         b = lp.shape[0]
-        feats = self.extractor(torch.cat([lp, rp], dim=0))  # both views in one pass
+        if use_strips(self):  # eval: one view at a time halves the extractor's peak memory
+            feats_l, feats_r = self.extractor(lp), self.extractor(rp)
+        else:  # both views in one pass
+            feats = self.extractor(torch.cat([lp, rp], dim=0))
+            feats_l, feats_r = {s: f[:b] for s, f in feats.items()}, {s: f[b:] for s, f in feats.items()}
+            del feats
         preds: list[Prediction] = []
         disp = None
         scales = self.scales
@@ -192,13 +198,12 @@ class FRSNet(nn.Module):
             init_scale = self.scales[0] if init_scale is None else int(init_scale)
             if init_scale not in self.scales:
                 raise ValueError(f"init_scale must be one of the iCFR scales {self.scales}, got {init_scale}")
-            disp = self._seed(init_disp, b, (h, w), tuple(lp.shape[-2:]), tuple(feats[init_scale].shape[-2:]))
+            disp = self._seed(init_disp, b, (h, w), tuple(lp.shape[-2:]), tuple(feats_l[init_scale].shape[-2:]))
             scales = tuple(s for s in self.scales if s <= init_scale)
         elif init_scale is not None:
             raise ValueError("init_scale needs init_disp")
         for s in scales:
-            f = feats[s]
-            fl, fr = f[:b], f[b:]
+            fl, fr = feats_l.pop(s), feats_r.pop(s)  # released after their scale
             if disp is None:
                 disp = fl.new_zeros(b, 1, *fl.shape[-2:], dtype=torch.float32)
                 fr_w = fr
@@ -218,6 +223,7 @@ class FRSNet(nn.Module):
             last = s == self.scales[-1]
             if self.training:
                 preds.append(Prediction(disp, s, "head_final" if last else "head", f"head@{s}"))
+        del feats_l, feats_r, fl, fr, fr_w, residuals
         if self.refinement is not None:
             outs = self.refinement(disp, lp, rp)
             for factor, d in zip(self.refinement.factors, outs):

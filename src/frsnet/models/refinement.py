@@ -12,6 +12,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from frsnet.ops.resample import half_antialiased
+from frsnet.ops.strips import map_row_strips, use_strips
 from frsnet.ops.warp import warp
 
 from .blocks import Hourglass, conv_bn_act
@@ -44,11 +45,23 @@ class RefinementStage(nn.Module):
 
     def forward(self, disp_low: Tensor, left: Tensor, right: Tensor) -> Tensor:
         disp = upsample_disparity(disp_low.float(), tuple(left.shape[-2:]))
+        if use_strips(self):  # eval: the same result in row strips, a fraction of the memory
+            return self.hourglass.forward_finest(
+                map_row_strips(self._start, [(disp, 1), (left, 1), (right, 1)], 1, halo=2),
+                tail=self._finish, extra=[(disp, 1)], tail_halo=1)
+        return self._finish(self.hourglass(self._start(disp, left, right))[0], disp)
+
+    def _start(self, disp: Tensor, left: Tensor, right: Tensor) -> Tensor:
+        """Photometric error and disparity features → ``(B, c0, H, W)``; local in rows (±2 px: the warp
+        moves along rows only)."""
         warped, valid = warp(right.float(), disp)
         error = (warped - left.float()) * valid
         x = torch.cat([self.conv_img(torch.cat([error, left.float()], dim=1)), self.conv_disp(disp)], dim=1)
-        x = self.hourglass(self.conv_start(x))[0]
-        return F.relu(disp + self.final(x).float())
+        return self.conv_start(x)
+
+    def _finish(self, features: Tensor, disp: Tensor) -> Tensor:
+        """Hourglass output ``(B, c0, H, W)`` → refined disparity ``relu(disp + residual)`` (B, 1, H, W) px."""
+        return F.relu(disp + self.final(features).float())
 
 
 class HourglassRefinement(nn.Module):

@@ -17,8 +17,11 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-# Upper bound on the elements of one chunk's column buffer (C_in·K·rows·W_out).
+# Upper bound on the elements of one chunk's column buffer (C_in·K·rows·W_out). With autograd the
+# buffers of every chunk are kept for the backward pass anyway; without it one chunk lives at a time,
+# so inference uses small chunks (same result; the matmul stays large enough to run at full speed).
 _MAX_COLUMN_ELEMS = 1 << 25  # 32 Mi elements = 128 MiB in fp32
+_MAX_COLUMN_ELEMS_NO_GRAD = 1 << 21  # 2 Mi elements = 8 MiB
 
 
 def _pair(v) -> tuple[int, int]:
@@ -81,12 +84,21 @@ def deform_conv2d(
         raise ValueError(f"unknown backend {backend!r}")
 
     # Rows per chunk so that the (B·G, C/G, K·rows, W_out) buffer stays bounded.
-    rows = max(1, min(h_out, _MAX_COLUMN_ELEMS // max(1, b * c_in * k * w_out)))
-    outs = [
-        _deform_rows(x, offset, weight, mask, g, (kh, kw), (sh, sw), (ph, pw), (dh, dw), r0, min(h_out, r0 + rows))
-        for r0 in range(0, h_out, rows)
-    ]
-    out = outs[0] if len(outs) == 1 else torch.cat(outs, dim=2)
+    graph = torch.is_grad_enabled() and any(t is not None and t.requires_grad for t in (x, offset, weight, mask))
+    budget = _MAX_COLUMN_ELEMS if graph else _MAX_COLUMN_ELEMS_NO_GRAD
+    rows = max(1, min(h_out, budget // max(1, b * c_in * k * w_out)))
+    chunk = (lambda r0: _deform_rows(x, offset, weight, mask, g, (kh, kw), (sh, sw), (ph, pw), (dh, dw),
+                                     r0, min(h_out, r0 + rows)))
+    if graph or rows >= h_out:
+        outs = [chunk(r0) for r0 in range(0, h_out, rows)]
+        out = outs[0] if len(outs) == 1 else torch.cat(outs, dim=2)
+    else:  # no graph: write each chunk into the output (no list of chunks plus their concatenation)
+        out = None
+        for r0 in range(0, h_out, rows):
+            y = chunk(r0)
+            if out is None:
+                out = y.new_empty(b, c_out, h_out, w_out)
+            out[:, :, r0: r0 + y.shape[2]] = y
     if bias is not None:
         out = out + bias.view(1, -1, 1, 1).to(out.dtype)
     return out
