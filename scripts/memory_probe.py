@@ -1,6 +1,7 @@
-"""Where the peak memory of one eval forward lies: peak resident memory of each top-level part.
+"""Where the peak memory of one eval forward lies: peak resident memory of each top-level part, and
+the peak of the live activations.
 
-    OMP_NUM_THREADS=1 python scripts/memory_probe.py --model frsnet_aa --size 384 1248 [--fuse-bn]
+    OMP_NUM_THREADS=1 python scripts/memory_probe.py --model frsnet_aa --size 384 1248 [--fuse-bn] [--live]
 
 For each of the model's parts (extractor, every head, every refinement stage; the submodules of
 ``--expand`` too) a forward pre-hook resets the process's peak RSS (``/proc/self/clear_refs``,
@@ -8,6 +9,12 @@ Linux) and the forward hook reads it back (``VmHWM``): the table gives, per part
 memory when it starts and its peak while it runs, both above the resident memory before the model was
 built (so weights + inputs + activations, the quantity ``frsnet bench`` reports as Mem). Random weights
 (memory does not depend on them), batch 1, no_grad.
+
+Resident memory also holds what the allocator keeps after a free, so it depends on the order of
+allocations as much as on what is alive. ``--live`` runs the forward a second time under
+``torch.profiler`` (``profile_memory=True``) and sums the allocations and frees it records in time order:
+the peak of that sum is the largest set of live tensors (activations only: the weights and inputs exist
+before), the quantity ``torch.cuda.max_memory_allocated`` gives on a GPU.
 """
 from __future__ import annotations
 
@@ -35,6 +42,7 @@ def main() -> None:
     ap.add_argument("--fuse-bn", action="store_true")
     ap.add_argument("--expand", nargs="*", default=["refinement.stages.1"],
                     help="parts whose direct children get rows of their own")
+    ap.add_argument("--live", action="store_true", help="also the peak of live activations (torch.profiler)")
     args = ap.parse_args()
 
     base = _status_kb("VmRSS")
@@ -80,6 +88,21 @@ def main() -> None:
     for name, start, peak in rows:
         print(f"{name:42s} {(start - base) / 1024:9.1f} {(peak - base) / 1024:9.1f}")
     print(f"{'(after the last hook)':42s} {'':9s} {(total - base) / 1024:9.1f}")
+    if args.live:
+        print(f"peak of live activations: {live_peak_bytes(model, left, right) / 2**20:.1f} MB")
+
+
+def live_peak_bytes(model: torch.nn.Module, left: torch.Tensor, right: torch.Tensor) -> int:
+    """Largest sum of live allocations during ``model(left, right)`` under no_grad (profiler records)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with torch.no_grad(), profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
+        model(left, right)
+    cur = peak = 0
+    for event in sorted(prof.events(), key=lambda e: e.time_range.start):
+        cur += event.self_cpu_memory_usage  # allocations inside the op minus frees
+        peak = max(peak, cur)
+    return peak
 
 
 if __name__ == "__main__":

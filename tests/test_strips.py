@@ -31,6 +31,16 @@ def _randomise(module: nn.Module, seed: int) -> nn.Module:
 @pytest.fixture
 def tiny_strips(monkeypatch):
     monkeypatch.setattr(strips, "STRIP_PIXELS", 64)  # a few rows per strip: many seams
+    monkeypatch.setattr(strips, "MIN_ROWS_PER_HALO", 0)
+
+
+def test_default_strips_are_several_halos_tall(monkeypatch):
+    monkeypatch.setattr(strips, "STRIP_PIXELS", 64)
+    seen = []
+    x = torch.randn(1, 1, 120, 10)
+    out = map_row_strips(lambda t: seen.append(t.shape[-2]) or t * 2, [(x, 1)], 1, halo=4)
+    torch.testing.assert_close(out, x * 2)
+    assert len(seen) > 1 and min(seen[:-1]) >= strips.MIN_ROWS_PER_HALO * 4
 
 
 def test_strip_rows_are_aligned_and_bounded():
@@ -140,6 +150,7 @@ def test_strips_lower_the_live_memory_of_a_full_resolution_stage(monkeypatch):
     from torch.profiler import ProfilerActivity, profile
 
     monkeypatch.setattr(strips, "STRIP_PIXELS", 8192)  # 32 rows of 256
+    monkeypatch.setattr(strips, "MIN_ROWS_PER_HALO", 0)
 
     stage = _randomise(RefinementStage((8, 8, 8, 8, 8), deformable=False), 6)
     left, right = torch.rand(1, 3, 256, 256), torch.rand(1, 3, 256, 256)

@@ -13,6 +13,13 @@ weights, ``eval()`` + ``no_grad``), at one precision (autocast) on one device. F
   quantity; ``peak_rss_bytes`` keeps the raw process peak.
 * ``latency_s``: median of ``runs`` timed forwards after ``warmup`` untimed ones (CUDA synchronised).
 
+``backend``: ``"torch"`` (the default), or ``"onnxruntime"`` / ``"openvino"``: the model (BatchNorm
+folded when asked) is exported once per model to ONNX with dynamic height and width
+(:func:`frsnet.deploy.onnx_export.export_onnx`, one pass, as the torch case runs) and the case times
+:class:`frsnet.deploy.runtimes.OnnxStereo` on it, host-side padding included; ``precision`` is then
+the runtime's (``bf16``: OpenVINO only). Memory is measured the same way (the export happens in the
+parent, before the child starts).
+
 A case runs in its own child process (``isolate=True``, the default) so that CPU peak memory is per
 case and an out-of-memory — ``torch.OutOfMemoryError``, ``MemoryError``, an allocator failure, a child
 killed by the kernel, or a pre-estimate above the available RAM — is recorded as status ``"OOM"``
@@ -52,8 +59,11 @@ RESOLUTIONS: dict[str, tuple[int, int]] = {
 KNOWN_PAIRS: tuple[tuple[str, str], ...] = (("frsnet_aa", "aanet"), ("frsnet_ga", "ganet_deep"))
 
 #: Fields of every case record (also those of an OOM / error record, with ``None`` where unmeasured).
+#: Inference backends :func:`measure_case` can time.
+BACKENDS = ("torch", "onnxruntime", "openvino")
+
 CASE_FIELDS = (
-    "model", "resolution", "height", "width", "megapixels", "device", "precision", "status", "error",
+    "model", "backend", "resolution", "height", "width", "megapixels", "device", "precision", "status", "error",
     "params", "flops", "d_cv", "max_disparity", "peak_mem_bytes", "peak_rss_bytes", "latency_s",
     "latencies_s", "runs", "warmup", "threads", "load_before", "load_after",
 )
@@ -163,7 +173,7 @@ def _empty_record(spec: dict) -> dict:
     rec = {k: None for k in CASE_FIELDS}
     h, w = int(spec["height"]), int(spec["width"])
     rec.update(
-        model=spec["model"], resolution=spec.get("resolution") or f"{h}x{w}", height=h, width=w,
+        model=spec["model"], backend=spec.get("backend", "torch"), resolution=spec.get("resolution") or f"{h}x{w}", height=h, width=w,
         megapixels=round(h * w / 1e6, 4), device=spec.get("device", "cpu"), precision=spec.get("precision", "fp32"),
         runs=int(spec.get("runs", 1)), warmup=int(spec.get("warmup", 0)), threads=spec.get("threads"),
         status="error", latencies_s=[],
@@ -193,7 +203,8 @@ def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
         torch.set_num_threads(int(spec["threads"]))
     rec["threads"] = torch.get_num_threads()
     device = torch.device(rec["device"])
-    dtype = autocast_dtype(rec["precision"])
+    backend = rec["backend"]
+    dtype = autocast_dtype(rec["precision"]) if backend == "torch" else None
     h, w = rec["height"], rec["width"]
     rss0 = _proc_status_bytes("VmRSS")
     try:
@@ -208,6 +219,13 @@ def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
         model = model.eval().to(device)
         if spec.get("fuse_bn"):
             fuse_batchnorm(model)
+        if backend != "torch":  # the graph exported by the parent (run_benchmark) replaces the module
+            from frsnet.deploy.runtimes import OnnxStereo
+
+            if not spec.get("onnx"):
+                raise ValueError(f"backend {backend!r} needs the exported graph (spec 'onnx')")
+            del model
+            model = OnnxStereo(spec["onnx"], backend, threads=rec["threads"], precision=rec["precision"])
         gen = torch.Generator().manual_seed(0)
         left = torch.rand(1, 3, h, w, generator=gen).to(device)
         right = torch.rand(1, 3, h, w, generator=gen).to(device)
@@ -321,6 +339,7 @@ def run_benchmark(
     timeout: float | None = None,
     fuse_bn: bool = False,
     log: Callable[[str], None] | None = print,
+    backends: Sequence[str] = ("torch",),
 ) -> dict:
     """Benchmark every model at every size, sizes ascending, models interleaved at each size.
 
@@ -331,6 +350,9 @@ def run_benchmark(
     RAM minus 1 GiB, None = no cap. On CPU a case whose memory, extrapolated linearly in pixels from
     the model's largest finished case, exceeds the available RAM is recorded as OOM without running,
     and so is every size above one that ran out of memory.
+
+    ``backends``: each model is timed on each (see the module docstring); the ONNX graphs are exported
+    once, before the first case, into a temporary folder.
 
     Returns ``{"meta": {...}, "cases": [record, ...], "ratios": [...]}``.
     """
@@ -344,22 +366,37 @@ def run_benchmark(
         raise ValueError(f"precision must be fp32, bf16 or fp16, got {precision!r}")
     if runs < 1 or warmup < 0:
         raise ValueError(f"need runs >= 1 and warmup >= 0, got runs={runs}, warmup={warmup}")
+    backends = list(dict.fromkeys(backends))
+    bad = [b for b in backends if b not in BACKENDS]
+    if bad or not backends:
+        raise ValueError(f"unknown backend(s) {bad}; choose from {', '.join(BACKENDS)}")
+    if precision != "fp32" and "onnxruntime" in backends:
+        raise ValueError(f"onnxruntime runs the exported graph in fp32 only, not {precision}")
+    if precision == "fp16" and "openvino" in backends:
+        raise ValueError("OpenVINO is benchmarked in fp32 or bf16")
+    if device != "cpu" and any(b != "torch" for b in backends):
+        raise ValueError("the ONNX backends are benchmarked on the CPU (--device cpu)")
     sizes = [r if isinstance(r, tuple) else parse_resolution(r) for r in resolutions]
     sizes = sorted(dict.fromkeys(sizes), key=lambda s: s[1] * s[2])
     meta = environment(device, precision)
     meta.update(runs=runs, warmup=warmup, runs_large=runs_large, warmup_large=warmup_large, large_megapixels=large_megapixels,
-                fuse_bn=fuse_bn, models=list(models), resolutions=[s[0] for s in sizes])
-    seen_ok: dict[str, tuple[int, int]] = {}  # model -> (pixels, peak_mem) of its largest finished case
-    oom_at: dict[str, int] = {}  # model -> pixels of its smallest OOM case
+                fuse_bn=fuse_bn, models=list(models), backends=backends, resolutions=[s[0] for s in sizes])
+    seen_ok: dict[str, tuple[int, int]] = {}  # case key -> (pixels, peak_mem) of its largest finished case
+    oom_at: dict[str, int] = {}  # case key -> pixels of its smallest OOM case
     cases = []
+    graphs_dir = tempfile.TemporaryDirectory(prefix="frsnet-bench-onnx-")
+    graphs, not_exported = _export_graphs(models, backends, fuse_bn, graphs_dir.name, log)
     for label, h, w in sizes:
         px = h * w
         large = px / 1e6 >= large_megapixels
         n_runs = runs_large if (runs_large is not None and large) else runs
         n_warm = warmup_large if (warmup_large is not None and large) else warmup
-        for name in models:
-            spec = dict(model=name, resolution=label, height=h, width=w, device=device, precision=precision,
-                        runs=n_runs, warmup=n_warm, threads=threads, fuse_bn=fuse_bn)
+        for name, backend in ((m, b) for m in models for b in backends):
+            key = name if backend == "torch" else f"{name}@{backend}"
+            spec = dict(model=name, backend=backend, resolution=label, height=h, width=w, device=device,
+                        precision=precision, runs=n_runs, warmup=n_warm, threads=threads, fuse_bn=fuse_bn)
+            if backend != "torch":
+                spec["onnx"] = graphs.get(name)
             avail = available_memory_bytes() if device == "cpu" else None
             if device == "cpu" and isolate:
                 limit = mem_limit_bytes
@@ -367,17 +404,19 @@ def run_benchmark(
                     limit = None if avail is None else max(avail - (1 << 30), 1 << 28)
                 spec["mem_limit_bytes"] = limit
             skip = None
-            if name in oom_at and px >= oom_at[name]:
+            if backend != "torch" and name in not_exported:
+                skip = not_exported[name]
+            elif key in oom_at and px >= oom_at[key]:
                 skip = "skipped: a smaller size already ran out of memory"
-            elif device == "cpu" and avail is not None and name in seen_ok:
-                p0, m0 = seen_ok[name]
+            elif device == "cpu" and avail is not None and key in seen_ok:
+                p0, m0 = seen_ok[key]
                 estimate = max(m0, 1) * px / p0
                 if estimate > avail:
                     skip = (f"skipped: estimated {estimate / 2**30:.1f} GiB (linear in pixels) > "
                             f"{avail / 2**30:.1f} GiB available")
             if skip:
                 rec = _empty_record(spec)
-                rec["status"], rec["error"] = "OOM", skip
+                rec["status"], rec["error"] = ("OOM" if skip.startswith("skipped") else "error"), skip
                 try:
                     rec.update(model_summary(frsnet.create_model(name)))
                     rec["flops"] = count_model_flops(name, h, w)
@@ -385,22 +424,56 @@ def run_benchmark(
                     pass
             else:
                 if log:
-                    log(f"[bench] {name} @ {label} ({h}x{w}) {device} {precision}: runs={n_runs} warmup={n_warm} "
-                        f"load={_load()}")
+                    log(f"[bench] {_method(spec)} @ {label} ({h}x{w}) {device} {precision}: runs={n_runs} "
+                        f"warmup={n_warm} load={_load()}")
                 rec = run_case_isolated(spec, timeout) if isolate else measure_case(spec)
             if rec["status"] == "ok" and rec.get("peak_mem_bytes") is not None:
-                if name not in seen_ok or px > seen_ok[name][0]:
-                    seen_ok[name] = (px, int(rec["peak_mem_bytes"]))
+                if key not in seen_ok or px > seen_ok[key][0]:
+                    seen_ok[key] = (px, int(rec["peak_mem_bytes"]))
             elif rec["status"] == "OOM":
-                oom_at[name] = min(px, oom_at.get(name, px))
+                oom_at[key] = min(px, oom_at.get(key, px))
             if log:
                 log("[bench]   " + _one_line(rec))
             cases.append(rec)
+    graphs_dir.cleanup()
     meta["finished"] = _now()
     meta["load_after"] = _load()
     report = {"meta": meta, "cases": cases}
     report["ratios"] = compute_ratios(report)
     return report
+
+
+def _export_graphs(models: Sequence[str], backends: Sequence[str], fuse_bn: bool, folder: str,
+                   log: Callable[[str], None] | None) -> tuple[dict[str, str], dict[str, str]]:
+    """``({model: path of its ONNX graph}, {model: why it could not be exported})`` for the ONNX
+    backends (the cases of a model that cannot be exported are recorded as errors)."""
+    graphs: dict[str, str] = {}
+    errors: dict[str, str] = {}
+    if all(b == "torch" for b in backends):
+        return graphs, errors
+    import frsnet
+    from frsnet.deploy.onnx_export import export_onnx
+
+    for name in models:
+        path = os.path.join(folder, f"{name}.onnx")
+        try:
+            model = frsnet.create_model(name).eval()
+            if fuse_bn:
+                fuse_batchnorm(model)
+            t0 = time.perf_counter()
+            export_onnx(model, path, passes=1)
+            graphs[name] = path
+            if log:
+                log(f"[bench] exported {name} to ONNX in {time.perf_counter() - t0:.1f} s")
+        except Exception as exc:  # noqa: BLE001 - a model the exporter refuses is reported, not fatal
+            errors[name] = f"not exportable to ONNX: {type(exc).__name__}: {str(exc).strip()[:200]}"
+    return graphs, errors
+
+
+def _method(rec: dict) -> str:
+    """Table label of a case: the model, and the backend unless it is torch."""
+    backend = rec.get("backend") or "torch"
+    return rec["model"] if backend == "torch" else f"{rec['model']} ({backend})"
 
 
 def _now() -> str:
@@ -451,27 +524,33 @@ def _fmt_ms(s) -> str:
 
 def _one_line(rec: dict) -> str:
     if rec["status"] != "ok":
-        return f"{rec['model']} @ {rec['resolution']}: {rec['status']} ({rec.get('error')})"
-    return (f"{rec['model']} @ {rec['resolution']}: params={rec['params'] / 1e6:.2f}M flops={_fmt_flops(rec['flops'])} "
+        return f"{_method(rec)} @ {rec['resolution']}: {rec['status']} ({rec.get('error')})"
+    return (f"{_method(rec)} @ {rec['resolution']}: params={rec['params'] / 1e6:.2f}M flops={_fmt_flops(rec['flops'])} "
             f"mem={_fmt_bytes(rec['peak_mem_bytes'])} time={_fmt_ms(rec['latency_s'])} ms")
 
 
 def compute_ratios(report: dict, pairs: Sequence[tuple[str, str]] | None = None) -> list[dict]:
     """``a / b`` of FLOPs, peak memory and latency per size for each pair with both models present.
 
-    Default pairs: :data:`KNOWN_PAIRS` present in the run, else the first two models. A ratio whose
-    inputs are missing (OOM) is None.
+    Default pairs: :data:`KNOWN_PAIRS` present in the run, else the first two models; each pair on
+    every backend of the run, and each model on every ONNX backend against itself on torch (the
+    labels name the backend, as in the table). A ratio whose inputs are missing (OOM) is None.
     """
-    models = report["meta"].get("models") or list(dict.fromkeys(c["model"] for c in report["cases"]))
+    cases = report["cases"]
+    models = report["meta"].get("models") or list(dict.fromkeys(c["model"] for c in cases))
+    backends = report["meta"].get("backends") or list(dict.fromkeys(c.get("backend") or "torch" for c in cases))
     if pairs is None:
         pairs = [p for p in KNOWN_PAIRS if p[0] in models and p[1] in models]
         if not pairs and len(models) >= 2:
             pairs = [(models[0], models[1])]
-    by = {(c["model"], c["resolution"]): c for c in report["cases"]}
+    by = {(c["model"], c.get("backend") or "torch", c["resolution"]): c for c in cases}
+    combos = [((a, bk), (b, bk)) for bk in backends for a, b in pairs]
+    if "torch" in backends:
+        combos += [((m, bk), (m, "torch")) for m in models for bk in backends if bk != "torch"]
     out = []
-    for a, b in pairs:
-        for label in report["meta"].get("resolutions") or dict.fromkeys(c["resolution"] for c in report["cases"]):
-            ca, cb = by.get((a, label)), by.get((b, label))
+    for (a, ba), (b, bb) in combos:
+        for label in report["meta"].get("resolutions") or dict.fromkeys(c["resolution"] for c in cases):
+            ca, cb = by.get((a, ba, label)), by.get((b, bb, label))
             if ca is None or cb is None:
                 continue
 
@@ -483,7 +562,7 @@ def compute_ratios(report: dict, pairs: Sequence[tuple[str, str]] | None = None)
                     return None
                 return round(va / vb, 4)
 
-            out.append({"a": a, "b": b, "resolution": label, "flops": ratio("flops"),
+            out.append({"a": _method(ca), "b": _method(cb), "resolution": label, "flops": ratio("flops"),
                         "memory": ratio("peak_mem_bytes"), "time": ratio("latency_s"),
                         "status": f"{ca['status']}/{cb['status']}"})
     return out
@@ -515,7 +594,7 @@ def format_markdown(report: dict) -> str:
         else:
             mem, t = c["status"], c["status"]
         res = f"{c['resolution']} ({c['height']}×{c['width']})"
-        lines.append(f"| {c['model']} | {res} | {d_cv} | {dmax} | {params} | {mem} | {_fmt_flops(c.get('flops'))} "
+        lines.append(f"| {_method(c)} | {res} | {d_cv} | {dmax} | {params} | {mem} | {_fmt_flops(c.get('flops'))} "
                      f"| {t} | {c.get('load_before')} |")
     ratios = report.get("ratios") or []
     if ratios:
@@ -543,8 +622,8 @@ def plot_growth(report: dict, path: str | os.PathLike) -> bool:
         return False
     meta = report["meta"]
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for name in meta["models"]:
-        cs = [c for c in report["cases"] if c["model"] == name]
+    for name in dict.fromkeys(_method(c) for c in report["cases"]):
+        cs = [c for c in report["cases"] if _method(c) == name]
         ok = [c for c in cs if c["status"] == "ok"]
         line = ax.plot([c["megapixels"] for c in ok], [c["latency_s"] for c in ok], marker="o", label=name)[0]
         bad = [c for c in cs if c["status"] != "ok"]

@@ -32,6 +32,9 @@ def add_parser(sub) -> None:
     p.add_argument("--timeout", type=float, default=None, metavar="S", help="give up on a case after S seconds")
     p.add_argument("--fuse-bn", action="store_true",
                    help="fold eval BatchNorm into the preceding convolutions (same results up to rounding)")
+    p.add_argument("--backends", default="torch", metavar="LIST",
+                   help="comma-separated: torch, onnxruntime, openvino (the ONNX graph of each model, exported "
+                        "once, one pass; extras [onnx] / [openvino]); default torch")
     p.add_argument("--in-process", action="store_true",
                    help="run cases in this process (faster start; CPU memory is then not per case)")
     p.add_argument("-o", "--output", default="bench_out", metavar="OUT_DIR",
@@ -66,6 +69,19 @@ def run(args) -> int:
         if args.runs < 1 or args.warmup < 0 or (args.runs_large is not None and args.runs_large < 1) \
                 or (args.warmup_large is not None and args.warmup_large < 0):
             raise CLIError("--runs/--runs-large must be >= 1 and --warmup >= 0")
+        backends = parse_list(args.backends)
+        from frsnet.bench.profile import BACKENDS
+
+        bad = [b for b in backends if b not in BACKENDS]
+        if bad or not backends:
+            raise CLIError(f"--backends: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(BACKENDS)}")
+        if args.precision != "fp32" and "onnxruntime" in backends:
+            raise CLIError(f"--backends onnxruntime runs in fp32 only (got --precision {args.precision})")
+        if args.precision == "fp16" and "openvino" in backends:
+            raise CLIError("--backends openvino: use --precision fp32 or bf16")
+        if device.type != "cpu" and any(b != "torch" for b in backends):
+            raise CLIError("--backends onnxruntime/openvino are benchmarked on the CPU (--device cpu)")
+        _check_extras(backends)
         if args.precision == "fp16" and device.type == "cpu":
             print("frsnet bench: note: fp16 autocast on a CPU is usually slower than bf16", flush=True)
     except CLIError as exc:
@@ -75,7 +91,7 @@ def run(args) -> int:
         models, sizes, device=device.type, precision=args.precision, runs=args.runs, warmup=args.warmup,
         runs_large=args.runs_large, warmup_large=args.warmup_large, large_megapixels=args.large_mp, threads=args.threads,
         isolate=not args.in_process, mem_limit_bytes=limit, timeout=args.timeout, fuse_bn=args.fuse_bn,
-        log=lambda s: print(s, flush=True),
+        log=lambda s: print(s, flush=True), backends=backends,
     )
     import shlex
     import sys
@@ -89,3 +105,15 @@ def run(args) -> int:
     for kind, path in paths.items():
         print(f"wrote {kind}: {path}")
     return 0
+
+
+def _check_extras(backends) -> None:
+    """A one-line error (not a traceback in every case) when a backend's package is missing."""
+    import importlib.util
+
+    need = {"onnxruntime": ("onnx", "onnxruntime", "onnx"), "openvino": ("onnx", "openvino", "openvino")}
+    for b in backends:
+        if b in need:
+            for module in need[b][:2]:
+                if importlib.util.find_spec(module) is None:
+                    raise CLIError(f"--backends {b} needs the {module!r} package: pip install 'frsnet[{need[b][2]}]'")

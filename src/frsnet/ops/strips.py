@@ -21,9 +21,13 @@ from collections.abc import Callable, Sequence
 import torch
 from torch import Tensor
 
-#: Pixels of the reference grid per strip by default (~128 k: the temporaries of one strip of the last
-#: refinement stage of ``frsnet_aa`` stay below ~40 MB).
+#: Pixels of the reference grid per strip by default (64 k: the temporaries of one strip of the last
+#: refinement stage of ``frsnet_aa`` stay near 20 MB; smaller strips saved little more at KITTI size,
+#: docs/scaling.md).
 STRIP_PIXELS = 1 << 16
+#: Default strips are at least this many halos tall (wide images would otherwise get strips of a few
+#: rows, most of them halo).
+MIN_ROWS_PER_HALO = 6
 
 
 def strip_rows(height: int, width: int, align: int, pixels: int | None = None) -> int:
@@ -61,8 +65,11 @@ def map_row_strips(fn: Callable[..., Tensor], inputs: Sequence[tuple[Tensor, int
     if height % align:
         raise ValueError(f"reference height {height} is not a multiple of the strips' alignment {align}")
     width = max(t.shape[-1] * f for t, f in inputs)
-    step = strip_rows(height, width, align) if rows is None else -(-int(rows) // align) * align
     halo = -(-int(halo) // align) * align
+    if rows is None:  # at least 6 halos per strip: recomputed rows stay within a third of the work
+        step = max(strip_rows(height, width, align), -(-MIN_ROWS_PER_HALO * halo // align) * align)
+    else:
+        step = -(-int(rows) // align) * align
     if step >= height:
         return fn(*(t for t, _ in inputs))
     out: Tensor | None = None
