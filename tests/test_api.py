@@ -107,7 +107,7 @@ def test_memory_check_returns_the_tiling_budget_and_refuses_what_cannot_run(monk
     assert api.model_bytes(8000 * 6000) > budget >= api.model_bytes(api.MIN_TILE_PIXELS)
     assert api.check_memory(8000, 6000, None, "cpu", "big.png", 6 * 2**30) == 6 * 2**30 - host
     with pytest.raises(api.InsufficientMemoryError, match=r"big.png: a 6000x8000 pair needs at least .* tile") as exc:
-        api.check_memory(8000, 6000, None, "cpu", "big.png", 2 * 2**30)
+        api.check_memory(8000, 6000, None, "cpu", "big.png", host + api.model_bytes(api.MIN_TILE_PIXELS) // 2)
     assert "\n" not in str(exc.value)
     with pytest.raises(api.InsufficientMemoryError, match="even decoding"):
         api.check_memory(100_000, 100_000, 640, "cpu", "huge.png")

@@ -11,10 +11,11 @@ from pathlib import Path
 
 import torch
 
-# Peak memory of a forward pass, measured for frsnet_aa on CPU in fp32: about 1.3 kB per pixel of the
-# prediction resolution at 1280x720 and 1.0 kB at 3240x6144 (19.1 GiB, docs/benchmarks.md), plus a
-# fixed allowance for the framework. 1.05 kB keeps 6K inside a 24 GiB machine, which it really fits.
-MODEL_BYTES_PER_PIXEL = 1050
+# Peak memory of an eval forward (the lean path of frsnet.ops.strips), measured for the larger
+# frsnet_aa on CPU in fp32 by `frsnet bench` (docs/scaling.md): 0.49 GiB at 1280x720 and 2.53 GiB at
+# 3840x2160, i.e. about 0.25 GiB fixed plus 300 B per pixel of the prediction resolution (before the
+# lean path: 1.0-1.3 kB). 400 B leaves a third in hand for the allocator's slack.
+MODEL_BYTES_PER_PIXEL = 400
 FIXED_BYTES = 256 * 2**20
 # What stays whole at full resolution: the decoded images (uint8 as decoded, both views: 6 B), the
 # seed and the disparity (float32: 8 B), a view's transient float copy for the first pass (12 B) and
