@@ -23,6 +23,12 @@
 # first of the two passes is. Not bundled (docs/model-card.md). Round 5: warm start from the bundled
 # round-3 file again, a fresh seed, seeding 0.2, lr 2.5e-4 halved at 600 and 850, so the recipe stays
 # close to the one that produced the bundled weights (round 3's seeded tail at low lr).
+# Round 5 (session 5, runs/campaign_r5, 1,000 steps) swung from snapshot to snapshot: devval two passes
+# Middlebury bad-3 35.6 / 58.8 / 33.0 / 56.7 / 38.6 / 39.2 / 42.4 / 48.3 % at steps 200 / 400-1000,
+# the large-disparity bins (64-128 px) carrying the swing; step 500 (constant lr 2.5e-4, before the
+# decays) was best on all three families (33.0 / 11.9 / 3.8 %) and is bundled. Averaging the weights of
+# steps 500-1000 or 700-1000 did not help (40.6 / 40.3 %). Round 6: the same recipe from step 500,
+# constant lr, a fresh seed, and a snapshot every 50 steps to choose among.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -32,7 +38,7 @@ data:
   size: [192, 384]
   mode: mixed
   length: 100000
-  seed: 5              # a fresh seed per round: rounds 1-4 used 0-4
+  seed: 6              # a fresh seed per round: rounds 1-5 used 0-5
   max_disp: [8, 128]   # per-pair maximum, px
   options: {photos: auto, camera: default}
   vflip: 0.0
@@ -44,15 +50,15 @@ val:
   length: 24
   seed: 100000
   max_disp: [24, 128]
-  every: 100
+  every: 50
   batch_size: 4
 val_real: {root: ../shared/devval, limit: 8, max_side: null, passes: 2}
 seeding: {prob: 0.2}
 train:
-  steps: 1000
+  steps: 500
   batch_size: 4
   lr: 2.5e-4
-  milestones: [600, 850]
+  milestones: [500]   # constant: round 5's best snapshot came before its first decay
   max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
@@ -66,5 +72,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r5
+out_dir: runs/campaign_r6
 resume: auto

@@ -16,6 +16,29 @@ from frsnet.data.synthetic import _PHOTO_NAMES
 from frsnet.weights_io import BUNDLED_DIR, read_metadata, save_weights
 
 
+def _photo_sources(meta: dict) -> dict:
+    """Which photographs the last run textured its pairs with: the fetch_photos cache (its manifest's
+    camera photographs, with package and licence) when the run asked for a folder, else skimage's."""
+    photos = ((meta.get("data") or {}).get("options") or {}).get("photos")
+    if photos:
+        from frsnet.data.synthetic.photos import default_photo_dir, folder_files
+
+        root = default_photo_dir() if photos == "auto" else Path(photos)
+        manifest = root / "MANIFEST.tsv"
+        if manifest.is_file():
+            rows = [line.split("\t") for line in manifest.read_text().splitlines()]
+            head, rows = rows[0], rows[1:]
+            keep = set(folder_files(root))
+            col = {k: head.index(k) for k in ("file", "package", "version", "licence")}
+            return {
+                "photographs": [{k: r[i] for k, i in col.items()} for r in rows if r[0] in keep],
+                "photographs_from": "Debian wallpaper packages (camera photographs only), fetched outside the "
+                                    "package by scripts/fetch_photos.py; none is bundled here",
+            }
+    return {"photographs": sorted(_PHOTO_NAMES),
+            "photographs_from": "scikit-image's bundled sample images (skimage.data); none is bundled here"}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--model", required=True)
@@ -39,9 +62,8 @@ def main() -> None:
     meta["hardware"] = args.hardware
     meta["data_sources"] = {
         "generator": "frsnet.data.synthetic (procedural layered scenes + single-photo pairs), on the fly",
-        "photographs": sorted(_PHOTO_NAMES),
-        "photographs_from": "scikit-image's bundled sample images (skimage.data); none is bundled here",
-        "never_seen": "Middlebury Motorcycle (evaluation only)",
+        **_photo_sources(meta),
+        "never_seen": "Middlebury Motorcycle and ../shared/devval (evaluation / validation only)",
     }
     meta["normalization"] = {"mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225], "input": "RGB in [0, 1]"}
     if args.card and args.card.is_file():
