@@ -149,7 +149,7 @@ def test_default_halo_covers_the_bundled_models_effective_field():
 
     ext = gradient_extent(load_model("frsnet_aa_fast"), (480, 480), seed=20.0, init_scale=12,
                           generator=torch.Generator().manual_seed(0), masses=(0.999,))
-    assert ext["rows@0.999"] <= DEFAULT_HALO  # measured 161 at 960 x 960 (docs/scaling.md)
+    assert ext["rows@0.999"] <= DEFAULT_HALO  # measured 228 at 960 x 960 with the round-5 file (docs/scaling.md)
 
 
 # ------------------------------------------------------------------------------------ the budget

@@ -100,7 +100,7 @@ def add_parser(sub) -> None:
                         "included, on a CPU; default: what is free). A pair that needs more is predicted in "
                         "overlapping tiles (docs/scaling.md)")
     p.add_argument("--halo", type=int, default=None, metavar="PX",
-                   help="rows/columns each tile adds around its core when tiling (default 192; more is "
+                   help="rows/columns each tile adds around its core when tiling (default 256; more is "
                         "closer to the whole-image result, slower)")
     add_pass_options(p)
     b = p.add_argument_group("backend (docs/deploy.md)")

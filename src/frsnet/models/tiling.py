@@ -41,8 +41,9 @@ from frsnet import memory
 
 from .passes import Seeded, TwoPass
 
-DEFAULT_HALO = 192
-"""Rows/columns (px of the prediction resolution) each tile's window adds around its core."""
+DEFAULT_HALO = 256
+"""Rows/columns (px of the prediction resolution) each tile's window adds around its core: the
+99.9 % field of the bundled `frsnet_aa_fast` (±228 rows, ±247 columns since round 5; docs/scaling.md)."""
 
 
 class TiledPredictionNotice(UserWarning):
