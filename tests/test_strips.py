@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import pytest
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 import frsnet.ops.strips as strips
-from frsnet.models.blocks import Conv2x, Hourglass, conv_bn_act
+from frsnet.models.blocks import Conv2x, Hourglass
 from frsnet.models.features import FeatureExtractor
 from frsnet.models.refinement import RefinementStage
 from frsnet.ops.strips import map_row_strips, strip_rows, use_strips

@@ -45,6 +45,7 @@ from pathlib import Path
 
 import torch
 
+from frsnet.deploy.runtimes import BACKENDS  # the inference backends measure_case can time
 from frsnet.models.fuse import fuse_batchnorm  # noqa: F401  (re-exported: --fuse-bn)
 
 #: Named input sizes ``(H, W)`` (paper Table 3 / growth figure).
@@ -59,9 +60,6 @@ RESOLUTIONS: dict[str, tuple[int, int]] = {
 KNOWN_PAIRS: tuple[tuple[str, str], ...] = (("frsnet_aa", "aanet"), ("frsnet_ga", "ganet_deep"))
 
 #: Fields of every case record (also those of an OOM / error record, with ``None`` where unmeasured).
-#: Inference backends :func:`measure_case` can time.
-BACKENDS = ("torch", "onnxruntime", "openvino")
-
 CASE_FIELDS = (
     "model", "backend", "resolution", "height", "width", "megapixels", "device", "precision", "status", "error",
     "params", "flops", "d_cv", "max_disparity", "peak_mem_bytes", "peak_rss_bytes", "latency_s",

@@ -70,7 +70,7 @@ def run(args) -> int:
                 or (args.warmup_large is not None and args.warmup_large < 0):
             raise CLIError("--runs/--runs-large must be >= 1 and --warmup >= 0")
         backends = parse_list(args.backends)
-        from frsnet.bench.profile import BACKENDS
+        from frsnet.deploy.runtimes import BACKENDS
 
         bad = [b for b in backends if b not in BACKENDS]
         if bad or not backends:
@@ -111,9 +111,10 @@ def _check_extras(backends) -> None:
     """A one-line error (not a traceback in every case) when a backend's package is missing."""
     import importlib.util
 
-    need = {"onnxruntime": ("onnx", "onnxruntime", "onnx"), "openvino": ("onnx", "openvino", "openvino")}
+    from frsnet.deploy.runtimes import EXTRA
+
     for b in backends:
-        if b in need:
-            for module in need[b][:2]:
+        if b in EXTRA:
+            for module in ("onnx", b):  # the exporter, then the runtime
                 if importlib.util.find_spec(module) is None:
-                    raise CLIError(f"--backends {b} needs the {module!r} package: pip install 'frsnet[{need[b][2]}]'")
+                    raise CLIError(f"--backends {b} needs the {module!r} package: pip install 'frsnet[{EXTRA[b]}]'")
