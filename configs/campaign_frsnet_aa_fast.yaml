@@ -28,7 +28,10 @@
 # the large-disparity bins (64-128 px) carrying the swing; step 500 (constant lr 2.5e-4, before the
 # decays) was best on all three families (33.0 / 11.9 / 3.8 %) and is bundled. Averaging the weights of
 # steps 500-1000 or 700-1000 did not help (40.6 / 40.3 %). Round 6: the same recipe from step 500,
-# constant lr, a fresh seed, and a snapshot every 50 steps to choose among.
+# constant lr, a fresh seed, and a snapshot every 50 steps to choose among. It did worse (step 477, max_seconds:
+# devval 37.8-53.3 / 13.5-15.1 / 4.0-7.1 % over steps 300-477; val_real 43.6 % at step 50 against round 5
+# step 500's 24.9 %): at 2.5e-4 the good snapshot loses its large disparities within 50 steps. Not bundled.
+# Round 7 (ready): from the bundled file (round 5 step 500) at lr 1e-4, data.seed 7.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -38,7 +41,7 @@ data:
   size: [192, 384]
   mode: mixed
   length: 100000
-  seed: 6              # a fresh seed per round: rounds 1-5 used 0-5
+  seed: 7              # a fresh seed per round: rounds 1-6 used 0-6
   max_disp: [8, 128]   # per-pair maximum, px
   options: {photos: auto, camera: default}
   vflip: 0.0
@@ -57,7 +60,7 @@ seeding: {prob: 0.2}
 train:
   steps: 500
   batch_size: 4
-  lr: 2.5e-4
+  lr: 1.0e-4
   milestones: [500]   # constant: round 5's best snapshot came before its first decay
   max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
@@ -72,5 +75,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r6
+out_dir: runs/campaign_r7
 resume: auto
