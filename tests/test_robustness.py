@@ -352,7 +352,9 @@ def test_sigterm_removes_temporaries_and_keeps_pairs_whole(tmp_path):
     import time
 
     env = {**os.environ, "PYTHONPATH": str(SRC), "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "frsnet.cli.main", "synth", "s", "--count", "500",
+    # 5,000 pairs: far more than the child can write before the signal (500 took 11 s in a CI run, and once
+    # the child had finished before the parent saw its second pair)
+    proc = subprocess.Popen([sys.executable, "-m", "frsnet.cli.main", "synth", "s", "--count", "5000",
                              "--height", "48", "--width", "64"], cwd=tmp_path, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     def finished_pairs() -> int:  # pathlib's glob also matches the hidden temporaries: skip them
@@ -360,8 +362,9 @@ def test_sigterm_removes_temporaries_and_keeps_pairs_whole(tmp_path):
         return sum(not p.name.startswith(".") for p in noc.glob("*.png")) if noc.is_dir() else 0
 
     deadline = time.time() + 120
-    while time.time() < deadline and finished_pairs() < 2:
+    while time.time() < deadline and finished_pairs() < 2 and proc.poll() is None:
         time.sleep(0.05)
+    assert proc.poll() is None, f"synth ended (rc {proc.returncode}) before it was signalled"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143 and err.strip().endswith("frsnet: terminated"), err
