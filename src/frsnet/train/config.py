@@ -78,6 +78,9 @@ DEFAULTS: dict = {
         "checkpoint_every": 100,
         "keep_checkpoints": 2,     # step-numbered checkpoints kept besides last.pt
         "max_seconds": None,       # wall-clock budget: checkpoint, validate and export, then stop
+        "freeze_bn": False,        # BatchNorm in eval mode throughout (fixed statistics; affine still learns)
+        "ema": 0.0,                # decay of a weight EMA (frsnet.train.ema), e.g. 0.99; 0 disables it.
+                                   # Every export also writes <stem>_ema[_step<N>].safetensors
     },
     "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto"},
     # seeded training (frsnet.train.seeding): with probability prob a batch starts the iCFR loop at
@@ -211,6 +214,11 @@ def validate(cfg: dict) -> None:
     if ms is not None and (isinstance(ms, bool) or not isinstance(ms, (int, float)) or not math.isfinite(ms)
                            or ms <= 0):
         raise ValueError(f"train.max_seconds must be a positive number of seconds or null, got {ms!r}")
+    if not isinstance(t.get("freeze_bn"), bool):
+        raise ValueError(f"train.freeze_bn must be true or false, got {t.get('freeze_bn')!r}")
+    e = t.get("ema")
+    if isinstance(e, bool) or not isinstance(e, (int, float)) or not math.isfinite(e) or not 0 <= e < 1:
+        raise ValueError(f"train.ema must be a decay in [0, 1) (0 disables it), got {e!r}")
     if t["precision"] not in ("auto", "fp32", "bf16", "fp16"):
         raise ValueError(f"train.precision must be auto|fp32|bf16|fp16, got {t['precision']!r}")
     if t["device"] not in ("auto", "cpu", "cuda"):

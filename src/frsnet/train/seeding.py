@@ -41,6 +41,16 @@ DEFAULTS = {
 }
 
 
+def seeded_draw(seed: int, step: int, prob: float) -> torch.Generator | None:
+    """Whether training step ``step`` is seeded: ``None`` if not, else the generator (from
+    ``(seed, step)``) that :func:`corrupt_seed` then draws from — a resumed run seeds the same batches
+    the same way, and BatchNorm re-estimation (``scripts/bn_recalibrate.py``) mixes them alike."""
+    if prob <= 0:
+        return None
+    gen = torch.Generator().manual_seed(seed * 1_000_003 + step)
+    return gen if bool(torch.rand((), generator=gen) < prob) else None
+
+
 def _uniform(generator: torch.Generator, n: int, lo: float, hi: float) -> Tensor:
     return lo + (hi - lo) * torch.rand(n, generator=generator)
 

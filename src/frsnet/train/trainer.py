@@ -9,9 +9,11 @@ produces lives in ``cfg["out_dir"]``::
     tb/                                                  TensorBoard events (if installed)
     <model>.safetensors                                  fp16 weights + metadata, latest export
     best.safetensors                                     the weights with the lowest validation EPE
+    <model>_step<N>.safetensors                          one per validation (export.snapshots)
+    <model>_ema[_step<N>].safetensors                    the weight EMA's, the same way (train.ema > 0)
     config.yaml                                          the resolved config
 
-Resume is exact: a checkpoint holds the model, the optimiser, the grad scaler, the RNG states of
+Resume is exact: a checkpoint holds the model, the optimiser, the grad scaler, the weight EMA, the RNG states of
 torch / numpy / python, the step, the epoch and the position inside the epoch; the sampler
 (:class:`~frsnet.train.distributed.ResumableSampler`) restarts at that sample, and augmentation is
 seeded per ``(seed, epoch, index)`` so a resumed run sees the very same batches.
@@ -23,7 +25,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import random
 import sys
 import time
@@ -31,109 +32,23 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch.utils.data import ConcatDataset, DataLoader, Dataset, Subset
+from torch.utils.data import DataLoader
 
 from . import distributed as D
+from .batchnorm import freeze_batchnorm
+from .checkpoint import (CKPT_FORMAT, _rng_state, _set_rng_state, load_checkpoint,  # noqa: F401 (API)
+                         param_checksum, save_checkpoint)
+from .data import Augmented, build_data, collate, describe_data  # noqa: F401 (API)
+from .ema import WeightEMA
 from .loss import MultiScaleLoss, valid_mask
+from . import seeding as S
 from .validation import RealValidation, build_real_validation, validate  # noqa: F401 (validate: API)
 from .validation import autocast as _autocast
 
-CKPT_FORMAT = 1
-_ITEM_KEYS = ("left", "right", "disp", "valid")
 
 
 class TrainingError(RuntimeError):
     """The run cannot continue (too many non-finite losses, bad resume state)."""
-
-
-# ---------------------------------------------------------------------------------------- data
-class Augmented(Dataset):
-    """Applies ``transform(item, rng) -> item`` with ``rng = numpy.random.default_rng([seed, epoch, index])``.
-
-    The augmentation of a sample depends only on ``(seed, epoch, index)``, not on what ran before it
-    or in which worker: a resumed run sees the very same batches.
-    """
-
-    def __init__(self, base: Dataset, transform, seed: int = 0):
-        self.base, self.transform, self.seed, self.epoch = base, transform, int(seed), 0
-
-    def __len__(self) -> int:
-        return len(self.base)
-
-    def __getitem__(self, index: int) -> dict:
-        rng = np.random.default_rng([self.seed, self.epoch, int(index)])
-        return self.transform(self.base[index], rng)
-
-
-def _make_transform(d: dict, train: bool):
-    """Random crop, asymmetric colour jitter, vertical flip (``frsnet.data.transforms``), training only.
-
-    ``color_jitter: null`` means on for real data and off for the synthetic generator (which already
-    renders photometric differences between the views).
-    """
-    if not train:
-        return None
-    jitter = d.get("color_jitter")
-    if jitter is None:
-        jitter = str(d["name"]).lower() != "synthetic"
-    parts = []
-    from frsnet.data import transforms as T
-
-    if d.get("crop") is not None:
-        parts.append(T.RandomCrop(tuple(d["crop"])))
-    if jitter:
-        parts.append(T.ColorJitter())
-    if d.get("vflip"):
-        parts.append(T.RandomVerticalFlip(float(d["vflip"])))
-    return T.Compose(parts) if parts else None
-
-
-def build_data(d: dict, train: bool = True) -> Dataset:
-    """A dataset from a ``data:`` / ``val:`` config section (see docs/training.md)."""
-    name = str(d["name"]).lower()
-    if name == "synthetic":
-        from frsnet.data.synthetic import SyntheticStereoDataset
-
-        ds: Dataset = SyntheticStereoDataset(size=tuple(d["size"]), length=int(d["length"]), seed=int(d["seed"]),
-                                             mode=d.get("mode", "mixed"), max_disp=d.get("max_disp"),
-                                             **(d.get("options") or {}))
-    else:
-        from frsnet.data.datasets import build_dataset
-
-        if not d.get("root"):
-            raise ValueError(f"data set {name!r} needs a root: set {'data' if train else 'val'}.root=DIR")
-        opts = dict(d.get("options") or {})
-        split = d.get("split")
-        if name == "kitti":  # KITTI 2012 + 2015; root holds both (root/kitti2012, root/kitti2015)
-            roots = opts.pop("roots", None) or [os.path.join(d["root"], "kitti2012"), os.path.join(d["root"], "kitti2015")]
-            ds = ConcatDataset([build_dataset(f"kitti{y}", r, split=split, **opts) for y, r in zip((2012, 2015), roots)])
-        else:
-            ds = build_dataset(name, d["root"], split=split, **opts)
-        limit = d.get("limit")
-        if limit and int(limit) < len(ds):
-            step = len(ds) / int(limit)
-            ds = Subset(ds, [int(i * step) for i in range(int(limit))])
-    transform = _make_transform(d, train)
-    if transform is not None:
-        ds = Augmented(ds, transform, seed=int(d.get("seed") or 0))
-    return ds
-
-
-def describe_data(d: dict) -> dict:
-    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop", "limit", "options")
-    return {k: d.get(k) for k in keys if d.get(k) is not None}
-
-
-def collate(items: list[dict]) -> dict:
-    """Stack the tensors the loss needs; every item must have the same size (crop real data)."""
-    out = {}
-    for k in _ITEM_KEYS:
-        shapes = {tuple(it[k].shape) for it in items}
-        if len(shapes) > 1:
-            raise ValueError(f"batch items differ in {k} shape {sorted(shapes)}: set data.crop=[H, W]")
-        out[k] = torch.stack([it[k] for it in items])
-    out["name"] = [it.get("name", "") for it in items]
-    return out
 
 
 # ---------------------------------------------------------------------------------------- helpers
@@ -148,75 +63,6 @@ def resolve_precision(precision: str, device: torch.device) -> torch.dtype | Non
 def lr_at(step: int, base_lr: float, milestones: list[int], gamma: float) -> float:
     """Step schedule: ``base_lr * gamma ** (number of milestones <= step)``."""
     return base_lr * gamma ** sum(1 for m in milestones if step >= m)
-
-
-def _rng_state() -> dict:
-    np_state = np.random.get_state()
-    st = {
-        "torch": torch.get_rng_state(),
-        "numpy_keys": torch.from_numpy(np_state[1].astype(np.int64)),
-        "numpy_pos": int(np_state[2]), "numpy_has_gauss": int(np_state[3]), "numpy_gauss": float(np_state[4]),
-        "python": [list(x) if isinstance(x, tuple) else x for x in random.getstate()],
-    }
-    if torch.cuda.is_available() and torch.cuda.is_initialized():
-        st["cuda"] = torch.cuda.get_rng_state()
-    return st
-
-
-def _set_rng_state(st: dict) -> None:
-    torch.set_rng_state(st["torch"])
-    np.random.set_state(("MT19937", st["numpy_keys"].numpy().astype(np.uint32), st["numpy_pos"],
-                         st["numpy_has_gauss"], st["numpy_gauss"]))
-    py = st["python"]
-    random.setstate((py[0], tuple(py[1]), py[2]))
-    if "cuda" in st and torch.cuda.is_available():
-        torch.cuda.set_rng_state(st["cuda"])
-
-
-def save_checkpoint(path: Path, payload: dict) -> None:
-    """``torch.save`` to a temporary file in the same folder, fsync, then atomic rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
-def load_checkpoint(path: Path) -> dict:
-    """Read a checkpoint written by :func:`save_checkpoint` (``weights_only=True``: no code runs)."""
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch's message suggests weights_only=False: never do that here
-        kind = "it holds objects other than tensors and plain data (a pickle we will not run)" \
-            if "weights_only" in str(exc) or "Unpickl" in type(exc).__name__ else type(exc).__name__
-        raise ValueError(f"{path} is not a readable frsnet checkpoint: {kind}") from None
-    if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
-        raise ValueError(f"{path} is not a frsnet training checkpoint (format {CKPT_FORMAT})")
-    return ck
-
-
-def param_checksum(model: torch.nn.Module) -> str:
-    """A hex digest of every parameter (bit-exact comparison across ranks).
-
-    Buffers are left out on purpose: BatchNorm running statistics are updated from each rank's own
-    batch (DDP re-broadcasts rank 0's before every forward, and rank 0's are the ones saved).
-    """
-    import hashlib
-
-    h = hashlib.sha256()
-    for k, v in sorted(model.named_parameters()):
-        h.update(k.encode())
-        h.update(v.detach().cpu().contiguous().view(-1).view(torch.uint8).numpy().tobytes()
-                 if v.numel() else b"")
-    return h.hexdigest()
 
 
 class _CSV:
@@ -277,6 +123,8 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     init = cfg.get("init_weights")
     model = create_model(m["name"], weights=None if init in (None, "none") else init, **(m.get("overrides") or {}))
     model.to(device).train()
+    if t["freeze_bn"]:  # before DDP wraps it; the statistics are the initial weights' (or the resumed ones)
+        freeze_batchnorm(model)
     max_disp = cfg["loss"]["max_disp"] or float(model.max_disparity)
     loss_fn = MultiScaleLoss(cfg["loss"]["weights"], max_disp=max_disp, gt_resize=cfg["loss"]["gt_resize"])
     seeding = dict(cfg["seeding"])
@@ -312,6 +160,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
 
     state = {"step": 0, "epoch": 0, "pos": 0, "best_epe": math.inf, "nonfinite": 0, "skipped": 0,
              "world_size": info.world_size, "last_val": None}
+    ema_decay = float(t.get("ema") or 0.0)
     resume_path = _resume_path(cfg, ck_dir)
     if resume_path is not None:
         ck = load_checkpoint(resume_path)
@@ -323,6 +172,12 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
         opt.load_state_dict(ck["optimizer"])
         scaler.load_state_dict(ck["scaler"])
         state.update(ck["state"])
+        ema = WeightEMA(model, ema_decay) if ema_decay > 0 else None
+        if ema is not None and ck.get("ema") is not None:
+            ema.load_state_dict(ck["ema"])
+        elif ema is not None and info.is_main:
+            print(f"frsnet train: {resume_path} holds no weight EMA; the average starts from its weights",
+                  file=sys.stderr)
         if state["world_size"] != info.world_size:  # positions mean something else now: next epoch
             print(f"frsnet train: resuming with {info.world_size} processes instead of {state['world_size']}; "
                   "continuing at the start of the next epoch", file=sys.stderr)
@@ -333,6 +188,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             torch.manual_seed(seed + info.rank + 7919 * state["step"])
         del ck
     else:
+        ema = WeightEMA(model, ema_decay) if ema_decay > 0 else None
         torch.manual_seed(seed + info.rank)  # per-rank randomness from here on
     resumed_at = state["step"] if resume_path is not None else None
 
@@ -371,21 +227,40 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     export_name = cfg["export"]["name"] or f"{cfg['model']['name']}.safetensors"
     export_dtype = {"float16": torch.float16, "bfloat16": torch.bfloat16, "float32": None}[cfg["export"]["dtype"]]
 
-    def export(path: Path, metrics: dict | None, real: dict | None = None) -> None:
+    def export(path: Path, metrics: dict | None, real: dict | None = None, averaged: bool = False) -> None:
+        """Write the trained weights, or with ``averaged`` the EMA's, with the run's metadata.
+
+        The EMA is not validated (that would double the cost of every validation): its file carries
+        no metrics, and is scored afterwards like any snapshot (scripts/devval_score.py).
+        """
         meta = {"recipe": cfg, "steps": state["step"], "data": describe_data(cfg["data"]),
                 "val_data": describe_data(v) if val_loader is not None else None,
-                "metrics": {"val": metrics} if metrics else {}, "trained_by": "frsnet train",
+                "metrics": {"val": metrics} if metrics and not averaged else {}, "trained_by": "frsnet train",
                 "world_size": info.world_size}
         if real_val is not None:
             meta["val_real_data"] = real_val.describe()
-            if real:
+            if real and not averaged:
                 meta["metrics"]["val_real"] = real
-        save_weights(model, path, metadata=meta, dtype=export_dtype)
+        if ema is not None:
+            meta["ema"] = {"decay": ema.decay, "updates": ema.updates, "averaged": averaged}
+        if averaged:
+            with ema.applied(model):
+                save_weights(model, path, metadata=meta, dtype=export_dtype)
+        else:
+            save_weights(model, path, metadata=meta, dtype=export_dtype)
+
+    def export_all(metrics: dict | None, real: dict | None) -> None:
+        """The latest weights (and snapshots, if configured); the same again for the EMA."""
+        stem = Path(export_name).stem
+        for averaged, tag in ((False, ""), (True, "_ema")) if ema is not None else ((False, ""),):
+            export(out / f"{stem}{tag}.safetensors", metrics, real, averaged)
+            if cfg["export"].get("snapshots"):  # one file per validation, to score later on real pairs
+                export(out / f"{stem}{tag}_step{state['step']:07d}.safetensors", metrics, real, averaged)
 
     def checkpoint() -> None:
         payload = {"format": CKPT_FORMAT, "config_json": json.dumps(cfg), "model": model.state_dict(),
                    "optimizer": opt.state_dict(), "scaler": scaler.state_dict(), "rng": _rng_state(),
-                   "state": dict(state)}
+                   "state": dict(state), "ema": ema.state_dict() if ema is not None else None}
         save_checkpoint(ck_dir / "last.pt", payload)
         keep = int(t.get("keep_checkpoints") or 0)
         if keep > 0:
@@ -419,9 +294,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             if metrics is not None and metrics["epe"] < state["best_epe"]:
                 state["best_epe"] = metrics["epe"]
                 export(out / "best.safetensors", metrics, real)
-            export(out / export_name, metrics, real)
-            if cfg["export"].get("snapshots"):  # one file per validation, to score later on real pairs
-                export(out / f"{Path(export_name).stem}_step{state['step']:07d}.safetensors", metrics, real)
+            export_all(metrics, real)
         D.barrier()
         return metrics
 
@@ -451,15 +324,11 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             gt, valid = batch["disp"].to(device), batch["valid"].to(device)
             for g in opt.param_groups:
                 g["lr"] = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"]))
-            seeded = False
-            if seed_prob > 0:  # drawn from (seed, step): a resumed run seeds the same batches the same way
-                gen = torch.Generator().manual_seed(seed * 1_000_003 + state["step"])
-                seeded = bool(torch.rand((), generator=gen) < seed_prob)
+            gen = S.seeded_draw(seed, state["step"], seed_prob)  # from (seed, step): the same after a resume
+            seeded = gen is not None
             with _autocast(device, amp_dtype):
                 if seeded:
-                    from .seeding import corrupt_seed
-
-                    init = corrupt_seed(gt, valid, gen, max_disp, **seeding)
+                    init = S.corrupt_seed(gt, valid, gen, max_disp, **seeding)
                     preds = ddp_model(left, right, init_disp=init, init_scale=seed_scale)
                 else:
                     preds = ddp_model(left, right)
@@ -484,6 +353,8 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
                 else:
                     bad = True
                 scaler.update()
+                if ema is not None and not bad:
+                    ema.update(model)
             if bad:
                 state["nonfinite"] += 1
                 state["skipped"] += 1
@@ -543,7 +414,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     metrics = run_validation() if val_enabled or real_enabled else None
     if info.is_main:
         if not (val_enabled or real_enabled):
-            export(out / export_name, None)
+            export_all(None, None)
         if ck_dir.joinpath("last.pt").is_file():
             checkpoint()  # records best_epe / last_val of the final validation
         if writer is not None:

@@ -1,0 +1,104 @@
+"""Training data from a config section: the data set, its seeded augmentation, and batching.
+
+:func:`build_data` turns a ``data:`` / ``val:`` section (docs/training.md) into a ``Dataset`` of
+items ``{"left", "right": [3, H, W] float in [0, 1], "disp": [1, H, W] px (left view), "valid":
+[1, H, W] bool, "name": str}``; :func:`collate` stacks them to ``[B, ...]``.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import torch
+from torch.utils.data import ConcatDataset, Dataset, Subset
+
+_ITEM_KEYS = ("left", "right", "disp", "valid")
+
+
+class Augmented(Dataset):
+    """Applies ``transform(item, rng) -> item`` with ``rng = numpy.random.default_rng([seed, epoch, index])``.
+
+    The augmentation of a sample depends only on ``(seed, epoch, index)``, not on what ran before it
+    or in which worker: a resumed run sees the very same batches.
+    """
+
+    def __init__(self, base: Dataset, transform, seed: int = 0):
+        self.base, self.transform, self.seed, self.epoch = base, transform, int(seed), 0
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def __getitem__(self, index: int) -> dict:
+        rng = np.random.default_rng([self.seed, self.epoch, int(index)])
+        return self.transform(self.base[index], rng)
+
+
+def _make_transform(d: dict, train: bool):
+    """Random crop, asymmetric colour jitter, vertical flip (``frsnet.data.transforms``), training only.
+
+    ``color_jitter: null`` means on for real data and off for the synthetic generator (which already
+    renders photometric differences between the views).
+    """
+    if not train:
+        return None
+    jitter = d.get("color_jitter")
+    if jitter is None:
+        jitter = str(d["name"]).lower() != "synthetic"
+    parts = []
+    from frsnet.data import transforms as T
+
+    if d.get("crop") is not None:
+        parts.append(T.RandomCrop(tuple(d["crop"])))
+    if jitter:
+        parts.append(T.ColorJitter())
+    if d.get("vflip"):
+        parts.append(T.RandomVerticalFlip(float(d["vflip"])))
+    return T.Compose(parts) if parts else None
+
+
+def build_data(d: dict, train: bool = True) -> Dataset:
+    """A dataset from a ``data:`` / ``val:`` config section (see docs/training.md)."""
+    name = str(d["name"]).lower()
+    if name == "synthetic":
+        from frsnet.data.synthetic import SyntheticStereoDataset
+
+        ds: Dataset = SyntheticStereoDataset(size=tuple(d["size"]), length=int(d["length"]), seed=int(d["seed"]),
+                                             mode=d.get("mode", "mixed"), max_disp=d.get("max_disp"),
+                                             **(d.get("options") or {}))
+    else:
+        from frsnet.data.datasets import build_dataset
+
+        if not d.get("root"):
+            raise ValueError(f"data set {name!r} needs a root: set {'data' if train else 'val'}.root=DIR")
+        opts = dict(d.get("options") or {})
+        split = d.get("split")
+        if name == "kitti":  # KITTI 2012 + 2015; root holds both (root/kitti2012, root/kitti2015)
+            roots = opts.pop("roots", None) or [os.path.join(d["root"], "kitti2012"), os.path.join(d["root"], "kitti2015")]
+            ds = ConcatDataset([build_dataset(f"kitti{y}", r, split=split, **opts) for y, r in zip((2012, 2015), roots)])
+        else:
+            ds = build_dataset(name, d["root"], split=split, **opts)
+        limit = d.get("limit")
+        if limit and int(limit) < len(ds):
+            step = len(ds) / int(limit)
+            ds = Subset(ds, [int(i * step) for i in range(int(limit))])
+    transform = _make_transform(d, train)
+    if transform is not None:
+        ds = Augmented(ds, transform, seed=int(d.get("seed") or 0))
+    return ds
+
+
+def describe_data(d: dict) -> dict:
+    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop", "limit", "options")
+    return {k: d.get(k) for k in keys if d.get(k) is not None}
+
+
+def collate(items: list[dict]) -> dict:
+    """Stack the tensors the loss needs; every item must have the same size (crop real data)."""
+    out = {}
+    for k in _ITEM_KEYS:
+        shapes = {tuple(it[k].shape) for it in items}
+        if len(shapes) > 1:
+            raise ValueError(f"batch items differ in {k} shape {sorted(shapes)}: set data.crop=[H, W]")
+        out[k] = torch.stack([it[k] for it in items])
+    out["name"] = [it.get("name", "") for it in items]
+    return out
