@@ -321,6 +321,23 @@ def run_case_isolated(spec: dict, timeout: float | None = None) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------- a run
+def check_backends(backends, precision: str, device: str) -> list[str]:
+    """The backends to time, de-duplicated in order; ``ValueError`` (naming ``--backends``) for an
+    unknown one or a combination not benchmarked: onnxruntime in fp32 only, OpenVINO in fp32/bf16,
+    both on the CPU only. The CLI and :func:`run_benchmark` share this one check."""
+    backends = list(dict.fromkeys(backends))
+    bad = [b for b in backends if b not in BACKENDS]
+    if bad or not backends:
+        raise ValueError(f"--backends: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(BACKENDS)}")
+    if precision != "fp32" and "onnxruntime" in backends:
+        raise ValueError(f"--backends onnxruntime runs the exported graph in fp32 only, not {precision}")
+    if precision == "fp16" and "openvino" in backends:
+        raise ValueError("--backends openvino is benchmarked in fp32 or bf16")
+    if device != "cpu" and any(b != "torch" for b in backends):
+        raise ValueError("--backends onnxruntime/openvino are benchmarked on the CPU (--device cpu)")
+    return backends
+
+
 def run_benchmark(
     models: Sequence[str],
     resolutions: Sequence[str | tuple[str, int, int]],
@@ -364,16 +381,7 @@ def run_benchmark(
         raise ValueError(f"precision must be fp32, bf16 or fp16, got {precision!r}")
     if runs < 1 or warmup < 0:
         raise ValueError(f"need runs >= 1 and warmup >= 0, got runs={runs}, warmup={warmup}")
-    backends = list(dict.fromkeys(backends))
-    bad = [b for b in backends if b not in BACKENDS]
-    if bad or not backends:
-        raise ValueError(f"unknown backend(s) {bad}; choose from {', '.join(BACKENDS)}")
-    if precision != "fp32" and "onnxruntime" in backends:
-        raise ValueError(f"onnxruntime runs the exported graph in fp32 only, not {precision}")
-    if precision == "fp16" and "openvino" in backends:
-        raise ValueError("OpenVINO is benchmarked in fp32 or bf16")
-    if device != "cpu" and any(b != "torch" for b in backends):
-        raise ValueError("the ONNX backends are benchmarked on the CPU (--device cpu)")
+    backends = check_backends(backends, precision, device)
     sizes = [r if isinstance(r, tuple) else parse_resolution(r) for r in resolutions]
     sizes = sorted(dict.fromkeys(sizes), key=lambda s: s[1] * s[2])
     meta = environment(device, precision)

@@ -69,18 +69,12 @@ def run(args) -> int:
         if args.runs < 1 or args.warmup < 0 or (args.runs_large is not None and args.runs_large < 1) \
                 or (args.warmup_large is not None and args.warmup_large < 0):
             raise CLIError("--runs/--runs-large must be >= 1 and --warmup >= 0")
-        backends = parse_list(args.backends)
-        from frsnet.deploy.runtimes import BACKENDS
+        from frsnet.bench.profile import check_backends
 
-        bad = [b for b in backends if b not in BACKENDS]
-        if bad or not backends:
-            raise CLIError(f"--backends: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(BACKENDS)}")
-        if args.precision != "fp32" and "onnxruntime" in backends:
-            raise CLIError(f"--backends onnxruntime runs in fp32 only (got --precision {args.precision})")
-        if args.precision == "fp16" and "openvino" in backends:
-            raise CLIError("--backends openvino: use --precision fp32 or bf16")
-        if device.type != "cpu" and any(b != "torch" for b in backends):
-            raise CLIError("--backends onnxruntime/openvino are benchmarked on the CPU (--device cpu)")
+        try:
+            backends = check_backends(parse_list(args.backends), args.precision, device.type)
+        except ValueError as exc:
+            raise CLIError(str(exc)) from None
         _check_extras(backends)
         if args.precision == "fp16" and device.type == "cpu":
             print("frsnet bench: note: fp16 autocast on a CPU is usually slower than bf16", flush=True)

@@ -21,6 +21,7 @@ from torch import Tensor, nn
 
 from frsnet.ops.cost_volume import hypotheses
 from frsnet.ops.strips import use_strips
+from frsnet.ops.tracing import is_tracing
 from frsnet.ops.warp import warp
 
 from .refinement import upsample_disparity
@@ -41,11 +42,6 @@ class Prediction(NamedTuple):
     factor: int
     kind: str
     tag: str
-
-
-def _exporting() -> bool:
-    """True while torch.compile / torch.export / the ONNX exporter trace the model."""
-    return torch.compiler.is_compiling() or torch.jit.is_tracing()
 
 
 def _resize_disparity(disp: Tensor, size: tuple[int, int]) -> Tensor:
@@ -118,7 +114,7 @@ class FRSNet(nn.Module):
                 x = x.float() / 255.0
             elif x.is_floating_point():
                 x = x.float()
-                if not _exporting():  # torch.export / ONNX / compile: no data-dependent checks
+                if not is_tracing():  # torch.export / ONNX / compile: no data-dependent checks
                     self._check_range(x, name)
             else:
                 raise ValueError(f"{name} image must be uint8 or float, got {x.dtype}")
@@ -166,7 +162,7 @@ class FRSNet(nn.Module):
             shape = tuple(init_disp.shape) if isinstance(init_disp, Tensor) else type(init_disp).__name__
             raise ValueError(f"init_disp must be a (B={b}, 1, h, w) tensor, got {shape}")
         d = init_disp.float()
-        if not _exporting() and not torch.isfinite(d).all():
+        if not is_tracing() and not torch.isfinite(d).all():
             raise ValueError("init_disp contains NaN or inf values")
         d = _resize_disparity(d, size)  # px of the input width
         d = F.pad(d, (0, padded[1] - size[1], 0, padded[0] - size[0]), mode="replicate")

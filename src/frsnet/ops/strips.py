@@ -21,6 +21,8 @@ from collections.abc import Callable, Sequence
 import torch
 from torch import Tensor
 
+from .tracing import is_tracing
+
 #: Pixels of the reference grid per strip by default (64 k: the temporaries of one strip of the last
 #: refinement stage of ``frsnet_aa`` stay near 20 MB; smaller strips saved little more at KITTI size,
 #: docs/scaling.md).
@@ -90,4 +92,4 @@ def use_strips(module: torch.nn.Module) -> bool:
     autograd graph wanted, and not being traced or compiled (the strip loop is Python over shapes)."""
     if module.training or torch.is_grad_enabled():
         return False
-    return not (torch.compiler.is_compiling() or torch.jit.is_tracing())
+    return not is_tracing()
