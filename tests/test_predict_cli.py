@@ -205,12 +205,14 @@ def _bad_cases(tmp_path):
         "min_conf_neg": ([lp, rp, "--min-confidence", -0.1], "--min-confidence must be"),
         "min_conf_nan": ([lp, rp, "--min-confidence", "nan"], "--min-confidence must be"),
         "lr_check_alone": ([lp, rp, "--lr-check"], "--lr-check needs --confidence"),
+        "hybrid_and_seed": ([lp, rp, "--hybrid", "sgbm", "--seed", "sgbm"], "exclude each other"),
+        "hybrid_confidence": ([lp, rp, "--hybrid", "sgbm", "--confidence"], "--hybrid sgbm runs with"),
     }
 
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
          "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan",
-         "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_alone"]
+         "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_alone", "hybrid_and_seed", "hybrid_confidence"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -335,6 +337,24 @@ def test_sgbm_seed_starts_the_network_at_the_init_scale(tmp_path, capsys, monkey
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--seed", "sgbm", "--seed-max-disp", 16], capsys)
     assert rc == 0, se
     assert calls == [(True, net.scales[-2])]
+
+
+def test_hybrid_keeps_sgbm_where_it_is_sure_and_the_network_elsewhere(tmp_path, fake_model, capsys):
+    pytest.importorskip("cv2")
+    from frsnet.eval.sgbm import SGBMMatcher
+    from frsnet.io.images import read_image
+
+    lp, rp = make_pair(tmp_path / "in", "h", h=48, w=96)  # the right view is the left shifted by 3 px
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--hybrid", "sgbm", "--seed-max-disp", 16], capsys)
+    assert rc == 0, se
+    got = read_pfm(tmp_path / "out" / "h_l_disp.pfm")
+    sgbm, invalid = SGBMMatcher(max_disparity=16, fill=False).compute(read_image(lp), read_image(rp))
+    assert invalid.any() and (~invalid).any()
+    for y in range(got.shape[0]):  # explicit reference: per pixel, SGBM if kept, else the stand-in's 4 px
+        for x in range(got.shape[1]):
+            assert got[y, x] == pytest.approx(4.0 if invalid[y, x] else sgbm[y, x]), (y, x)
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "narrow", "--hybrid", "sgbm", "--seed-max-disp", 128], capsys)
+    assert rc == 2 and "too narrow for SGBM" in se and se.count("\n") == 1
 
 
 def test_degenerate_pair_warns_and_gives_zeros(tmp_path, fake_model, capsys):

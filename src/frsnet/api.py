@@ -154,6 +154,21 @@ def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0
     return Seeded(model, SGBMMatcher(max_disparity=int(math.ceil(max_disparity))), init_scale=init_scale)
 
 
+def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 192.0) -> nn.Module:
+    """SGBM where SGBM is sure, ``model`` elsewhere (:class:`~frsnet.models.hybrid.SGBMHybrid`).
+
+    ``model`` is used as given (wrap it with :func:`with_passes` first); ``max_disparity``: SGBM's
+    search range in px.
+    """
+    if method != "sgbm":
+        raise ValueError(f"unknown hybrid {method!r}; choose 'sgbm'")
+    from .eval.sgbm import SGBMMatcher, _require_cv2
+    from .models.hybrid import SGBMHybrid
+
+    _require_cv2()
+    return SGBMHybrid(model, SGBMMatcher(max_disparity=int(math.ceil(max_disparity)), fill=False))
+
+
 def with_options(model: nn.Module, passes: int | None = None, seed: str | None = None, factor: float = 2.0,
                  init_scale: int | None = None, seed_max_disparity: float = 192.0) -> nn.Module:
     """``model`` with the inference options of ``frsnet.predict`` / ``frsnet predict`` applied: a

@@ -73,8 +73,12 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--seed", default="none", choices=["none", "sgbm"], dest="seed_method",
                    help="sgbm: start the network from an OpenCV SGBM map (holes filled) and let it "
                         "correct it; implies one network pass")
+    g.add_argument("--hybrid", default="none", choices=["none", "sgbm"],
+                   help="sgbm: keep OpenCV SGBM's disparity where SGBM passes its own uniqueness and "
+                        "left-right checks, the network's (two passes) everywhere else (docs/predict.md)")
     g.add_argument("--seed-max-disp", type=float, default=192.0, metavar="PX",
-                   help="SGBM search range for --seed sgbm (px at the prediction resolution; default 192)")
+                   help="SGBM search range for --seed sgbm and --hybrid sgbm (px at the prediction "
+                        "resolution; default 192)")
 
 
 def check_pass_options(args) -> None:
@@ -83,6 +87,8 @@ def check_pass_options(args) -> None:
         raise CLIError(f"--pass-factor must be a number > 1, got {args.pass_factor}")
     if args.seed_method != "none" and args.passes == 2:
         raise CLIError("--seed sgbm and --passes 2 exclude each other (the seed replaces the first pass)")
+    if getattr(args, "hybrid", "none") != "none" and args.seed_method != "none":
+        raise CLIError("--hybrid sgbm and --seed sgbm exclude each other (choose one way to use SGBM)")
     if args.init_scale is not None and args.passes == 1 and args.seed_method == "none":
         raise CLIError("--init-scale needs --passes 2 or --seed sgbm")
     if not (math.isfinite(args.seed_max_disp) and 1 <= args.seed_max_disp <= 4096):

@@ -227,6 +227,15 @@ def _build_predictor(args):
     from frsnet.api import default_passes
 
     net = wrap_passes(model, args)
+    if args.hybrid != "none":
+        if args.confidence:
+            raise CLIError("--hybrid sgbm has no confidence yet: drop --confidence")
+        from frsnet.api import with_hybrid
+
+        try:
+            net = with_hybrid(net, args.hybrid, args.seed_max_disp)
+        except (ValueError, ImportError) as exc:
+            raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
     if args.confidence:
         from frsnet.models.confidence import WithConfidence
 
@@ -237,6 +246,7 @@ def _build_predictor(args):
         "method": args.model,
         "passes": 1 if args.seed_method != "none" else (args.passes or default_passes(model)),
         "seed": args.seed_method,
+        "hybrid": None if args.hybrid == "none" else f"{args.hybrid} (range {args.seed_max_disp:g} px)",
         "weights": weights or "none (random init)",
         "device": str(device),
         "precision": args.precision,

@@ -318,6 +318,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         check_number("--min-confidence", args.min_confidence, low=0, high=1)
     if args.lr_check and not (args.confidence or args.min_confidence is not None):
         raise CLIError("--lr-check needs --confidence or --min-confidence")
+    if args.hybrid != "none" and (args.sequence or args.confidence or args.min_confidence is not None
+                                  or args.backend != "torch"):
+        raise CLIError("--hybrid sgbm runs with --backend torch, without --sequence and without a confidence "
+                       "(--confidence / --min-confidence)")
     if args.sequence and (args.seed_method != "none" or args.lr_check):
         raise CLIError("--sequence seeds every frame from the previous one: it excludes --seed and --lr-check")
     if args.sequence and info.enabled:
@@ -374,6 +378,13 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
 
             # tiles when a pair needs more than its budget (set per pair in _process)
             model = args.budgeted = Budgeted(model, 2**62, DEFAULT_HALO if args.halo is None else args.halo)
+        if model is not None and args.hybrid != "none":  # SGBM over the whole pair, around the tiling
+            from frsnet.api import with_hybrid
+
+            try:
+                model = with_hybrid(model, args.hybrid, args.seed_max_disp)
+            except (ValueError, ImportError) as exc:
+                raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
         seq = None  # the SequencePredictor with --sequence (WithConfidence may wrap it below)
         if model is not None and args.sequence:
             from frsnet.models.sequence import SequencePredictor

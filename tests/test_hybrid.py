@@ -1,0 +1,44 @@
+"""SGBMHybrid: SGBM's value where SGBM kept the pixel, the network's elsewhere (explicit reference)."""
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from frsnet.api import with_hybrid
+
+cv2 = pytest.importorskip("cv2")
+
+
+class _Ramp(nn.Module):
+    """Stand-in network: disparity = column index / 10 px."""
+
+    def forward(self, left, right):
+        b, _, h, w = left.shape
+        return torch.arange(w, dtype=torch.float32).div(10).expand(b, 1, h, w).clone()
+
+
+def test_output_is_sgbm_where_kept_and_the_network_elsewhere_for_floats_and_uint8():
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (2, 40, 80, 3), dtype=np.uint8)
+    left = torch.from_numpy(img).permute(0, 3, 1, 2).contiguous()
+    right = torch.roll(left, -4, dims=3)
+    hyb = with_hybrid(_Ramp().eval(), "sgbm", 16).eval()
+    for lft, rgt in ((left, right), (left.float() / 255, right.float() / 255)):
+        with torch.no_grad():
+            out = hyb(lft, rgt)
+        assert out.shape == (2, 1, 40, 80) and hyb.last_kept.shape == out.shape
+        for b in range(2):
+            d, invalid = hyb.matcher.compute(left[b], right[b])
+            assert invalid.any() and (~invalid).any()
+            for y in range(0, 40, 3):
+                for x in range(80):
+                    want = x / 10 if invalid[y, x] else d[y, x]
+                    assert float(out[b, 0, y, x]) == pytest.approx(want), (b, y, x)
+
+
+def test_bad_method_and_training_mode_are_refused():
+    with pytest.raises(ValueError, match="unknown hybrid"):
+        with_hybrid(_Ramp(), "census")
+    hyb = with_hybrid(_Ramp(), "sgbm", 16).train()
+    with pytest.raises(RuntimeError, match="inference wrapper"):
+        hyb(torch.zeros(1, 3, 8, 40), torch.zeros(1, 3, 8, 40))
