@@ -31,7 +31,9 @@
 # constant lr, a fresh seed, and a snapshot every 50 steps to choose among. It did worse (step 477, max_seconds:
 # devval 37.8-53.3 / 13.5-15.1 / 4.0-7.1 % over steps 300-477; val_real 43.6 % at step 50 against round 5
 # step 500's 24.9 %): at 2.5e-4 the good snapshot loses its large disparities within 50 steps. Not bundled.
-# Round 7 (ready): from the bundled file (round 5 step 500) at lr 1e-4, data.seed 7.
+# Round 7 (session 6): from the bundled file (round 5 step 500) at lr 1e-4, data.seed 7, and from its
+# step 50 a weight EMA (train.ema 0.99, about 100 steps): <model>_ema_step<N>.safetensors snapshots are
+# scored beside the plain ones.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -67,6 +69,8 @@ train:
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
   grad_clip: 10.0
   num_threads: 1
+  ema: 0.99           # an average of the last ~100 steps' weights, exported beside them
+  freeze_bn: true     # BatchNorm statistics fixed at the bundle's (see the round-7 note above)
   num_workers: 1
   log_every: 10
   checkpoint_every: 50
@@ -75,5 +79,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r7
+out_dir: runs/campaign_r7b
 resume: auto
