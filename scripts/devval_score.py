@@ -10,6 +10,7 @@ everything, per pair included. Validation only: nothing here trains or tunes per
         --weights r2=runs/campaign_r2b/frsnet_aa_fast.safetensors --variants p1 p2 sgbm6 --json out.json
 
 Variants: ``p1`` one pass; ``p2`` two passes (half-resolution seed at the second-coarsest scale),
+``p3`` three (two passes at half size seed the full-size pass),
 ``p2s6`` the same seeded at scale 6; ``sgbmN`` the network corrects the SGBM map (same per-pair
 range as the SGBM row) from scale N.
 """
@@ -74,6 +75,26 @@ def _sgbm_seeded(net, sgbm, init_scale: int):
     return predict
 
 
+def _three_passes(net):
+    """A pass at 1/4 seeds one at 1/2 (that is, two passes at half size), which seeds the full size."""
+    import torch.nn.functional as F
+
+    from frsnet.models.passes import TwoPass
+    from frsnet.ops.resample import half_antialiased
+
+    class ThreePass(TwoPass):
+        def seed(self, left, right):
+            h, w = left.shape[-2:]
+            m = 4 * int(self.model.pad_multiple)
+            ph, pw = (-h) % m, (-w) % m
+            small = [half_antialiased(F.pad(x, (0, pw, 0, ph), mode="replicate") if ph or pw else x).clamp_(0, 1)
+                     for x in (left, right)]
+            d = TwoPass(self.model).eval()(*small).float()
+            return F.interpolate(d, scale_factor=2.0, mode="bilinear", align_corners=False)[..., :h, :w].mul_(2.0)
+
+    return ThreePass(net).eval()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default="../shared/devval")
@@ -101,6 +122,8 @@ def main() -> None:
         for var in args.variants:
             if var == "p1":
                 predict = NetworkPredictor(net)
+            elif var == "p3":
+                predict = NetworkPredictor(_three_passes(net))
             elif var.startswith("p2"):
                 predict = NetworkPredictor(with_passes(net, 2, 2.0, int(var[3:]) if "s" in var else None))
             elif var.startswith("sgbm"):
