@@ -42,3 +42,20 @@ def test_bad_method_and_training_mode_are_refused():
     hyb = with_hybrid(_Ramp(), "sgbm", 16).train()
     with pytest.raises(RuntimeError, match="inference wrapper"):
         hyb(torch.zeros(1, 3, 8, 40), torch.zeros(1, 3, 8, 40))
+
+
+def test_predict_api_with_hybrid_matches_the_wrapper():
+    import frsnet
+
+    rng = np.random.default_rng(1)
+    left = rng.integers(0, 256, (36, 90, 3), dtype=np.uint8)
+    right = np.roll(left, -5, axis=1)
+    net = _Ramp().eval()
+    got = frsnet.predict(left, right, model=net, hybrid="sgbm", hybrid_max_disparity=16)
+    hyb = with_hybrid(net, "sgbm", 16)
+    with torch.no_grad():
+        want = hyb(torch.from_numpy(left).permute(2, 0, 1)[None].float() / 255,
+                   torch.from_numpy(right).permute(2, 0, 1)[None].float() / 255)[0, 0].numpy()
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    with pytest.raises(ValueError, match="hybrid excludes"):
+        frsnet.predict(left, right, model=net, hybrid="sgbm", return_confidence=True)

@@ -289,6 +289,8 @@ def predict(
     return_confidence: bool = False,
     lr_check: bool = False,
     max_memory: int | str | None = None,
+    hybrid: str | None = None,
+    hybrid_max_disparity: float = 192.0,
 ):
     """Disparity of the left view of a rectified stereo pair.
 
@@ -316,6 +318,9 @@ def predict(
             predicted in tiles (:class:`~frsnet.models.tiling.Budgeted`; a
             :class:`~frsnet.models.tiling.TiledPredictionNotice` warning says so); a budget too small
             even for tiles raises :class:`InsufficientMemoryError`.
+        hybrid: ``"sgbm"``: OpenCV SGBM's disparity where SGBM passes its own checks, the network's
+            elsewhere (:func:`with_hybrid`, docs/predict.md; needs OpenCV); SGBM searches
+            ``hybrid_max_disparity`` px. Not with ``seed`` or ``return_confidence``.
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
@@ -323,6 +328,8 @@ def predict(
     """
     if lr_check and not return_confidence:
         raise ValueError("lr_check needs return_confidence=True")
+    if hybrid is not None and (seed is not None or return_confidence):
+        raise ValueError("hybrid excludes seed and return_confidence")
     left_f = as_float_rgb(left, "left", compact=True)  # uint8 stays uint8 until the network needs floats
     right_f = as_float_rgb(right, "right", compact=True)
     if left_f.shape != right_f.shape:
@@ -344,6 +351,8 @@ def predict(
                 from .io.images import to_float_rgb
 
                 left_f, right_f = to_float_rgb(left_f, "left"), to_float_rgb(right_f, "right")
+        if hybrid is not None:
+            wrapped = with_hybrid(wrapped, hybrid, hybrid_max_disparity)
         if return_confidence:
             wrapped = WithConfidence(wrapped, lr_check=lr_check)
         return predict_arrays(wrapped, left_f, right_f, dev, precision, max_side)
