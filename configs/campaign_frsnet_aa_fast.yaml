@@ -31,9 +31,12 @@
 # constant lr, a fresh seed, and a snapshot every 50 steps to choose among. It did worse (step 477, max_seconds:
 # devval 37.8-53.3 / 13.5-15.1 / 4.0-7.1 % over steps 300-477; val_real 43.6 % at step 50 against round 5
 # step 500's 24.9 %): at 2.5e-4 the good snapshot loses its large disparities within 50 steps. Not bundled.
-# Round 7 (session 6): from the bundled file (round 5 step 500) at lr 1e-4, data.seed 7, and from its
-# step 50 a weight EMA (train.ema 0.99, about 100 steps): <model>_ema_step<N>.safetensors snapshots are
-# scored beside the plain ones.
+# Round 7 (session 6) from the bundled file at lr 1e-4, data.seed 7, in three legs: 7a mixed data with a
+# weight EMA (train.ema 0.99), 7b the same with train.freeze_bn, 7c photo mode only (data.mode=photo) with
+# freeze_bn + EMA. 7a/7b were worse at every snapshot (38-58 % Middlebury); 7c held and its step 350 is
+# bundled (devval two passes 30.0 / 10.2 / 3.2 %; docs/model-card.md, session 6). The snapshot swing is
+# mostly BatchNorm running statistics (swapping them between two round-5 snapshots moved most of the gap),
+# hence freeze_bn. Round 8 (ready): round 7c's recipe from the new bundle, data.seed 8.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -41,9 +44,9 @@ init_weights: default
 data:
   name: synthetic
   size: [192, 384]
-  mode: mixed
+  mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 7              # a fresh seed per round: rounds 1-6 used 0-6
+  seed: 8              # a fresh seed per round: rounds 1-7 used 0-7
   max_disp: [8, 128]   # per-pair maximum, px
   options: {photos: auto, camera: default}
   vflip: 0.0
@@ -79,5 +82,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r7b
+out_dir: runs/campaign_r8
 resume: auto
