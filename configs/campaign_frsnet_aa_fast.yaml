@@ -36,7 +36,9 @@
 # freeze_bn + EMA. 7a/7b were worse at every snapshot (38-58 % Middlebury); 7c held and its step 350 is
 # bundled (devval two passes 30.0 / 10.2 / 3.2 %; docs/model-card.md, session 6). The snapshot swing is
 # mostly BatchNorm running statistics (swapping them between two round-5 snapshots moved most of the gap),
-# hence freeze_bn. Round 8 (ready): round 7c's recipe from the new bundle, data.seed 8.
+# hence freeze_bn. Round 8: round 7c's recipe from the new bundle, data.seed 8. Its first 250 steps (end of
+# session 6, runs/campaign_r8) had val_real 42-48 % against the bundle's 24.0 %: try a lower lr (3e-5)
+# or larger effective batches before long runs, and score every snapshot.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
