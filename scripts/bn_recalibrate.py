@@ -22,8 +22,8 @@ from frsnet.models.passes import resolve_init_scale
 from frsnet.registry import create_model
 from frsnet.train.batchnorm import recalibrate_batchnorm
 from frsnet.train.config import load_config
+from frsnet.train.data import build_data, collate
 from frsnet.train.seeding import corrupt_seed, seeded_draw
-from frsnet.train.trainer import build_data, collate
 from frsnet.weights_io import read_metadata, save_weights
 
 

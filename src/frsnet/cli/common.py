@@ -87,7 +87,7 @@ def check_pass_options(args) -> None:
         raise CLIError(f"--pass-factor must be a number > 1, got {args.pass_factor}")
     if args.seed_method != "none" and args.passes == 2:
         raise CLIError("--seed sgbm and --passes 2 exclude each other (the seed replaces the first pass)")
-    if getattr(args, "hybrid", "none") != "none" and args.seed_method != "none":
+    if args.hybrid != "none" and args.seed_method != "none":
         raise CLIError("--hybrid sgbm and --seed sgbm exclude each other (choose one way to use SGBM)")
     if args.init_scale is not None and args.passes == 1 and args.seed_method == "none":
         raise CLIError("--init-scale needs --passes 2 or --seed sgbm")

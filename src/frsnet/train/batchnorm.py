@@ -10,6 +10,7 @@ batches of the training distribution (momentum ``None``: a cumulative mean), whi
 """
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterable
 
 import torch
@@ -50,11 +51,8 @@ def recalibrate_batchnorm(model: nn.Module, batches: Iterable[dict], n_batches: 
     model.train()
     used = 0
     try:
-        for i, batch in enumerate(batches):
-            if used >= n_batches:
-                break
-            run(model, batch, i)
-            used += 1
+        for used, batch in enumerate(itertools.islice(batches, n_batches), 1):
+            run(model, batch, used - 1)
     finally:
         for m, mom in zip(bns, momenta):
             m.momentum = mom

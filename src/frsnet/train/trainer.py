@@ -22,6 +22,7 @@ files this program wrote; weights for users are safetensors.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -44,7 +45,6 @@ from .loss import MultiScaleLoss, valid_mask
 from . import seeding as S
 from .validation import RealValidation, build_real_validation, validate  # noqa: F401 (validate: API)
 from .validation import autocast as _autocast
-
 
 
 class TrainingError(RuntimeError):
@@ -172,12 +172,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
         opt.load_state_dict(ck["optimizer"])
         scaler.load_state_dict(ck["scaler"])
         state.update(ck["state"])
-        ema = WeightEMA(model, ema_decay) if ema_decay > 0 else None
-        if ema is not None and ck.get("ema") is not None:
-            ema.load_state_dict(ck["ema"])
-        elif ema is not None and info.is_main:
-            print(f"frsnet train: {resume_path} holds no weight EMA; the average starts from its weights",
-                  file=sys.stderr)
+        ema_state = ck.get("ema")
         if state["world_size"] != info.world_size:  # positions mean something else now: next epoch
             print(f"frsnet train: resuming with {info.world_size} processes instead of {state['world_size']}; "
                   "continuing at the start of the next epoch", file=sys.stderr)
@@ -188,9 +183,15 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             torch.manual_seed(seed + info.rank + 7919 * state["step"])
         del ck
     else:
-        ema = WeightEMA(model, ema_decay) if ema_decay > 0 else None
+        ema_state = None
         torch.manual_seed(seed + info.rank)  # per-rank randomness from here on
     resumed_at = state["step"] if resume_path is not None else None
+    ema = WeightEMA(model, ema_decay) if ema_decay > 0 else None  # starts at the (resumed) weights
+    if ema is not None and ema_state is not None:
+        ema.load_state_dict(ema_state)
+    elif ema is not None and resume_path is not None and info.is_main:
+        print(f"frsnet train: {resume_path} holds no weight EMA; the average starts from its weights",
+              file=sys.stderr)
 
     ddp_model = D.wrap_model(model, info, device, sync_bn=bool(t["sync_bn"]))
     val_loader = None
@@ -243,19 +244,16 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
                 meta["metrics"]["val_real"] = real
         if ema is not None:
             meta["ema"] = {"decay": ema.decay, "updates": ema.updates, "averaged": averaged}
-        if averaged:
-            with ema.applied(model):
-                save_weights(model, path, metadata=meta, dtype=export_dtype)
-        else:
+        with ema.applied(model) if averaged else contextlib.nullcontext():
             save_weights(model, path, metadata=meta, dtype=export_dtype)
 
     def export_all(metrics: dict | None, real: dict | None) -> None:
         """The latest weights (and snapshots, if configured); the same again for the EMA."""
-        stem = Path(export_name).stem
+        name = Path(export_name)
         for averaged, tag in ((False, ""), (True, "_ema")) if ema is not None else ((False, ""),):
-            export(out / f"{stem}{tag}.safetensors", metrics, real, averaged)
+            export(out / f"{name.stem}{tag}{name.suffix}", metrics, real, averaged)
             if cfg["export"].get("snapshots"):  # one file per validation, to score later on real pairs
-                export(out / f"{stem}{tag}_step{state['step']:07d}.safetensors", metrics, real, averaged)
+                export(out / f"{name.stem}{tag}_step{state['step']:07d}{name.suffix}", metrics, real, averaged)
 
     def checkpoint() -> None:
         payload = {"format": CKPT_FORMAT, "config_json": json.dumps(cfg), "model": model.state_dict(),
