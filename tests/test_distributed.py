@@ -53,6 +53,8 @@ def test_torchrun_two_gloo_processes_end_identical(tmp_path):
            "--master_port", str(port),
            "-m", "frsnet.cli.main", "train", "--config", str(ROOT / "configs" / "tiny_test.yaml"),
            f"out_dir={tmp_path}", "train.steps=4", "train.device=cpu",
+           # two micro-batches per step: DDP reduces once, on the second (no_sync on the first)
+           "train.accumulate=2", "data.length=16",
            f"debug.checksum_file={tmp_path}/sum_{{rank}}.txt"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)

@@ -220,3 +220,40 @@ def test_a_pickle_checkpoint_is_refused_without_torch_advice(tmp_path):
         T.load_checkpoint(p)
     msg = str(info.value)
     assert "not a readable frsnet checkpoint" in msg and "weights_only=False" not in msg
+
+
+def test_accumulated_micro_batches_step_like_one_large_batch(tmp_path):
+    # dense ground truth (every pixel valid) and frozen BatchNorm: the pooled loss over 4 pairs is the mean
+    # of the two 2-pair losses, so batch 2 x accumulate 2 must follow batch 4 x accumulate 1 step for step
+    from safetensors.torch import load_file
+
+    from frsnet.registry import create_model
+    from frsnet.weights_io import save_weights
+
+    torch.manual_seed(11)
+    init = tmp_path / "init.safetensors"
+    save_weights(create_model("frsnet_aa_tiny"), init, dtype=None)
+    common = ["train.steps=3", "train.freeze_bn=true", f"init_weights={init}", "val.name=null", "val.every=0",
+              "export.dtype=float32", "train.checkpoint_every=100", "train.grad_clip=0"]
+    runs = {"large": ["train.batch_size=4"], "accum": ["train.batch_size=2", "train.accumulate=2"],
+            "small": ["train.batch_size=2"]}
+    w = {}
+    for name, extra in runs.items():
+        summary = T.train(_cfg(tmp_path / name, *common, *extra))
+        assert summary["step"] == 3
+        w[name] = load_file(str(tmp_path / name / "frsnet_aa_tiny.safetensors"))
+    w0 = load_file(str(init))
+    keys = [k for k in w0 if w0[k].is_floating_point() and "running" not in k]
+
+    def moved(a):  # the parameter change of a run, flattened
+        return torch.cat([(w[a][k].float() - w0[k].float()).flatten() for k in keys])
+
+    large, accum, small = moved("large"), moved("accum"), moved("small")
+    assert large.norm() > 0
+    gap = (accum - large).norm() / large.norm()
+    control = (small - large).norm() / large.norm()  # other pairs per step: what a wrong accumulation looks like
+    assert gap < 1e-3 and control > 0.1, (gap, control)
+    rows = _rows(tmp_path / "accum" / "train.csv")
+    assert [r["step"] for r in rows] == ["1", "2", "3"]
+    with pytest.raises(ValueError, match="train.accumulate"):
+        _cfg(tmp_path, "train.accumulate=0")

@@ -60,6 +60,7 @@ DEFAULTS: dict = {
         "steps": 1000,             # total optimiser steps (wins over epochs when both are set)
         "epochs": None,
         "batch_size": 4,
+        "accumulate": 1,           # micro-batches of batch_size per optimiser step (effective batch = product)
         "lr": 1e-3,                # paper §4
         "betas": [0.9, 0.999],
         "weight_decay": 0.0,
@@ -200,7 +201,7 @@ def _read_yaml(path: Path, depth: int = 0) -> dict:
 def validate(cfg: dict) -> None:
     """Type and range checks with messages naming the key."""
     t = cfg["train"]
-    for key in ("steps", "batch_size", "log_every", "checkpoint_every"):
+    for key in ("steps", "batch_size", "accumulate", "log_every", "checkpoint_every"):
         v = t[key]
         if v is not None and (not isinstance(v, int) or v < 1):
             raise ValueError(f"train.{key} must be a positive integer, got {v!r}")

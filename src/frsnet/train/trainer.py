@@ -145,11 +145,12 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
 
     train_set = build_data(cfg["data"], train=True)
     batch_size = int(t["batch_size"])
+    accum = int(t["accumulate"])  # micro-batches of batch_size per optimiser step
     sampler = D.ResumableSampler(len(train_set), info.rank, info.world_size, seed=seed, shuffle=True)
-    steps_per_epoch = sampler.per_rank // batch_size
+    steps_per_epoch = sampler.per_rank // (batch_size * accum)
     if steps_per_epoch < 1:
-        raise ValueError(f"the training set has {len(train_set)} pairs, fewer than world_size x batch_size = "
-                         f"{info.world_size} x {batch_size}")
+        raise ValueError(f"the training set has {len(train_set)} pairs, fewer than world_size x batch_size x "
+                         f"accumulate = {info.world_size} x {batch_size} x {accum}")
     total_steps = int(t["steps"]) if t["steps"] is not None else int(t["epochs"]) * steps_per_epoch
     milestones = sorted([int(s) for s in t["milestones"] or []]
                         + [int(e) * steps_per_epoch for e in t["milestone_epochs"] or []])
@@ -309,6 +310,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, time.time(), 0
     deadline = time.time() + float(t["max_seconds"]) if t.get("max_seconds") else None
     stop = False  # the wall-clock budget ran out (every rank agrees)
+    micro = 0  # micro-batches of the current optimiser step seen so far (carried across epochs)
 
     while state["step"] < total_steps and not stop:
         sampler.set_position(state["epoch"], state["pos"])
@@ -320,25 +322,46 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
         for batch in loader:
             left, right = batch["left"].to(device, non_blocking=True), batch["right"].to(device, non_blocking=True)
             gt, valid = batch["disp"].to(device), batch["valid"].to(device)
-            for g in opt.param_groups:
-                g["lr"] = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"]))
-            gen = S.seeded_draw(seed, state["step"], seed_prob)  # from (seed, step): the same after a resume
+            if micro == 0:  # the first micro-batch of an optimiser step
+                for g in opt.param_groups:
+                    g["lr"] = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"]))
+                opt.zero_grad(set_to_none=True)
+                bad, acc = False, torch.zeros(2, device=device)
+            # from (seed, step, micro-batch): the same after a resume; accumulate=1 draws as before
+            gen = S.seeded_draw(seed, state["step"] * accum + micro, seed_prob)
             seeded = gen is not None
-            with _autocast(device, amp_dtype):
-                if seeded:
-                    init = S.corrupt_seed(gt, valid, gen, max_disp, **seeding)
-                    preds = ddp_model(left, right, init_disp=init, init_scale=seed_scale)
+            last_micro = micro == accum - 1
+            # DDP all-reduces the gradients on the last micro-batch only
+            sync = contextlib.nullcontext() if last_micro or not hasattr(ddp_model, "no_sync") else ddp_model.no_sync()
+            with sync:
+                with _autocast(device, amp_dtype):
+                    if seeded:
+                        init = S.corrupt_seed(gt, valid, gen, max_disp, **seeding)
+                        preds = ddp_model(left, right, init_disp=init, init_scale=seed_scale)
+                    else:
+                        preds = ddp_model(left, right)
+                loss, _ = loss_fn(preds, gt, valid, allow_missing=seeded)
+                micro_bad = D.all_reduce_max(0.0 if torch.isfinite(loss).item() else 1.0, device) > 0
+                if micro_bad:  # keeps DDP's reducer in step on every rank; the step's grads are dropped below
+                    (loss * 0.0).backward()
+                    bad = True
                 else:
-                    preds = ddp_model(left, right)
-            loss, _ = loss_fn(preds, gt, valid, allow_missing=seeded)
-            bad = D.all_reduce_max(0.0 if torch.isfinite(loss).item() else 1.0, device) > 0
-            opt.zero_grad(set_to_none=True)
+                    scaler.scale(loss / accum).backward()  # the step's gradient: the mean over micro-batches
+            with torch.no_grad():
+                final = preds[-1].disp.float()
+                mask = valid_mask(gt, valid, max_disp)
+                epe = (final - gt).abs()[mask].mean() if mask.any() else torch.zeros((), device=device)
+                acc += torch.stack([loss.detach().float(), epe.float()]) / accum
+            del preds, loss
+            state["pos"] += batch_size
+            samples += batch_size * info.world_size
+            micro = (micro + 1) % accum
+            if not last_micro:
+                continue
             grad_norm = math.nan
             if bad:
-                (loss * 0.0).backward()  # keeps DDP's reducer in step on every rank; the grads are dropped
                 opt.zero_grad(set_to_none=True)
             else:
-                scaler.scale(loss).backward()
                 scaler.unscale_(opt)
                 if grad_clip > 0:
                     grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip))
@@ -362,17 +385,11 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             else:
                 state["nonfinite"] = 0
             state["step"] += 1
-            state["pos"] += batch_size
-            with torch.no_grad():
-                final = preds[-1].disp.float()
-                mask = valid_mask(gt, valid, max_disp)
-                epe = (final - gt).abs()[mask].mean() if mask.any() else torch.zeros((), device=device)
-                stats = D.all_reduce_mean(torch.stack([loss.detach().float(), epe.float()]))
+            stats = D.all_reduce_mean(acc)
             if not bad:
                 run_loss += float(stats[0])
                 run_epe += float(stats[1])
                 run_n += 1
-            samples += batch_size * info.world_size
             if bar is not None:
                 bar.update(1)
                 rate = samples / max(time.time() - t_last, 1e-9)  # pairs/s since the last log row
