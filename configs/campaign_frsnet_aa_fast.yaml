@@ -39,6 +39,17 @@
 # hence freeze_bn. Round 8: round 7c's recipe from the new bundle, data.seed 8. Its first 250 steps (end of
 # session 6, runs/campaign_r8) had val_real 42-48 % against the bundle's 24.0 %: try a lower lr (3e-5)
 # or larger effective batches before long runs, and score every snapshot.
+# Round 9 (session 7) found why every leg since round 3 lost the bundled file's real accuracy within
+# 25-50 steps: the one-pass training pairs with disparities beyond 64 px. From the bundled file at lr 1e-4,
+# photo mode, frozen BatchNorm, no seeding, 25 steps: data.max_disp [8, 128] -> val_real 52.3 %, [8, 64] ->
+# 26.1 % (step 50: 24.2 %, the bundled file 24.0 %), synthetic val EPE 6.51 vs 6.22 px. Random weight
+# perturbations of the same size leave val_real unchanged, so it is the direction of those gradients,
+# not the step size (lr 3e-5 and 4x larger batches via train.accumulate also lost it). One pass cannot
+# reach ~100+ px (each head adds at most 3 cells), so those pixels push every head towards its largest
+# positive residual; two-pass inference handles large disparities with a half-size first pass anyway.
+# Legs A and F (454 and 209 steps at [8, 64], no seeding) then held the bundled file's devval (best: A step
+# 200, 29.3 / 10.5 / 3.3 % against 30.0 / 10.2 / 3.2 %) but did not beat it on both Middlebury and KITTI:
+# not bundled. Round 10: this recipe from the bundled file for longer, data.seed 13 (model card, session 7).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -48,8 +59,8 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 8              # a fresh seed per round: rounds 1-7 used 0-7
-  max_disp: [8, 128]   # per-pair maximum, px
+  seed: 13             # a fresh seed per round: rounds 1-9 used 0-12 (round 9: legs A-E 11, F 12)
+  max_disp: [8, 64]    # per-pair maximum, px; beyond 64 one pass cannot follow and the heads learn a bias (round 9)
   options: {photos: auto, camera: default}
   vflip: 0.0
 val:
@@ -63,7 +74,7 @@ val:
   every: 50
   batch_size: 4
 val_real: {root: ../shared/devval, limit: 8, max_side: null, passes: 2}
-seeding: {prob: 0.2}
+seeding: {prob: 0.0}  # round 9's legs ran without; see the model card for the seeded leg
 train:
   steps: 500
   batch_size: 4
@@ -74,7 +85,7 @@ train:
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
   grad_clip: 10.0
   num_threads: 1
-  ema: 0.99           # an average of the last ~100 steps' weights, exported beside them
+  ema: 0.0            # the weight EMA never beat the best plain snapshot (rounds 7-8)
   freeze_bn: true     # BatchNorm statistics fixed at the bundle's (see the round-7 note above)
   num_workers: 1
   log_every: 10
@@ -84,5 +95,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r8
+out_dir: runs/campaign_r10
 resume: auto
