@@ -94,3 +94,94 @@ def test_seeding_at_a_scale_the_model_lacks_is_refused(tmp_path):
                              "seeding.init_scale=5"])
     with pytest.raises(ValueError, match="seeding.init_scale must be one of the iCFR scales"):
         T.train(cfg)
+
+
+class _SpyNet(torch.nn.Module):
+    """Stands in for an FRSNet: records its calls; predicts ``20 * mean(left)`` (+ half the seed) at
+    factors 4 and 1, in px of the views it was given."""
+
+    pad_multiple = 4
+
+    def __init__(self):
+        super().__init__()
+        self.calls = []
+
+    def forward(self, left, right, init_disp=None, init_scale=None):
+        from frsnet.models.frsnet import Prediction
+
+        self.calls.append((left.clone(), right.clone(), None if init_disp is None else init_disp.clone(), init_scale))
+        d = 20.0 * left.mean(1, keepdim=True) + (0.0 if init_disp is None else 0.5 * init_disp)
+        coarse = torch.nn.functional.avg_pool2d(d, 4, 4, ceil_mode=True) / 4.0
+        return [Prediction(coarse, 4, "head", "head@4"), Prediction(d, 1, "refine", "refine@1")]
+
+
+def test_two_pass_loss_halves_supervises_and_seeds_like_inference():
+    from frsnet.models.passes import half_view
+    from frsnet.train.seeding import two_pass_loss
+
+    torch.manual_seed(3)
+    b, h, w = 2, 20, 28  # not a multiple of 2 * pad_multiple = 8: the views are padded to 24 x 32 first
+    left, right = torch.rand(b, 3, h, w), torch.rand(b, 3, h, w)
+    gt = torch.rand(b, 1, h, w) * 30.0
+    net, loss_fn = _SpyNet(), MultiScaleLoss({}, max_disp=64.0, gt_resize="area")
+    total, preds = two_pass_loss(net, left, right, gt, None, loss_fn, init_scale=4, pass1_weight=0.7,
+                                 pad_multiple=net.pad_multiple)
+    (l1, r1, s1, _), (l2, r2, s2, sc2) = net.calls
+    assert s1 is None and torch.equal(l1, half_view(left, 4)) and torch.equal(r1, half_view(right, 4))
+    assert l1.shape[-2:] == (12, 16) and torch.equal(l2, left) and torch.equal(r2, right) and sc2 == 4
+    # the seed: the half-size result, bilinearly doubled (explicit loop), cropped, times 2
+    d1 = 20.0 * l1.mean(1, keepdim=True)
+    ref_seed = torch.zeros(b, 1, h, w)
+    for y in range(h):
+        for x in range(w):
+            sy, sx = min(max((y + 0.5) / 2 - 0.5, 0.0), 11.0), min(max((x + 0.5) / 2 - 0.5, 0.0), 15.0)
+            y0, x0 = int(sy), int(sx)
+            y1, x1 = min(y0 + 1, 11), min(x0 + 1, 15)
+            fy, fx = sy - y0, sx - x0
+            v = ((1 - fy) * (1 - fx) * d1[..., y0, x0] + (1 - fy) * fx * d1[..., y0, x1]
+                 + fy * (1 - fx) * d1[..., y1, x0] + fy * fx * d1[..., y1, x1])
+            ref_seed[..., y, x] = 2.0 * v
+    assert torch.allclose(s2, ref_seed, atol=1e-5)
+    # the half-size pass's target: mean of each 2x2 block's in-image pixels, halved (explicit loop)
+    gt_half = torch.zeros(b, 1, 12, 16)
+    valid_half = torch.zeros(b, 1, 12, 16, dtype=torch.bool)
+    for y in range(12):
+        for x in range(16):
+            blk = gt[..., 2 * y : 2 * y + 2, 2 * x : 2 * x + 2]
+            if blk.numel():
+                gt_half[..., y, x] = blk.flatten(2).mean(2) / 2.0
+                valid_half[..., y, x] = True
+    from frsnet.models.frsnet import Prediction
+
+    p1 = [Prediction(torch.nn.functional.avg_pool2d(d1, 4, 4, ceil_mode=True) / 4.0, 4, "head", "head@4"),
+          Prediction(d1, 1, "refine", "refine@1")]
+    loss1, _ = loss_fn(p1, gt_half, valid_half)
+    loss2, _ = loss_fn(preds, gt, None)
+    assert torch.allclose(total, loss2 + 0.7 * loss1, rtol=1e-5)
+    assert torch.allclose(preds[-1].disp, 20.0 * left.mean(1, keepdim=True) + 0.5 * ref_seed, atol=1e-5)
+
+
+def test_trainer_runs_two_pass_batches(tmp_path, monkeypatch):
+    import frsnet.train.seeding as S
+
+    calls = []
+    real = S.two_pass_loss
+
+    def spy(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(S, "two_pass_loss", spy)
+    cfg = load_config(TINY, [f"out_dir={tmp_path}", "train.steps=3", "train.checkpoint_every=100", "data.length=8",
+                             "val.every=0", "seeding.prob=1", "seeding.source=two_pass",
+                             "loss.weights.head@24=0.5"])
+    summary = T.train(cfg)
+    assert summary["step"] == 3 and len(calls) == 3
+    losses = [float(r["loss"]) for r in _rows(tmp_path / "train.csv")]
+    assert len(losses) == 3 and all(torch.isfinite(torch.tensor(losses)))
+
+
+@pytest.mark.parametrize("bad", ["seeding.source=sgbm", "seeding.pass1_weight=-1"])
+def test_bad_two_pass_seeding_config_is_refused(tmp_path, bad):
+    with pytest.raises(ValueError, match="seeding"):
+        load_config(TINY, [f"out_dir={tmp_path}", bad])

@@ -31,6 +31,23 @@ def resolve_init_scale(model: nn.Module, init_scale: int | None, default_index: 
     return int(init_scale)
 
 
+def half_view(x: Tensor, pad_multiple: int = 1) -> Tensor:
+    """The first pass's input at factor 2: ``x (B, C, H, W)`` in [0, 1], padded (bottom/right,
+    replicated) to multiples of ``2 * pad_multiple`` and halved with an antialiased bilinear filter
+    → ``(B, C, ceil(H / 2m) * m, ceil(W / 2m) * m)``. Training's two-pass batches
+    (``seeding.source: two_pass``) use the same function, so they see what inference sees."""
+    h, w = x.shape[-2:]
+    m = 2 * int(pad_multiple)
+    ph, pw = (-h) % m, (-w) % m
+    return half_antialiased(F.pad(x, (0, pw, 0, ph), mode="replicate") if ph or pw else x).clamp_(0, 1)
+
+
+def upsample_half_seed(d_small: Tensor, h: int, w: int) -> Tensor:
+    """The seed for the full-resolution pass: ``d_small (B, 1, h', w')`` px of the half-size pass
+    (``half_view``'s grid) → ``(B, 1, h, w)`` px at full resolution (bilinear 2x, cropped, times 2)."""
+    return F.interpolate(d_small, scale_factor=2.0, mode="bilinear", align_corners=False)[..., :h, :w].mul_(2.0)
+
+
 class Seeded(nn.Module):
     """Seed the iCFR loop of ``model`` with any disparity source of the network's convention.
 
@@ -104,12 +121,9 @@ class TwoPass(Seeded):
         # one view at a time: a uint8 view's float copy (tiled prediction of huge images) is transient
         views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
         if self.factor == 2.0:
-            m = 2 * int(getattr(self.model, "pad_multiple", 1))
-            ph, pw = (-h) % m, (-w) % m
-            small = [half_antialiased(F.pad(x, (0, pw, 0, ph), mode="replicate") if ph or pw else x).clamp_(0, 1)
-                     for x in views]
-            d = self.model(*small).float()
-            return F.interpolate(d, scale_factor=2.0, mode="bilinear", align_corners=False)[..., :h, :w].mul_(2.0)
+            m = int(getattr(self.model, "pad_multiple", 1))
+            d = self.model(*(half_view(x, m) for x in views)).float()
+            return upsample_half_seed(d, h, w)
         hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
         small = [F.interpolate(x, size=(hs, ws), mode="bilinear", align_corners=False,
                                antialias=True).clamp_(0, 1) for x in views]

@@ -23,6 +23,14 @@ Corruptions, drawn per sample (all px at the input resolution):
 Pixels without ground truth take the mean valid disparity of their sample first. The result is
 clamped to ``[0, max_disp]``. Every draw comes from the ``generator`` given, so a resumed run draws
 the same seeds.
+
+``source: two_pass`` replaces the corrupted ground truth with what inference's default two passes do
+(:class:`~frsnet.models.passes.TwoPass`, factor 2): the batch is halved (:func:`~frsnet.models.passes.half_view`),
+the network predicts it from zero and is supervised there against the halved ground truth (weight
+``pass1_weight``), and its result, up-sampled and detached, seeds the full-resolution pass at
+``init_scale`` (:func:`two_pass_loss`). The first pass sees disparities half as large, so pairs up to
+twice the one-pass reach train both passes without pushing the heads to their positive end (the
+campaign's round-9 finding: one-pass pairs beyond ~64 px teach a positive bias).
 """
 from __future__ import annotations
 
@@ -38,7 +46,12 @@ DEFAULTS = {
     "noise_px": 2.0,      # largest standard deviation of the smooth noise field (px)
     "outliers": 0.05,     # largest fraction of pixels replaced by uniform random disparities
     "holes": 3,           # largest number of rectangles with a constant random disparity
+    "source": "corrupt",  # "corrupt": the corrupted ground truth above; "two_pass": the network's own
+                          # half-size pass, as inference's two passes (two_pass_loss)
+    "pass1_weight": 1.0,  # two_pass: weight of the half-size pass's loss beside the full-size one's
 }
+SOURCES = ("corrupt", "two_pass")
+CORRUPTION_KEYS = ("max_down", "scale_error", "noise_px", "outliers", "holes")
 
 
 def seeded_draw(seed: int, step: int, prob: float) -> torch.Generator | None:
@@ -107,6 +120,45 @@ def corrupt_seed(gt: Tensor, valid: Tensor | None, generator: torch.Generator, m
     return torch.cat(out).clamp_(0.0, float(max_disp))
 
 
+def two_pass_loss(model, left: Tensor, right: Tensor, gt: Tensor, valid: Tensor | None, loss_fn,
+                  init_scale: int, pass1_weight: float = 1.0, pad_multiple: int = 1):
+    """The training loss of inference's two passes (factor 2) on one batch.
+
+    Args:
+        model: the FRSNet in training mode (returns its list of Predictions).
+        left, right: ``(B, 3, H, W)`` in [0, 1]. gt: ``(B, 1, H, W)`` px; valid: bool like ``gt`` or None.
+        loss_fn: a :class:`~frsnet.train.loss.MultiScaleLoss`.
+        init_scale: iCFR scale where the full-size pass starts.
+        pass1_weight: weight of the half-size pass's loss. pad_multiple: the model's ``pad_multiple``.
+
+    Returns:
+        ``(loss, preds)``: ``loss1 * pass1_weight + loss2`` (scalar) and the full-size pass's
+        Predictions. The half-size pass is supervised with the ground truth padded like its views
+        (padding invalid) and halved as the loss halves it for a factor-2 prediction
+        (:func:`~frsnet.train.loss.resize_ground_truth`), i.e. in px of the half-size views; its
+        result seeds the second pass without a gradient (inference's seed is a constant too).
+    """
+    from frsnet.models.passes import half_view, upsample_half_seed
+    from frsnet.train.loss import DENSE_FRACTION, resize_ground_truth, valid_mask
+
+    h, w = left.shape[-2:]
+    small_l, small_r = half_view(left, pad_multiple), half_view(right, pad_multiple)
+    preds1 = model(small_l, small_r)
+    mask = valid_mask(gt, valid, loss_fn.max_disp)
+    mode = loss_fn.gt_resize
+    if mode == "auto":
+        mode = "area" if mask.float().mean().item() >= DENSE_FRACTION else "nearest"
+    ph, pw = 2 * small_l.shape[-2] - h, 2 * small_l.shape[-1] - w
+    gt_p = F.pad(gt.float(), (0, pw, 0, ph))
+    mask_p = F.pad(mask, (0, pw, 0, ph), value=False)
+    gt_half, mask_half = resize_ground_truth(gt_p, mask_p, 2, mode)
+    loss1, _ = loss_fn(preds1, gt_half, mask_half)
+    seed = upsample_half_seed(preds1[-1].disp.detach().float(), h, w).clamp_(min=0.0)
+    preds2 = model(left, right, init_disp=seed, init_scale=init_scale)
+    loss2, _ = loss_fn(preds2, gt, valid, allow_missing=True)
+    return loss2 + float(pass1_weight) * loss1, preds2
+
+
 def check_config(sec: dict) -> None:
     """``ValueError`` naming the key for a bad ``seeding:`` section."""
     # unknown keys are refused when the config is merged (frsnet.train.config.deep_update)
@@ -123,6 +175,11 @@ def check_config(sec: dict) -> None:
             raise ValueError(f"seeding.{key} must be a number >= 0, got {v!r}")
     if sec.get("outliers", 0) > 1:
         raise ValueError(f"seeding.outliers must be a fraction in [0, 1], got {sec['outliers']!r}")
+    if sec.get("source") not in SOURCES:
+        raise ValueError(f"seeding.source must be one of {SOURCES}, got {sec.get('source')!r}")
+    pw = sec.get("pass1_weight")
+    if isinstance(pw, bool) or not isinstance(pw, (int, float)) or not pw >= 0:
+        raise ValueError(f"seeding.pass1_weight must be a number >= 0, got {pw!r}")
     s = sec.get("init_scale")
     if s is not None and (isinstance(s, bool) or not isinstance(s, int) or s < 1):
         raise ValueError(f"seeding.init_scale must be an iCFR scale (a positive integer) or null, got {s!r}")
