@@ -348,3 +348,62 @@ def test_trainer_val_real_logs_per_group(index_root, tmp_path):
     with pytest.raises(ValueError, match=r"INDEX\.tsv:2: expected 9"):
         T.train(load_config(ROOT / "configs" / "tiny_test.yaml", [f"out_dir={tmp_path / 'bad'}",
                                                                   f"val_real.root={root}"]))
+
+
+# ---------------------------------------------------------------- --max-disp picks the passes
+
+
+def test_max_disp_hint_picks_one_pass_up_to_the_trained_range():
+    from frsnet.api import ONE_PASS_MAX_DISP, passes_for_max_disp
+    from frsnet.registry import DEFAULT_PASSES, create_model
+
+    net = create_model("frsnet_aa_tiny")
+    assert passes_for_max_disp(net, ONE_PASS_MAX_DISP) == 1 and passes_for_max_disp(net, 10.0) == 1
+    assert passes_for_max_disp(net, ONE_PASS_MAX_DISP + 0.5) == 2
+    assert passes_for_max_disp(net, None) == DEFAULT_PASSES
+    assert passes_for_max_disp(torch.nn.Conv2d(3, 1, 1), 500.0) == 1  # cannot be seeded: always one
+    for bad in (0.0, -3.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="max_disp"):
+            passes_for_max_disp(net, bad)
+
+
+def test_hinted_passes_routes_each_pair_by_its_expected_range(index_root):
+    from frsnet.api import passes_for_max_disp
+    from frsnet.eval.evaluate import HintedPasses, NetworkPredictor
+    from frsnet.models.passes import TwoPass
+    from frsnet.registry import create_model
+
+    root, _ = index_root
+    torch.manual_seed(0)
+    model = create_model("frsnet_aa_tiny").eval()
+    one, two = NetworkPredictor(model, "cpu", max_side=32), NetworkPredictor(TwoPass(model), "cpu", max_side=32)
+    # full-resolution hint 100 px: 80 px at the prediction size (32 of 40 columns) -> two passes;
+    # 70 px -> 56 px -> one pass (the hint is scaled with the image, like SGBM's range)
+    hint = {"KITTI": 100.0, "ETH3D": 70.0}
+    pred = HintedPasses(one, two, lambda item: hint.get(item["group"], 10.0),
+                        lambda px: passes_for_max_disp(model, px))
+    ds = IndexDataset(root)
+    for i in range(len(ds)):
+        item = ds[i]
+        want = 2 if item["group"] == "KITTI" else 1
+        out = pred(item)
+        assert pred.last_passes == want, item["name"]
+        np.testing.assert_array_equal(out, (two if want == 2 else one)(item))
+
+
+def test_cli_max_disp_picks_passes_per_pair(index_root, tmp_path):
+    root, _ = index_root
+    common = ("--dataset", "index", "--data-root", root, "--model", "frsnet_aa_tiny", "--weights", "none",
+              "--device", "cpu", "--max-side", "32")
+    r = _cli(*common, "--max-disp", "gt", "-o", tmp_path / "gt")  # every GT here is <= 12 px: one pass
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.DictReader(open(tmp_path / "gt" / "per_image.csv")))
+    assert len(rows) == 5 and {row["passes"] for row in rows} == {"1"}
+    s = json.loads((tmp_path / "gt" / "summary.json").read_text())
+    assert str(s["passes"]).startswith("per pair")
+    r = _cli(*common, "--max-disp", "200", "-o", tmp_path / "far")
+    assert r.returncode == 0, r.stderr
+    assert {row["passes"] for row in csv.DictReader(open(tmp_path / "far" / "per_image.csv"))} == {"2"}
+    r = _cli(*common, "--max-disp", "200", "--passes", "1", "-o", tmp_path / "fixed")  # --passes wins
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "fixed" / "summary.json").read_text())["passes"] == 1

@@ -479,3 +479,33 @@ def test_max_memory_tiles_a_pair_that_does_not_fit_and_says_so(tmp_path, capsys,
     assert not (tmp_path / "none").exists()
     rc, _, se = run_cli([lp, rp, "-o", tmp_path / "bad", *common, "--max-memory", "lots"], capsys)
     assert rc == 2 and "--max-memory" in se and len(se.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("hint, extra, calls_expected", [("30", [], 1), ("120", [], 2), ("120", ["--passes", "1"], 1)])
+def test_max_disp_hint_picks_the_passes(tmp_path, capsys, monkeypatch, hint, extra, calls_expected):
+    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    calls = []
+    orig = net.forward
+
+    def forward(left, right, init_disp=None, init_scale=None):
+        calls.append(init_scale)
+        return orig(left, right, init_disp=init_disp, init_scale=init_scale)
+
+    net.forward = forward
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
+    lp, rp = make_pair(tmp_path / "in", "p")
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--max-disp", hint, *extra], capsys)
+    assert rc == 0, se
+    assert len(calls) == calls_expected  # one network call per pass
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "bad", "--max-disp", "-4"], capsys)
+    assert rc == 2 and "--max-disp" in se and se.count("\n") == 1
+
+
+def test_api_max_disp_hint_matches_explicit_passes():
+    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    right = np.roll(left, -3, axis=1)
+    for hint, passes in ((20.0, 1), (100.0, 2)):
+        got = frsnet.predict(left, right, model=net, device="cpu", max_disp=hint)
+        np.testing.assert_array_equal(got, frsnet.predict(left, right, model=net, device="cpu", passes=passes))

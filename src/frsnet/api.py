@@ -119,6 +119,26 @@ def load_model(
     return model.to(device).eval()
 
 
+# px at the prediction resolution: the per-pair disparity range one pass is trained on (the campaign's
+# recipe since round 9, docs/model-card.md); beyond it a half-size pass must seed the full-size one
+ONE_PASS_MAX_DISP = 64.0
+
+
+def passes_for_max_disp(model: nn.Module, max_disp: float | None) -> int:
+    """The number of passes for disparities up to ``max_disp`` px (at the prediction resolution).
+
+    One pass where ``max_disp <= ONE_PASS_MAX_DISP`` (within what one pass was trained to follow; on
+    such scenes it is also the more accurate: devval ETH3D bad-3 2.2 % vs 3.2 % with two passes,
+    docs/predict.md), two above it; :func:`default_passes` when ``max_disp`` is None or the model
+    cannot be seeded.
+    """
+    if max_disp is None or not hasattr(model, "reach"):
+        return default_passes(model)
+    if not (math.isfinite(max_disp) and max_disp > 0):
+        raise ValueError(f"max_disp must be a positive number of px, got {max_disp}")
+    return 1 if max_disp <= ONE_PASS_MAX_DISP else 2
+
+
 def default_passes(model: nn.Module) -> int:
     """:data:`~frsnet.registry.DEFAULT_PASSES` for a model that can be seeded (an FRSNet), else 1."""
     return DEFAULT_PASSES if hasattr(model, "reach") else 1
@@ -291,6 +311,7 @@ def predict(
     max_memory: int | str | None = None,
     hybrid: str | None = None,
     hybrid_max_disparity: float = 192.0,
+    max_disp: float | None = None,
 ):
     """Disparity of the left view of a rectified stereo pair.
 
@@ -306,7 +327,8 @@ def predict(
         max_side: downscale so the longer side is at most this, predict, scale the disparity back.
         passes: 1, or 2 for a half-resolution pass that seeds the full-resolution one
             (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass.
-            ``None``: :data:`frsnet.registry.DEFAULT_PASSES` for an FRSNet, 1 for other networks.
+            ``None``: :data:`frsnet.registry.DEFAULT_PASSES` for an FRSNet, 1 for other networks,
+            unless ``max_disp`` is given.
         seed: ``"sgbm"`` to start the network from an OpenCV SGBM map and let it correct it
             (:func:`with_seed`; one network pass).
         return_confidence: also return a per-pixel confidence in [0, 1]
@@ -321,6 +343,9 @@ def predict(
         hybrid: ``"sgbm"``: OpenCV SGBM's disparity where SGBM passes its own checks, the network's
             elsewhere (:func:`with_hybrid`, docs/predict.md; needs OpenCV); SGBM searches
             ``hybrid_max_disparity`` px. Not with ``seed`` or ``return_confidence``.
+        max_disp: the largest disparity you expect, px at the prediction resolution (after
+            ``max_side``): with ``passes=None`` it picks the passes (:func:`passes_for_max_disp`: one
+            up to 64 px, else two).
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
@@ -340,6 +365,8 @@ def predict(
     was_training = model.training if isinstance(model, nn.Module) else None
     net = load_model(model, weights, dev)
     try:
+        if passes is None and seed is None and max_disp is not None:
+            passes = passes_for_max_disp(net, max_disp)
         wrapped = with_options(net, passes, seed)
         if hasattr(net, "pad_multiple"):  # an FRSNet: tiles when the pair does not fit whole
             from .models.tiling import Budgeted

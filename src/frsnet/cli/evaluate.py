@@ -99,7 +99,9 @@ def add_parser(sub) -> None:
     sg.add_argument("--max-disp", type=_max_disp_arg, default=None, metavar="PX|gt",
                     help="SGBM search range in px at full resolution (rounded up to 16), or 'gt': from each "
                          "pair's largest valid GT disparity (floor + 1, then rounded up to 16); default: gt "
-                         "for index, else the pair's calib ndisp, else 70 for motorcycle, else 192")
+                         "for index, else the pair's calib ndisp, else 70 for motorcycle, else 192. Given "
+                         "explicitly for a network without --passes, it also picks the passes per pair: one "
+                         "up to 64 px (at the prediction resolution), two above")
     sg.add_argument("--block-size", type=int, default=5, help="SGBM blockSize (odd)")
     sg.add_argument("--uniqueness", type=int, default=10, help="SGBM uniquenessRatio (%%)")
     sg.add_argument("--speckle-window", type=int, default=100, help="SGBM speckleWindowSize (0 = off)")
@@ -236,15 +238,29 @@ def _build_predictor(args):
             net = with_hybrid(net, args.hybrid, args.seed_max_disp)
         except (ValueError, ImportError) as exc:
             raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
-    if args.confidence:
-        from frsnet.models.confidence import WithConfidence
+    def predictor(n):
+        if args.confidence:
+            from frsnet.models.confidence import WithConfidence
 
-        net = WithConfidence(net, lr_check=args.lr_check)
-    pred = NetworkPredictor(net, device, autocast_dtype(args.precision), args.max_side)
+            n = WithConfidence(n, lr_check=args.lr_check)
+        return NetworkPredictor(n, device, autocast_dtype(args.precision), args.max_side)
+
+    passes = 1 if args.seed_method != "none" else (args.passes or default_passes(model))
+    hinted = (args.max_disp is not None and args.passes is None and args.seed_method == "none"
+              and args.hybrid == "none" and hasattr(model, "reach"))
+    if hinted:  # --max-disp picks one pass or two per pair (frsnet.api.passes_for_max_disp)
+        from frsnet.api import passes_for_max_disp, with_passes
+        from frsnet.eval.evaluate import HintedPasses
+
+        pred = HintedPasses(predictor(model), predictor(with_passes(model, 2, args.pass_factor)),
+                            _max_disp_for(args), lambda px: passes_for_max_disp(model, px))
+        passes = "per pair from --max-disp (1 up to 64 px, else 2)"
+    else:
+        pred = predictor(net)
     return pred, {
         "confidence": ("cues + left-right check" if args.lr_check else "cues") if args.confidence else None,
         "method": args.model,
-        "passes": 1 if args.seed_method != "none" else (args.passes or default_passes(model)),
+        "passes": passes,
         "seed": args.seed_method,
         "hybrid": None if args.hybrid == "none" else f"{args.hybrid} (range {args.seed_max_disp:g} px)",
         "weights": weights or "none (random init)",

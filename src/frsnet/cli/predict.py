@@ -103,6 +103,10 @@ def add_parser(sub) -> None:
                    help="rows/columns each tile adds around its core when tiling (default 256; more is "
                         "closer to the whole-image result, slower)")
     add_pass_options(p)
+    p.add_argument("--max-disp", type=float, default=None, metavar="PX",
+                   help="the largest disparity you expect (px at the prediction resolution, after "
+                        "--max-side): without --passes it picks them, one pass up to 64 px (more accurate "
+                        "on such scenes), two above (docs/predict.md); a graph given with --onnx keeps its own")
     b = p.add_argument_group("backend (docs/deploy.md)")
     b.add_argument("--backend", default="torch", choices=["torch", "onnxruntime", "openvino"],
                    help="run the network in PyTorch (default) or as an ONNX graph (extras [onnx] / [openvino])")
@@ -260,6 +264,7 @@ def _onnx_model(args, device):
             base = _load_model(args, "cpu")
             if not hasattr(base, "pad_multiple"):
                 raise CLIError(f"--backend {args.backend}: only FRSNet models can be exported")
+            _apply_max_disp_hint(args, base)
             tmp = tempfile.TemporaryDirectory(prefix="frsnet_onnx_")
             path = str(Path(tmp.name) / "model.onnx")
             print(f"frsnet: note: exporting {args.model} to ONNX for --backend {args.backend} (save it with "
@@ -282,6 +287,14 @@ def _onnx_model(args, device):
             tmp.cleanup()  # the runtime holds the graph in memory
 
 
+def _apply_max_disp_hint(args, model) -> None:
+    """``--max-disp`` without ``--passes`` (and no ``--seed``): set ``args.passes`` from it."""
+    if args.max_disp is not None and args.passes is None and args.seed_method == "none":
+        from frsnet.api import passes_for_max_disp
+
+        args.passes = passes_for_max_disp(model, args.max_disp)
+
+
 def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     from tqdm import tqdm
 
@@ -292,6 +305,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.max_side is not None and args.max_side < 8:
         raise CLIError(f"--max-side must be at least 8, got {args.max_side}")
     check_pass_options(args)
+    check_number("--max-disp", args.max_disp, low=0, low_open=True)
     args.max_memory_bytes, args.budgeted = None, None
     if args.max_memory is not None:
         from frsnet.memory import parse_size
@@ -372,6 +386,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             base, model = None, _onnx_model(args, device)
         else:
             base = _load_model(args, device) if todo else None
+            if base is not None:
+                _apply_max_disp_hint(args, base)
             model = wrap_passes(base, args) if todo else None
         if model is not None and hasattr(base, "pad_multiple") and not args.sequence:
             from frsnet.models.tiling import DEFAULT_HALO, Budgeted

@@ -116,6 +116,33 @@ class NetworkPredictor:
         return disp[0, 0].cpu().numpy().astype(np.float32)
 
 
+class HintedPasses:
+    """One pass or two per pair, from the disparity range it is expected to have (``--max-disp``).
+
+    Args:
+        one, two: :class:`NetworkPredictor` of the model alone and of its two passes.
+        max_disp_for: ``item -> px`` at the pair's full resolution (a fixed hint or the GT maximum,
+            the range SGBM is given too).
+        pick: ``px at the prediction resolution -> 1 | 2`` (:func:`frsnet.api.passes_for_max_disp`).
+
+    ``last_passes``: the passes used for the last pair (a per-pair report column).
+    """
+
+    def __init__(self, one: NetworkPredictor, two: NetworkPredictor, max_disp_for, pick) -> None:
+        self.one, self.two, self.max_disp_for, self.pick = one, two, max_disp_for, pick
+        self.last_passes: int | None = None
+        self.last_confidence: np.ndarray | None = None
+
+    def __call__(self, item: dict) -> np.ndarray:
+        h, w = item["left"].shape[-2:]
+        _, ws = scaled_size(h, w, self.one.max_side)
+        self.last_passes = self.pick(float(self.max_disp_for(item)) * ws / w)
+        chosen = self.one if self.last_passes == 1 else self.two
+        out = chosen(item)
+        self.last_confidence = chosen.last_confidence
+        return out
+
+
 def gt_max_disparity(item: dict) -> float | None:
     """The largest valid ground-truth disparity of an item (px), ``None`` when it has no valid pixel."""
     d = item["disp"][item["valid"]]
@@ -341,6 +368,8 @@ def evaluate(
                 extra["pred_holes"] = predictor.last_holes
             if getattr(predictor, "last_num_disparities", None) is not None:
                 extra["sgbm_num_disp"] = predictor.last_num_disparities
+            if getattr(predictor, "last_passes", None) is not None:
+                extra["passes"] = predictor.last_passes
             conf = getattr(predictor, "last_confidence", None)
             if conf is not None:
                 from .sparsification import pair_fields
