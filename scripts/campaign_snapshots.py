@@ -21,6 +21,7 @@ def main() -> None:
     ap.add_argument("--run", type=Path, required=True)
     ap.add_argument("--scores", type=Path, nargs="+", required=True)
     ap.add_argument("--variant", default="p2")
+    ap.add_argument("--prefix", default="s", help="label prefix before the step number (labels PREFIXN (variant))")
     ap.add_argument("--bundled", type=float, nargs=3, metavar=("MB", "KITTI", "ETH3D"), required=True)
     ap.add_argument("--sgbm", type=float, nargs=3, metavar=("MB", "KITTI", "ETH3D"), required=True)
     ap.add_argument("--mark", type=int, default=None, help="a step to mark (a recipe change)")
@@ -34,7 +35,7 @@ def main() -> None:
     points: dict[int, dict] = {}
     for f in args.scores:
         for r in json.loads(f.read_text()):
-            m = re.match(r"s(\d+) \((\w+)\)", r["label"])
+            m = re.fullmatch(re.escape(args.prefix) + r"(\d+) \((\w+)\)", r["label"])
             if m and m.group(2) == args.variant:
                 points[int(m.group(1))] = r["families"]
     steps = sorted(points)
