@@ -49,7 +49,12 @@
 # positive residual; two-pass inference handles large disparities with a half-size first pass anyway.
 # Legs A and F (454 and 209 steps at [8, 64], no seeding) then held the bundled file's devval (best: A step
 # 200, 29.3 / 10.5 / 3.3 % against 30.0 / 10.2 / 3.2 %) but did not beat it on both Middlebury and KITTI:
-# not bundled. Round 10: this recipe from the bundled file for longer, data.seed 13 (model card, session 7).
+# not bundled. Round 10 (session 8) trained inference's two passes instead (seeding.source: two_pass,
+# every batch: a half-size pass from zero supervised at half scale, its detached result seeding the
+# full-size pass at scale 12), which lets the full 8-128 px range train without the one-pass bias:
+# after 50 / 100 steps devval 26.1 / 24.1 % Middlebury, 9.6 / 9.7 % KITTI D1, 2.5 / 2.6 % ETH3D against
+# the starting file's 30.0 / 10.2 / 3.2 % (docs/data.md ablation; docs/model-card.md, session 8).
+# This file is now that recipe: data.max_disp [8, 128], seeding {prob: 1.0, source: two_pass}.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -59,8 +64,9 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 13             # a fresh seed per round: rounds 1-9 used 0-12 (round 9: legs A-E 11, F 12)
-  max_disp: [8, 64]    # per-pair maximum, px; beyond 64 one pass cannot follow and the heads learn a bias (round 9)
+  seed: 16             # a fresh seed per round: rounds 1-10 used 0-15 (round 10: 13, two-pass legs 14 and 15)
+  max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
+                       # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: default}
   vflip: 0.0
 val:
@@ -74,7 +80,7 @@ val:
   every: 50
   batch_size: 4
 val_real: {root: ../shared/devval, limit: 8, max_side: null, passes: 2}
-seeding: {prob: 0.0}  # round 9's legs ran without; see the model card for the seeded leg
+seeding: {prob: 1.0, source: two_pass}  # every batch as inference's two passes (round 10)
 train:
   steps: 500
   batch_size: 4
@@ -95,5 +101,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r10
+out_dir: runs/campaign_r11
 resume: auto
