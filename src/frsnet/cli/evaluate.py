@@ -252,7 +252,7 @@ def _build_predictor(args):
         from frsnet.api import passes_for_max_disp, with_passes
         from frsnet.eval.evaluate import HintedPasses
 
-        pred = HintedPasses(predictor(model), predictor(with_passes(model, 2, args.pass_factor)),
+        pred = HintedPasses(predictor(model), predictor(with_passes(model, 2, args.pass_factor, args.init_scale)),
                             _max_disp_for(args), lambda px: passes_for_max_disp(model, px))
         passes = "per pair from --max-disp (1 up to 64 px, else 2)"
     else:

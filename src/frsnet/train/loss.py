@@ -187,6 +187,13 @@ class MultiScaleLoss(torch.nn.Module):
         self.max_disp = max_disp
         self.gt_resize = gt_resize
 
+    def resize_mode(self, mask: Tensor) -> str:
+        """``gt_resize`` for a batch whose usable ground truth is ``mask``: ``"auto"`` resolved by
+        :data:`DENSE_FRACTION`."""
+        if self.gt_resize != "auto":
+            return self.gt_resize
+        return "area" if mask.float().mean().item() >= DENSE_FRACTION else "nearest"
+
     def forward(self, preds, gt: Tensor, valid: Tensor | None = None,
                 allow_missing: bool = False) -> tuple[Tensor, dict[str, float]]:
         """``preds``: list of Prediction; ``gt``: ``(B, 1, H, W)`` px; ``valid``: bool like ``gt``;
@@ -197,9 +204,7 @@ class MultiScaleLoss(torch.nn.Module):
         if not preds:
             raise ValueError("no predictions to supervise")
         mask = valid_mask(gt, valid, self.max_disp)
-        mode = self.gt_resize
-        if mode == "auto":
-            mode = "area" if mask.float().mean().item() >= DENSE_FRACTION else "nearest"
+        mode = self.resize_mode(mask)
         weights = prediction_weights(preds, self.weights, allow_missing)
         total = gt.new_zeros((), dtype=torch.float32)
         parts: dict[str, float] = {}

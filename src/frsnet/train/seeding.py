@@ -51,7 +51,6 @@ DEFAULTS = {
     "pass1_weight": 1.0,  # two_pass: weight of the half-size pass's loss beside the full-size one's
 }
 SOURCES = ("corrupt", "two_pass")
-CORRUPTION_KEYS = ("max_down", "scale_error", "noise_px", "outliers", "holes")
 
 
 def seeded_draw(seed: int, step: int, prob: float) -> torch.Generator | None:
@@ -139,15 +138,13 @@ def two_pass_loss(model, left: Tensor, right: Tensor, gt: Tensor, valid: Tensor 
         result seeds the second pass without a gradient (inference's seed is a constant too).
     """
     from frsnet.models.passes import half_view, upsample_half_seed
-    from frsnet.train.loss import DENSE_FRACTION, resize_ground_truth, valid_mask
+    from frsnet.train.loss import resize_ground_truth, valid_mask
 
     h, w = left.shape[-2:]
     small_l, small_r = half_view(left, pad_multiple), half_view(right, pad_multiple)
     preds1 = model(small_l, small_r)
     mask = valid_mask(gt, valid, loss_fn.max_disp)
-    mode = loss_fn.gt_resize
-    if mode == "auto":
-        mode = "area" if mask.float().mean().item() >= DENSE_FRACTION else "nearest"
+    mode = loss_fn.resize_mode(mask)
     ph, pw = 2 * small_l.shape[-2] - h, 2 * small_l.shape[-1] - w
     gt_p = F.pad(gt.float(), (0, pw, 0, ph))
     mask_p = F.pad(mask, (0, pw, 0, ph), value=False)

@@ -130,10 +130,8 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     seeding = dict(cfg["seeding"])
     seed_prob = float(seeding.pop("prob"))
     seed_scale = seeding.pop("init_scale")
-    seed_source = seeding.pop("source")
+    two_pass = seeding.pop("source") == "two_pass"  # else corrupted-GT seeds drawn with `seeding`
     pass1_weight = float(seeding.pop("pass1_weight"))
-    if seed_source == "two_pass":  # no corruption draws: the seed is the network's own half-size pass
-        seeding = {}
     if seed_prob > 0:
         if not hasattr(model, "reach"):
             raise ValueError(f"seeding.prob > 0 needs an FRSNet (seeded iCFR); {m['name']} is not one")
@@ -339,17 +337,15 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             sync = contextlib.nullcontext() if last_micro or not hasattr(ddp_model, "no_sync") else ddp_model.no_sync()
             with sync:
                 with _autocast(device, amp_dtype):
-                    if seeded and seed_source == "two_pass":
+                    if seeded and two_pass:  # the loss of both passes (frsnet.train.seeding.two_pass_loss)
                         loss, preds = S.two_pass_loss(ddp_model, left, right, gt, valid, loss_fn, seed_scale,
                                                       pass1_weight, int(getattr(model, "pad_multiple", 1)))
+                    elif seeded:
+                        init = S.corrupt_seed(gt, valid, gen, max_disp, **seeding)
+                        preds = ddp_model(left, right, init_disp=init, init_scale=seed_scale)
                     else:
-                        if seeded:
-                            init = S.corrupt_seed(gt, valid, gen, max_disp, **seeding)
-                            preds = ddp_model(left, right, init_disp=init, init_scale=seed_scale)
-                        else:
-                            preds = ddp_model(left, right)
-                        loss = None
-                if loss is None:
+                        preds = ddp_model(left, right)
+                if not (seeded and two_pass):
                     loss, _ = loss_fn(preds, gt, valid, allow_missing=seeded)
                 micro_bad = D.all_reduce_max(0.0 if torch.isfinite(loss).item() else 1.0, device) > 0
                 if micro_bad:  # keeps DDP's reducer in step on every rank; the step's grads are dropped below
