@@ -351,12 +351,17 @@ def test_sigterm_removes_temporaries_and_keeps_pairs_whole(tmp_path):
     import signal
     import time
 
-    env = {**os.environ, "PYTHONPATH": str(SRC), "OMP_NUM_THREADS": "1"}
+    # PYTHONFAULTHANDLER: if the child ever hangs after the signal (it did once, under a loaded suite),
+    # the SIGABRT below makes it print every thread's stack into the failure message
+    env = {**os.environ, "PYTHONPATH": str(SRC), "OMP_NUM_THREADS": "1", "PYTHONFAULTHANDLER": "1"}
     # 5,000 pairs: far more than the child can write before the signal (500 took 11 s in a CI run, and once
-    # the child had finished before the parent saw its second pair)
-    proc = subprocess.Popen([sys.executable, "-m", "frsnet.cli.main", "synth", "s", "--count", "5000",
-                             "--height", "48", "--width", "64"], cwd=tmp_path, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # the child had finished before the parent saw its second pair). stderr goes to a file, not a pipe
+    # nobody reads until the end, so the progress bar can never block the child.
+    err_path = tmp_path / "stderr.txt"
+    with open(err_path, "w") as err_file:
+        proc = subprocess.Popen([sys.executable, "-m", "frsnet.cli.main", "synth", "s", "--count", "5000",
+                                 "--height", "48", "--width", "64"], cwd=tmp_path, env=env,
+                                stdout=subprocess.DEVNULL, stderr=err_file)
     def finished_pairs() -> int:  # pathlib's glob also matches the hidden temporaries: skip them
         noc = tmp_path / "s" / "noc"
         return sum(not p.name.startswith(".") for p in noc.glob("*.png")) if noc.is_dir() else 0
@@ -366,7 +371,13 @@ def test_sigterm_removes_temporaries_and_keeps_pairs_whole(tmp_path):
         time.sleep(0.05)
     assert proc.poll() is None, f"synth ended (rc {proc.returncode}) before it was signalled"
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    try:
+        proc.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)  # faulthandler dumps the stacks, then the child dies
+        proc.wait(timeout=30)
+        pytest.fail("synth did not exit within 60 s of SIGTERM; its stderr:\n" + err_path.read_text()[-6000:])
+    err = err_path.read_text()
     assert proc.returncode == 143 and err.strip().endswith("frsnet: terminated"), err
     names = {sub: sorted(p.name for p in (tmp_path / "s" / sub).iterdir())
              for sub in ("left", "right", "disp", "disp_png", "noc")}
