@@ -9,6 +9,7 @@ import torch
 from torch import nn
 
 from frsnet.bench import profile
+from frsnet.bench import report as bench_report
 from frsnet.bench.profile import CASE_FIELDS, count_flops, measure_case, parse_resolution
 from frsnet.cli.main import main
 from frsnet.models.frsnet import FRSNet
@@ -103,7 +104,7 @@ def test_run_benchmark_estimate_skips_and_writes_outputs(monkeypatch, tmp_path):
     ratios = {r["resolution"]: r for r in report["ratios"]}
     assert ratios["24x40"]["a"] == "frsnet_aa_tiny" and ratios["24x40"]["time"] > 0
     assert ratios["48x80"]["time"] is None and ratios["48x80"]["flops"] > 0
-    paths = profile.write_outputs(report, tmp_path)
+    paths = bench_report.write_outputs(report, tmp_path)
     data = json.loads((tmp_path / "bench-cpu-fp32.json").read_text())
     assert len(data["cases"]) == 4
     md = (tmp_path / "bench-cpu-fp32.md").read_text()
@@ -176,7 +177,7 @@ def test_backends_time_the_exported_graph_beside_torch(monkeypatch):
     assert ("frsnet_aa_tiny (onnxruntime)", "frsnet_aa_tiny") in labels
     speedup = [r for r in report["ratios"] if (r["a"], r["b"]) == ("frsnet_aa_tiny (openvino)", "frsnet_aa_tiny")]
     assert speedup and all(r["time"] > 0 for r in speedup)
-    md = profile.format_markdown(report)
+    md = bench_report.format_markdown(report)
     assert "| frsnet_aa_tiny (onnxruntime) |" in md and "| aanet_tiny (openvino) |" in md
 
 

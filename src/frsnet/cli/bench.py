@@ -44,7 +44,8 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     import frsnet
-    from frsnet.bench.profile import parse_list, parse_resolution, run_benchmark, write_outputs
+    from frsnet.bench.profile import parse_list, parse_resolution, run_benchmark
+    from frsnet.bench.report import write_outputs
 
     try:
         check_number("--large-mp", args.large_mp, low=0, low_open=True, allow_none=False)
@@ -92,7 +93,7 @@ def run(args) -> int:
 
     report["meta"]["command"] = "frsnet " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     paths = write_outputs(report, args.output)
-    from frsnet.bench.profile import format_markdown
+    from frsnet.bench.report import format_markdown
 
     print()
     print(format_markdown(report))
