@@ -204,6 +204,26 @@ def test_per_pair_max_disp_range():
         SyntheticStereoDataset((H, W), max_disp=[8, 20, 40])
 
 
+def test_max_disp_dist_log_spreads_pairs_evenly_over_octaves():
+    """``max_disp_dist="log"``: the per-pair bound is log-uniform (each octave of [8, 128] gets a quarter
+    of the pairs); "uniform" keeps the draw it always made (explicit formula); bad names refused."""
+    n = 4000
+    log = SyntheticStereoDataset((H, W), length=n, seed=3, max_disp=[8, 128], max_disp_dist="log")
+    uni = SyntheticStereoDataset((H, W), length=n, seed=3, max_disp=[8, 128])
+    m_log = np.array([log.pair_max_disp(i) for i in range(n)])
+    m_uni = np.array([uni.pair_max_disp(i) for i in range(n)])
+    ref = np.array([np.random.default_rng([3, i, 1]).uniform(8, 128) for i in range(n)])
+    np.testing.assert_array_equal(m_uni, ref)
+    assert m_log.min() >= 8 and m_log.max() <= 128
+    for lo in (8, 16, 32, 64):  # binomial sd of a quarter of 4000 is ~27 pairs: 0.03 is > 4 sd
+        assert abs(np.mean((m_log >= lo) & (m_log < 2 * lo)) - 0.25) < 0.03
+    assert np.mean(m_uni < 16) < 0.1  # uniform: only 1/15 of the pairs below 16 px
+    fixed = SyntheticStereoDataset((H, W), length=4, max_disp=40, max_disp_dist="log")
+    assert fixed.pair_max_disp(2) == 40.0  # a single bound is not drawn
+    with pytest.raises(ValueError, match="max_disp_dist"):
+        SyntheticStereoDataset((H, W), max_disp=[8, 128], max_disp_dist="normal")
+
+
 # (mode, max_disp, seed, index) -> mean left, mean right, mean disp, disp at (50, 100), noc pixels: recorded
 # at 96x192 with the single-module generator before it became a package (issue 11), so the split and
 # the new options (off by default) provably leave the pairs as they were. Tolerances absorb only

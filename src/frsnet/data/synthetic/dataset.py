@@ -47,6 +47,9 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
     return generate_layers(rng, height, width, max_disp, scene, photometric_noise, photos=photos, camera=cam)
 
 
+MAX_DISP_DISTS = ("uniform", "log")
+
+
 def _parse_max_disp(max_disp, width: int) -> tuple[float, tuple[float, float] | None]:
     """``max_disp`` as given to the dataset -> ``(upper bound px, (lo, hi) or None)``.
 
@@ -84,11 +87,15 @@ class SyntheticStereoDataset(Dataset):
       ``self.photos`` is the resolved source (``"skimage"``, ``"none"`` or an absolute path).
     * ``camera``: ``"none"``, ``"default"`` or ``{effect: probability}`` (``camera.py``); the
       effects of item ``i`` draw from streams keyed by ``(seed, i)``, apart from the scene's.
+    * ``max_disp_dist``: how a ``max_disp`` range ``[lo, hi]`` is drawn per pair: ``"uniform"``
+      (as always) or ``"log"`` (log-uniform: as many pairs in ``[8, 16]`` px as in ``[64, 128]``,
+      so small-disparity scenes, e.g. ETH3D's, are not a minority). Same stream either way.
     """
 
     def __init__(self, size: tuple[int, int] = (256, 512), length: int = 10000, seed: int = 0,
                  mode: str = "layers", max_disp: float | None = None, scene: str | None = None,
-                 photometric: bool = True, photos: str = "skimage", camera="none"):
+                 photometric: bool = True, photos: str = "skimage", camera="none",
+                 max_disp_dist: str = "uniform"):
         if mode not in MODES:
             raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
         if scene is not None and scene not in SCENES:
@@ -100,6 +107,9 @@ class SyntheticStereoDataset(Dataset):
             raise ValueError(f"length must be >= 1, got {length}")
         self.size, self.length, self.seed, self.mode = (h, w), int(length), int(seed), mode
         self.max_disp, self.max_disp_range = _parse_max_disp(max_disp, w)
+        if max_disp_dist not in MAX_DISP_DISTS:
+            raise ValueError(f"unknown max_disp_dist {max_disp_dist!r}; choose one of {MAX_DISP_DISTS}")
+        self.max_disp_dist = max_disp_dist
         self.scene, self.photometric = scene, photometric
         self.photos = photo_source(photos)
         self.camera = parse_camera(camera)
@@ -107,15 +117,21 @@ class SyntheticStereoDataset(Dataset):
     def __len__(self) -> int:
         return self.length
 
+    def pair_max_disp(self, index: int) -> float:
+        """Item ``index``'s disparity bound, px: ``max_disp``, or its own draw from the range."""
+        if self.max_disp_range is None:
+            return self.max_disp
+        lo, hi = self.max_disp_range
+        draw = np.random.default_rng([self.seed, int(index), 1])  # own stream: the scene's draws stay put
+        if self.max_disp_dist == "log":
+            return float(np.exp(draw.uniform(np.log(lo), np.log(hi))))
+        return float(draw.uniform(lo, hi))
+
     def sample(self, index: int) -> StereoSample:
         if not 0 <= index < self.length:
             raise IndexError(index)
-        max_disp = self.max_disp
-        if self.max_disp_range is not None:  # own stream: the scene draws stay those of (seed, index)
-            lo, hi = self.max_disp_range
-            max_disp = float(np.random.default_rng([self.seed, int(index), 1]).uniform(lo, hi))
         rng = np.random.default_rng([self.seed, int(index)])
-        return generate(rng, *self.size, mode=self.mode, max_disp=max_disp, scene=self.scene,
+        return generate(rng, *self.size, mode=self.mode, max_disp=self.pair_max_disp(index), scene=self.scene,
                         photometric_noise=self.photometric, photos=photos_for(self.photos),
                         camera=self.camera, camera_key=[self.seed, int(index)])
 
