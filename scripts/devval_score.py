@@ -10,7 +10,8 @@ everything, per pair included. Validation only: nothing here trains or tunes per
         --weights r2=runs/campaign_r2b/frsnet_aa_fast.safetensors --variants p1 p2 sgbm6 --json out.json
 
 Variants: ``p1`` one pass; ``p2`` two passes (half-resolution seed at the second-coarsest scale),
-``p3`` three (two passes at half size seed the full-size pass),
+``p3`` three (two passes at half size seed the full-size pass), ``pauto`` two passes or one, as
+the half-size pass decides (:class:`frsnet.models.passes.AutoPasses`),
 ``p2s6`` the same seeded at scale 6; ``sgbmN`` the network corrects the SGBM map (same per-pair
 range as the SGBM row) from scale N.
 """
@@ -122,6 +123,8 @@ def main() -> None:
         for var in args.variants:
             if var == "p1":
                 predict = NetworkPredictor(net)
+            elif var == "pauto":
+                predict = NetworkPredictor(with_passes(net, "auto"))
             elif var == "p3":
                 predict = NetworkPredictor(_three_passes(net))
             elif var.startswith("p2"):

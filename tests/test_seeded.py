@@ -174,3 +174,56 @@ def test_sgbm_seed_runs_end_to_end():
     with torch.no_grad():
         out = Seeded(model, SGBMMatcher(max_disparity=32))(torch.rand(1, 3, 64, 128), torch.rand(1, 3, 64, 128))
     assert out.shape == (1, 1, 64, 128) and torch.isfinite(out).all()
+
+
+class _Const(torch.nn.Module):
+    """Stand-in FRSNet: from zero, a constant ``c`` px of the size it sees; seeded, the seed + 1 px.
+    Records each call's (input width, seeded?, init_scale)."""
+
+    pad_multiple = 8
+    max_disparity = 100.0
+    scales = (8, 4)
+
+    def __init__(self, c):
+        super().__init__()
+        self.c, self.calls = float(c), []
+
+    def reach(self, init_scale=None):
+        return (-1.0, 1.0)
+
+    def forward(self, left, right, init_disp=None, init_scale=None):
+        self.calls.append((left.shape[-1], init_disp is not None, init_scale))
+        b, _, h, w = left.shape
+        if init_disp is None:
+            return torch.full((b, 1, h, w), self.c)
+        return init_disp + 1.0
+
+
+@pytest.mark.parametrize("c,passes", [(20.0, 1), (32.0, 1), (33.0, 2), (60.0, 2)])
+def test_auto_passes_runs_one_pass_where_the_half_pass_stays_within_range(c, passes):
+    """The half-size pass's disparity, doubled, decides: at most 64 px -> the full-size pass from zero
+    (one pass); beyond -> seeded at the init scale, exactly as TwoPass."""
+    from frsnet.api import with_passes
+    from frsnet.models.passes import AutoPasses
+
+    model = _Const(c).eval()
+    auto = with_passes(model, "auto")
+    assert isinstance(auto, AutoPasses) and auto.one_pass_max == 64.0
+    left, right = torch.rand(1, 3, 32, 64), torch.rand(1, 3, 32, 64)
+    out = auto(left, right)
+    assert auto.last_passes == passes
+    assert model.calls[0] == (32, False, None)  # the half-size pass, from zero
+    if passes == 1:
+        assert model.calls[1] == (64, False, None)
+        torch.testing.assert_close(out, torch.full((1, 1, 32, 64), c))
+    else:
+        assert model.calls[1] == (64, True, auto.init_scale)
+        torch.testing.assert_close(out, torch.full((1, 1, 32, 64), 2 * c + 1.0))
+        model.calls.clear()
+        torch.testing.assert_close(TwoPass(model)(left, right), out)  # what two passes give
+    with pytest.raises(ValueError, match="passes"):
+        with_passes(model, 3)
+    with pytest.raises(ValueError, match="one_pass_max"):
+        AutoPasses(model, one_pass_max=0.0)
+    with pytest.raises(RuntimeError):
+        auto.train()(left, right)

@@ -144,16 +144,21 @@ def default_passes(model: nn.Module) -> int:
     return DEFAULT_PASSES if hasattr(model, "reach") else 1
 
 
-def with_passes(model: nn.Module, passes: int = 1, factor: float = 2.0, init_scale: int | None = None) -> nn.Module:
-    """``model`` for ``passes == 1``; for 2, a :class:`~frsnet.models.passes.TwoPass` around it."""
+def with_passes(model: nn.Module, passes: int | str = 1, factor: float = 2.0,
+                init_scale: int | None = None) -> nn.Module:
+    """``model`` for ``passes == 1``; for 2, a :class:`~frsnet.models.passes.TwoPass` around it; for
+    ``"auto"``, a :class:`~frsnet.models.passes.AutoPasses` (two passes, or one where the half-size
+    pass finds no disparity beyond :data:`ONE_PASS_MAX_DISP`)."""
     if passes == 1:
         return model
-    if passes != 2:
-        raise ValueError(f"passes must be 1 or 2, got {passes}")
+    if passes not in (2, "auto"):
+        raise ValueError(f"passes must be 1, 2 or 'auto', got {passes!r}")
     if not hasattr(model, "reach"):
         raise ValueError(f"two passes need an FRSNet (seeded iCFR); {type(model).__name__} is not one")
-    from .models.passes import TwoPass
+    from .models.passes import AutoPasses, TwoPass
 
+    if passes == "auto":
+        return AutoPasses(model, ONE_PASS_MAX_DISP, factor=factor, init_scale=init_scale)
     return TwoPass(model, factor=factor, init_scale=init_scale)
 
 
@@ -304,7 +309,7 @@ def predict(
     device: torch.device | str = "auto",
     precision: str = "fp32",
     max_side: int | None = None,
-    passes: int | None = None,
+    passes: int | str | None = None,
     seed: str | None = None,
     return_confidence: bool = False,
     lr_check: bool = False,
@@ -326,7 +331,10 @@ def predict(
         precision: ``"fp32"``, ``"bf16"`` or ``"fp16"`` (torch.autocast).
         max_side: downscale so the longer side is at most this, predict, scale the disparity back.
         passes: 1, or 2 for a half-resolution pass that seeds the full-resolution one
-            (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass.
+            (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass;
+            ``"auto"``: the half-resolution pass decides — one full-resolution pass from zero where
+            it finds nothing beyond 64 px, else the seeded one (:class:`~frsnet.models.passes.AutoPasses`;
+            pairs predicted in tiles always run two).
             ``None``: :data:`frsnet.registry.DEFAULT_PASSES` for an FRSNet, 1 for other networks,
             unless ``max_disp`` is given.
         seed: ``"sgbm"`` to start the network from an OpenCV SGBM map and let it correct it

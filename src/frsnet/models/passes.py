@@ -129,3 +129,37 @@ class TwoPass(Seeded):
                                antialias=True).clamp_(0, 1) for x in views]
         d = self.model(*small).float()
         return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
+
+
+class AutoPasses(TwoPass):
+    """Two passes, or one where the first says the scene does not need the second.
+
+    The half-size pass runs as in :class:`TwoPass`; when its largest disparity (up-sampled, px at
+    full resolution) is at most ``one_pass_max`` — the per-pair range one full-size pass is trained to
+    follow (:data:`frsnet.api.ONE_PASS_MAX_DISP`, 64 px) — the full-size pass runs from zero as a single
+    pass does, else it is seeded as in :class:`TwoPass`. On small-disparity scenes one pass is the
+    more precise (docs/predict.md); the cost is that of two passes either way. ``last_passes`` holds
+    the choice of the latest call (a batch decides together, on its largest disparity).
+
+    Forward: ``left, right (B, 3, H, W)`` in [0, 1] (or uint8) → ``(B, 1, H, W)`` px (eval mode only).
+    """
+
+    def __init__(self, model: nn.Module, one_pass_max: float = 64.0, factor: float = 2.0,
+                 init_scale: int | None = None) -> None:
+        if not one_pass_max > 0:
+            raise ValueError(f"one_pass_max must be > 0 px, got {one_pass_max}")
+        super().__init__(model, factor=factor, init_scale=init_scale)
+        self.one_pass_max = float(one_pass_max)
+        self.last_passes: int | None = None
+
+    def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
+        if self.training:
+            raise RuntimeError(f"{type(self).__name__} is an inference wrapper; train the wrapped model itself")
+        if left.dtype == torch.uint8:
+            left, right = left.float() / 255.0, right.float() / 255.0
+        seed = self.seed(left, right)
+        if float(seed.amax()) <= self.one_pass_max:
+            self.last_passes = 1
+            return self.model(left, right), seed
+        self.last_passes = 2
+        return self.model(left, right, init_disp=seed, init_scale=self.init_scale), seed
