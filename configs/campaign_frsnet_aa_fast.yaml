@@ -55,6 +55,11 @@
 # after 50 / 100 steps devval 26.1 / 24.1 % Middlebury, 9.6 / 9.7 % KITTI D1, 2.5 / 2.6 % ETH3D against
 # the starting file's 30.0 / 10.2 / 3.2 % (docs/data.md ablation; docs/model-card.md, session 8).
 # This file is now that recipe: data.max_disp [8, 128], seeding {prob: 1.0, source: two_pass}.
+# Round 11 (session 9) ran it from the round-10 file with one change per leg: 288x576 crops at batch 2,
+# mixed mode, 384x768 at batch 1, log-uniform per-pair ranges (data.options.max_disp_dist: log). None
+# beat the bundle on every family (best: 288x576 step 100, 23.4 / 8.8 % Middlebury / KITTI but ETH3D
+# 3.0 -> 4.5 %; docs/model-card.md, session 9): the recipe is on a plateau; next, the refinement or
+# the frsnet_aa model.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -64,7 +69,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 16             # a fresh seed per round: rounds 1-10 used 0-15 (round 10: 13, two-pass legs 14 and 15)
+  seed: 20             # a fresh seed per round: rounds 1-11 used 0-19 (round 11: 16-19)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: default}
@@ -101,5 +106,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r11
+out_dir: runs/campaign_r12
 resume: auto
