@@ -58,8 +58,9 @@
 # Round 11 (session 9) ran it from the round-10 file with one change per leg: 288x576 crops at batch 2,
 # mixed mode, 384x768 at batch 1, log-uniform per-pair ranges (data.options.max_disp_dist: log). None
 # beat the bundle on every family (best: 288x576 step 100, 23.4 / 8.8 % Middlebury / KITTI but ETH3D
-# 3.0 -> 4.5 %; docs/model-card.md, session 9): the recipe is on a plateau; next, the refinement or
-# the frsnet_aa model.
+# 3.0 -> 4.5 %; docs/model-card.md, session 9): the recipe is on a plateau. A 150-step probe with the
+# camera effects off (data.options.camera=none) was the one leg that kept ETH3D below the start (2.8 %;
+# 24.0 / 9.05 %): run it longer next, then the refinement or the frsnet_aa model.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
