@@ -16,7 +16,6 @@ import json
 from pathlib import Path
 
 import torch
-import torch.nn.functional as F
 
 from frsnet.data.index import IndexDataset
 from frsnet.eval.metrics import ErrorCounts, error_counts
@@ -35,9 +34,12 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     import frsnet
+    from frsnet.eval.predictors import resize_disparity
     from frsnet.models.passes import TwoPass
+    from frsnet.train.batchnorm import freeze_batchnorm
 
     net = frsnet.create_model(args.model, weights=args.weights)
+    freeze_batchnorm(net)  # train() below returns every prediction; BatchNorm keeps the bundle's statistics
     two = TwoPass(net.eval())
     ds = IndexDataset(args.root)
     counts: dict[str, dict[str, ErrorCounts]] = {}
@@ -48,26 +50,14 @@ def main() -> None:
         if fam not in args.family or (args.limit and seen.get(fam, 0) >= args.limit):
             continue
         seen[fam] = seen.get(fam, 0) + 1
-        left, right = item["left"][None].float(), item["right"][None].float()
-        if left.max() > 1.5:
-            left, right = left / 255.0, right / 255.0
+        left, right = item["left"][None], item["right"][None]  # (1, 3, H, W) in [0, 1]
         h, w = left.shape[-2:]
         gt, valid = item["disp"][0].numpy(), item["valid"][0].numpy()
         with torch.no_grad():
-            net.eval()
             seed = two.seed(left, right)
-            net.train()
-            for m in net.modules():
-                if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
-                    m.eval()
-            preds = net(left, right, init_disp=seed, init_scale=two.init_scale)
+            preds = net.train()(left, right, init_disp=seed, init_scale=two.init_scale)
             net.eval()
-        outs = [("seed (half pass)", seed)]
-        for p in preds:
-            d = p.disp.float()
-            if d.shape[-2:] != (h, w):
-                d = F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False) * (w / d.shape[-1])
-            outs.append((p.tag, d))
+        outs = [("seed (half pass)", seed)] + [(p.tag, resize_disparity(p.disp.float(), (h, w))) for p in preds]
         fc = counts.setdefault(fam, {})
         for tag, d in outs:
             fc.setdefault(tag, ErrorCounts())

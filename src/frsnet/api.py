@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .models.confidence import WithConfidence
+from .models.passes import ONE_PASS_MAX_DISP  # noqa: F401  (re-exported: the --max-disp threshold)
 from .registry import DEFAULT_MODEL, DEFAULT_PASSES  # noqa: E402  (one definition for API, CLI and demo)
 
 from . import memory
@@ -119,11 +120,6 @@ def load_model(
     return model.to(device).eval()
 
 
-# px at the prediction resolution: the per-pair disparity range one pass is trained on (the campaign's
-# recipe since round 9, docs/model-card.md); beyond it a half-size pass must seed the full-size one
-ONE_PASS_MAX_DISP = 64.0
-
-
 def passes_for_max_disp(model: nn.Module, max_disp: float | None) -> int:
     """The number of passes for disparities up to ``max_disp`` px (at the prediction resolution).
 
@@ -158,7 +154,7 @@ def with_passes(model: nn.Module, passes: int | str = 1, factor: float = 2.0,
     from .models.passes import AutoPasses, TwoPass
 
     if passes == "auto":
-        return AutoPasses(model, ONE_PASS_MAX_DISP, factor=factor, init_scale=init_scale)
+        return AutoPasses(model, factor=factor, init_scale=init_scale)
     return TwoPass(model, factor=factor, init_scale=init_scale)
 
 

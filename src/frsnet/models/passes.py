@@ -20,6 +20,11 @@ from torch import Tensor, nn
 from frsnet.ops.resample import half_antialiased
 
 
+# px at the prediction resolution: the per-pair disparity range one pass is trained on (the campaign's
+# recipe since round 9, docs/model-card.md); beyond it a half-size pass must seed the full-size one
+ONE_PASS_MAX_DISP = 64.0
+
+
 def resolve_init_scale(model: nn.Module, init_scale: int | None, default_index: int) -> int:
     """``init_scale``, or ``model.scales[default_index]`` when None (the only scale of a one-scale
     model); ``ValueError`` unless it is one of the model's iCFR scales."""
@@ -80,7 +85,11 @@ class Seeded(nn.Module):
         if left.dtype == torch.uint8:
             left, right = left.float() / 255.0, right.float() / 255.0
         seed = self.seed(left, right)
-        return self.model(left, right, init_disp=seed, init_scale=self.init_scale), seed
+        return self.from_seed(left, right, seed), seed
+
+    def from_seed(self, left: Tensor, right: Tensor, seed: Tensor) -> Tensor:
+        """The network's pass started from ``seed`` ``(B, 1, H, W)`` px at ``init_scale``."""
+        return self.model(left, right, init_disp=seed, init_scale=self.init_scale)
 
     def forward(self, left: Tensor, right: Tensor) -> Tensor:
         return self.forward_with_seed(left, right)[0]
@@ -136,7 +145,7 @@ class AutoPasses(TwoPass):
 
     The half-size pass runs as in :class:`TwoPass`; when its largest disparity (up-sampled, px at
     full resolution) is at most ``one_pass_max`` — the per-pair range one full-size pass is trained to
-    follow (:data:`frsnet.api.ONE_PASS_MAX_DISP`, 64 px) — the full-size pass runs from zero as a single
+    follow (:data:`ONE_PASS_MAX_DISP`, 64 px) — the full-size pass runs from zero as a single
     pass does, else it is seeded as in :class:`TwoPass`. On small-disparity scenes one pass is the
     more precise (docs/predict.md); the cost is that of two passes either way. ``last_passes`` holds
     the choice of the latest call (a batch decides together, on its largest disparity).
@@ -144,7 +153,7 @@ class AutoPasses(TwoPass):
     Forward: ``left, right (B, 3, H, W)`` in [0, 1] (or uint8) → ``(B, 1, H, W)`` px (eval mode only).
     """
 
-    def __init__(self, model: nn.Module, one_pass_max: float = 64.0, factor: float = 2.0,
+    def __init__(self, model: nn.Module, one_pass_max: float = ONE_PASS_MAX_DISP, factor: float = 2.0,
                  init_scale: int | None = None) -> None:
         if not one_pass_max > 0:
             raise ValueError(f"one_pass_max must be > 0 px, got {one_pass_max}")
@@ -152,14 +161,8 @@ class AutoPasses(TwoPass):
         self.one_pass_max = float(one_pass_max)
         self.last_passes: int | None = None
 
-    def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
-        if self.training:
-            raise RuntimeError(f"{type(self).__name__} is an inference wrapper; train the wrapped model itself")
-        if left.dtype == torch.uint8:
-            left, right = left.float() / 255.0, right.float() / 255.0
-        seed = self.seed(left, right)
-        if float(seed.amax()) <= self.one_pass_max:
-            self.last_passes = 1
-            return self.model(left, right), seed
-        self.last_passes = 2
-        return self.model(left, right, init_disp=seed, init_scale=self.init_scale), seed
+    def from_seed(self, left: Tensor, right: Tensor, seed: Tensor) -> Tensor:
+        self.last_passes = 1 if float(seed.amax()) <= self.one_pass_max else 2
+        if self.last_passes == 1:
+            return self.model(left, right)
+        return super().from_seed(left, right, seed)
