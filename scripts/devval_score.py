@@ -12,7 +12,11 @@ everything, per pair included. Validation only: nothing here trains or tunes per
 Variants: ``p1`` one pass; ``p2`` two passes (half-resolution seed at the second-coarsest scale),
 ``p3`` three (two passes at half size seed the full-size pass), ``pauto`` two passes or one, as
 the half-size pass decides (:class:`frsnet.models.passes.AutoPasses`),
-``p2s6`` the same seeded at scale 6; ``sgbmN`` the network corrects the SGBM map (same per-pair
+``p2s6`` the same seeded at scale 6; ``p2xF`` two passes on inputs up-sampled by F (e.g. ``p2x1.5``:
+does sub-pixel precision scale with resolution?), the map brought back by :func:`resize_disparity`; ``pfitT`` two passes, then again on inputs up-sampled
+by ``min(2, T / d99)`` when that exceeds 1.1 (``d99``: the first map's 99th percentile, px), so the
+pair's range fills the trained one; ``p2v`` the mean of two passes on the pair and on
+the pair flipped upside down (rows stay epipolar lines); ``sgbmN`` the network corrects the SGBM map (same per-pair
 range as the SGBM row) from scale N.
 """
 from __future__ import annotations
@@ -96,6 +100,44 @@ def _three_passes(net):
     return ThreePass(net).eval()
 
 
+def _upscaled(net, factor: float):
+    """Run ``net`` on inputs up-sampled by ``factor`` (bilinear); (B, 1, H, W) px at the input's width."""
+    import torch.nn.functional as F
+
+    from frsnet.eval.predictors import resize_disparity
+
+    def run(left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
+        h, w = left.shape[-2:]
+        size = (round(h * factor), round(w * factor))
+        up = [F.interpolate(x, size=size, mode="bilinear", align_corners=False).clamp_(0, 1) for x in (left, right)]
+        return resize_disparity(net(*up).float(), (h, w))
+
+    return run
+
+
+def _vflip_mean(net):
+    """Mean of ``net`` on the pair and on the pair flipped vertically (flipped back): (B, 1, H, W) px."""
+
+    def run(left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
+        a = net(left, right).float()
+        b = net(left.flip(-2), right.flip(-2)).float().flip(-2)
+        return 0.5 * (a + b)
+
+    return run
+
+
+def _fit_range(net, target: float, max_factor: float = 2.0):
+    """Two passes; if the map's 99th percentile ``d99`` is small, again at ``min(max_factor, target/d99)``×."""
+
+    def run(left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
+        d = net(left, right).float()
+        d99 = float(torch.quantile(d.flatten()[::7], 0.99))
+        f = min(max_factor, target / max(d99, 1.0))
+        return _upscaled(net, f)(left, right) if f > 1.1 else d
+
+    return run
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default="../shared/devval")
@@ -127,6 +169,12 @@ def main() -> None:
                 predict = NetworkPredictor(with_passes(net, "auto"))
             elif var == "p3":
                 predict = NetworkPredictor(_three_passes(net))
+            elif var.startswith("pfit"):
+                predict = NetworkPredictor(_fit_range(with_passes(net, 2, 2.0), float(var[4:])))
+            elif var == "p2v":
+                predict = NetworkPredictor(_vflip_mean(with_passes(net, 2, 2.0)))
+            elif var.startswith("p2x"):
+                predict = NetworkPredictor(_upscaled(with_passes(net, 2, 2.0), float(var[3:])))
             elif var.startswith("p2"):
                 predict = NetworkPredictor(with_passes(net, 2, 2.0, int(var[3:]) if "s" in var else None))
             elif var.startswith("sgbm"):

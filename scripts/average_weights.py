@@ -1,0 +1,58 @@
+"""Average the weights of several snapshots of one run (uniform, fp32 accumulate), keep the last's metadata.
+
+With frozen BatchNorm statistics (``train.freeze_bn``) every snapshot of a run shares the running
+statistics, so a plain average of the parameters is a valid model (stochastic weight averaging
+without re-estimating BatchNorm). Integer buffers (``num_batches_tracked``) come from the last file.
+
+    python scripts/average_weights.py --out runs/avg.safetensors runs/x/frsnet_aa_fast_step00001{00,50}.safetensors
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+from safetensors import safe_open
+from safetensors.torch import save_file
+
+
+def average(paths: list[Path]) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
+    """Uniform mean of the floating tensors of ``paths`` (same keys); returns (tensors, last metadata)."""
+    acc: dict[str, torch.Tensor] = {}
+    dtypes: dict[str, torch.dtype] = {}
+    meta: dict[str, str] = {}
+    for i, p in enumerate(paths):
+        with safe_open(str(p), "pt") as f:
+            keys = set(f.keys())
+            if acc and keys != set(acc):
+                raise SystemExit(f"{p}: keys differ from {paths[0]}")
+            for k in keys:
+                t = f.get_tensor(k)
+                if t.is_floating_point():
+                    dtypes[k] = t.dtype
+                    acc[k] = acc[k] + t.float() if i else t.float()
+                else:
+                    acc[k] = t
+            meta = dict(f.metadata() or {})
+    n = len(paths)
+    out = {k: (v / n).to(dtypes[k]) if k in dtypes else v for k, v in acc.items()}
+    return out, meta
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("paths", nargs="+", type=Path)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    tensors, meta = average(args.paths)
+    if "frsnet" in meta:  # record where the average came from
+        info = json.loads(meta["frsnet"])
+        info["averaged_from"] = [p.name for p in args.paths]
+        meta["frsnet"] = json.dumps(info)
+    save_file(tensors, str(args.out), metadata=meta)
+    print(f"{args.out}: mean of {len(args.paths)} snapshots")
+
+
+if __name__ == "__main__":
+    main()
