@@ -44,6 +44,31 @@ def test_smooth_l1_hand_values():
     assert torch.allclose(smooth_l1(x), expected)
 
 
+def _ref_huber(x: float, beta: float) -> float:
+    """The textbook Huber form, one value at a time (beta = 0: plain L1)."""
+    if beta > 0 and abs(x) < beta:
+        return 0.5 * x * x / beta
+    return abs(x) - 0.5 * beta
+
+
+@pytest.mark.parametrize("beta", [0.0, 0.25, 1.0, 2.0])
+def test_smooth_l1_beta_matches_reference(beta):
+    x = torch.randn(200) * 3
+    ref = torch.tensor([_ref_huber(float(v), beta) for v in x])
+    assert torch.allclose(smooth_l1(x, beta), ref, atol=1e-6)
+
+
+def test_loss_beta_moves_the_transition():
+    gt = torch.full((1, 1, 2, 2), 4.0)
+    pred = Prediction(torch.tensor([[4.5, 4.0], [3.0, 4.0]]).view(1, 1, 2, 2), 1, "refine", "refine@1")
+    _, p1 = MultiScaleLoss(gt_resize="area")([pred], gt)
+    _, p0 = MultiScaleLoss(gt_resize="area", beta=0.0)([pred], gt)
+    assert p1["refine@1"] == pytest.approx((0.125 + 0.5) / 4)  # both errors on the quadratic branch
+    assert p0["refine@1"] == pytest.approx((0.5 + 1.0) / 4)  # L1
+    with pytest.raises(ValueError, match="beta"):
+        MultiScaleLoss(beta=-1.0)
+
+
 @pytest.mark.parametrize("mode", ["nearest", "area"])
 @pytest.mark.parametrize("f", [1, 2, 3, 4])
 def test_resize_matches_loop_reference(mode, f):
@@ -143,3 +168,15 @@ def test_bad_inputs():
         resize_ground_truth(torch.zeros(1, 1, 4, 4), torch.ones(1, 1, 4, 4, dtype=torch.bool), 1.5)
     with pytest.raises(ValueError, match="expected"):
         MultiScaleLoss()([Prediction(torch.zeros(1, 1, 3, 3), 2, "refine", "refine@2")], torch.ones(1, 1, 4, 4))
+
+
+@pytest.mark.parametrize("bad", ["loss.beta=-0.5", "loss.beta=.nan", "loss.beta=yes"])
+def test_config_refuses_a_bad_beta(tmp_path, bad):
+    from pathlib import Path
+
+    from frsnet.train.config import load_config
+
+    tiny = Path(__file__).resolve().parents[1] / "configs" / "tiny_test.yaml"
+    with pytest.raises(ValueError, match="loss.beta"):
+        load_config(tiny, [f"out_dir={tmp_path}", bad])
+    assert load_config(tiny, [f"out_dir={tmp_path}", "loss.beta=0.25"])["loss"]["beta"] == 0.25

@@ -89,6 +89,44 @@ def test_sigkill_then_resume_is_exact(tmp_path):
     assert [r["loss"] for r in k_rows] == [r["loss"] for r in r_rows]
 
 
+def test_sigterm_to_the_group_checkpoints_the_step_and_resume_is_exact(tmp_path):
+    # a scheduler signals the whole process group (DataLoader worker included): the trainer finishes
+    # the step, checkpoints and exports it, exits 143; resuming ends where an unbroken run ends
+    steps = 16
+    ref = tmp_path / "ref"
+    T.train(_cfg(ref, f"train.steps={steps}", "train.num_workers=1", f"debug.checksum_file={ref}/sum.txt"))
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "frsnet.cli.main", "train", "--config", str(TINY), f"out_dir={run}",
+           f"train.steps={steps}", "train.num_workers=1", "train.checkpoint_every=1000"]
+    err_path = tmp_path / "stderr.txt"
+    with open(err_path, "w") as err_file:
+        proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=err_file, start_new_session=True)
+    log = run / "train.csv"
+    deadline = time.time() + 120
+    while proc.poll() is None and time.time() < deadline and (not log.exists() or len(_rows(log)) < 3):
+        time.sleep(0.05)
+    assert proc.poll() is None, f"training ended (rc {proc.returncode}) before it was signalled"
+    os.killpg(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("training did not stop within 60 s of SIGTERM:\n" + err_path.read_text()[-4000:])
+    err = err_path.read_text()
+    assert proc.returncode == 143 and err.strip().endswith("frsnet: terminated"), err
+    assert "SIGTERM at step" in err and "internal error" not in err, err
+    at = T.load_checkpoint(run / "checkpoints" / "last.pt")["state"]["step"]
+    assert 3 <= at < steps
+    from frsnet.weights_io import read_metadata
+
+    assert read_metadata(run / "frsnet_aa_tiny.safetensors")["steps"] == at  # the weights of that step
+    out = subprocess.run(cmd + [f"debug.checksum_file={run}/sum.txt"], env=_env(), capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert (run / "sum.txt").read_text() == (ref / "sum.txt").read_text()
+    assert [r["loss"] for r in _rows(run / "train.csv")] == [r["loss"] for r in _rows(ref / "train.csv")]
+
+
 def test_nonfinite_guard_skips_then_stops(tmp_path, monkeypatch):
     calls = {"n": 0}
     real = T.MultiScaleLoss.forward

@@ -83,7 +83,7 @@ DEFAULTS: dict = {
         "ema": 0.0,                # decay of a weight EMA (frsnet.train.ema), e.g. 0.99; 0 disables it.
                                    # Every export also writes <stem>_ema[_step<N>].safetensors
     },
-    "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto"},
+    "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto", "beta": 1.0},
     # seeded training (frsnet.train.seeding): with probability prob a batch starts the iCFR loop at
     # init_scale from a corrupted ground truth, so the finer heads learn to correct a prior
     "seeding": dict(SEEDING_DEFAULTS),
@@ -226,6 +226,9 @@ def validate(cfg: dict) -> None:
         raise ValueError(f"train.device must be auto|cpu|cuda, got {t['device']!r}")
     if cfg["loss"]["gt_resize"] not in ("auto", "nearest", "area"):
         raise ValueError(f"loss.gt_resize must be auto|nearest|area, got {cfg['loss']['gt_resize']!r}")
+    b = cfg["loss"]["beta"]
+    if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or b < 0:
+        raise ValueError(f"loss.beta must be a finite number >= 0 (px of each scale; 0 = L1), got {b!r}")
     for sect in ("data", "val"):
         d = cfg[sect]
         if d.get("name") in (None, "none") and sect == "data":

@@ -17,7 +17,10 @@ Two ways of resizing (``gt_resize``):
 
 Smooth L1: ``l(x) = 0.5 x^2`` for ``|x| < 1``, ``|x| - 0.5`` otherwise (``torch``'s ``smooth_l1``
 with ``beta = 1``). The paper prints the quadratic branch as ``x * 0.5``; that is discontinuous at
-1 and is read as the usual Huber form, which is what every implementation uses.
+1 and is read as the usual Huber form, which is what every implementation uses. ``beta`` (px of
+each scale, default 1 as in the paper) moves the transition: a smaller one keeps a constant pull on
+sub-pixel errors (the quadratic branch's gradient fades as the error does; at 1/3 it covers every
+full-size error below 3 px).
 
 Valid ground truth: ``valid & (0 < gt < max_disp)`` at full resolution, ``max_disp`` in px of the
 input (the model's ``max_disparity`` by default). Each prediction's loss is the mean over its valid
@@ -63,9 +66,9 @@ FINEST_OUTPUT_WEIGHT = 0.6
 _TAG = re.compile(r"^head@(\d+)(?:/l(\d+))?$")
 
 
-def smooth_l1(x: Tensor) -> Tensor:
-    """Element-wise ``0.5 x^2`` if ``|x| < 1`` else ``|x| - 0.5`` (Huber, beta = 1)."""
-    return F.smooth_l1_loss(x, torch.zeros_like(x), reduction="none", beta=1.0)
+def smooth_l1(x: Tensor, beta: float = 1.0) -> Tensor:
+    """Element-wise ``0.5 x^2 / beta`` if ``|x| < beta`` else ``|x| - 0.5 beta`` (Huber; ``beta = 0``: L1)."""
+    return F.smooth_l1_loss(x, torch.zeros_like(x), reduction="none", beta=float(beta))
 
 
 def valid_mask(gt: Tensor, valid: Tensor | None, max_disp: float | None) -> Tensor:
@@ -176,13 +179,17 @@ class MultiScaleLoss(torch.nn.Module):
         weights: ``{tag: weight}`` overrides of :func:`default_weight`.
         max_disp: px at full resolution; ground truth at or above it is ignored (None: no bound).
         gt_resize: ``"auto"`` | ``"nearest"`` | ``"area"``.
+        beta: the Huber transition, px of each prediction's scale (1 = the paper; 0 = L1).
     """
 
     def __init__(self, weights: Mapping[str, float] | None = None, max_disp: float | None = None,
-                 gt_resize: str = "auto") -> None:
+                 gt_resize: str = "auto", beta: float = 1.0) -> None:
         super().__init__()
         if gt_resize not in GT_RESIZE_MODES:
             raise ValueError(f"gt_resize must be one of {GT_RESIZE_MODES}, got {gt_resize!r}")
+        if not (beta >= 0 and beta == beta):
+            raise ValueError(f"loss beta must be >= 0, got {beta}")
+        self.beta = float(beta)
         self.weights = dict(weights or {})
         self.max_disp = max_disp
         self.gt_resize = gt_resize
@@ -218,7 +225,7 @@ class MultiScaleLoss(torch.nn.Module):
             if n.item() == 0:
                 term = d.sum() * 0.0  # keeps every parameter in the graph (DDP needs a gradient for each)
             else:
-                term = (smooth_l1(d - g) * m).sum() / n
+                term = (smooth_l1(d - g, self.beta) * m).sum() / n
             parts[p.tag] = float(term.detach())
             total = total + weights[p.tag] * term
         return total, parts

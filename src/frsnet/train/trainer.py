@@ -42,6 +42,7 @@ from .checkpoint import (CKPT_FORMAT, _rng_state, _set_rng_state, load_checkpoin
 from .data import Augmented, build_data, collate, describe_data  # noqa: F401 (API)
 from .ema import WeightEMA
 from .loss import MultiScaleLoss, valid_mask
+from .signals import GracefulStop, ignore_sigterm
 from . import seeding as S
 from .validation import RealValidation, build_real_validation, validate  # noqa: F401 (validate: API)
 from .validation import autocast as _autocast
@@ -100,13 +101,17 @@ def train(cfg: dict) -> dict:
     dev_type = "cuda" if t["device"] == "cuda" or (t["device"] == "auto" and torch.cuda.is_available()) else "cpu"
     info = D.init_distributed(dev_type)
     device = torch.device(dev_type, info.local_rank) if dev_type == "cuda" else torch.device("cpu")
+    term = GracefulStop()  # SIGTERM: finish the step, checkpoint and export, then die of it (signals.py)
     try:
-        return _train(cfg, info, device, create_model, save_weights)
+        with term:
+            summary = _train(cfg, info, device, create_model, save_weights, term)
     finally:
         D.cleanup()
+    term.resignal()
+    return summary
 
 
-def _train(cfg, info, device, create_model, save_weights) -> dict:
+def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) -> dict:
     t = cfg["train"]
     out = Path(cfg["out_dir"])
     ck_dir = out / "checkpoints"
@@ -126,7 +131,8 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     if t["freeze_bn"]:  # before DDP wraps it; the statistics are the initial weights' (or the resumed ones)
         freeze_batchnorm(model)
     max_disp = cfg["loss"]["max_disp"] or float(model.max_disparity)
-    loss_fn = MultiScaleLoss(cfg["loss"]["weights"], max_disp=max_disp, gt_resize=cfg["loss"]["gt_resize"])
+    loss_fn = MultiScaleLoss(cfg["loss"]["weights"], max_disp=max_disp, gt_resize=cfg["loss"]["gt_resize"],
+                            beta=float(cfg["loss"]["beta"]))
     seeding = dict(cfg["seeding"])
     seed_prob = float(seeding.pop("prob"))
     seed_scale = seeding.pop("init_scale")
@@ -311,7 +317,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
     max_nonfinite = int(t["max_nonfinite"])
     run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, time.time(), 0
     deadline = time.time() + float(t["max_seconds"]) if t.get("max_seconds") else None
-    stop = False  # the wall-clock budget ran out (every rank agrees)
+    stop = False  # the wall-clock budget ran out or SIGTERM came (every rank agrees)
     micro = 0  # micro-batches of the current optimiser step seen so far (carried across epochs)
 
     while state["step"] < total_steps and not stop:
@@ -319,7 +325,7 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
         if isinstance(train_set, Augmented):
             train_set.epoch = state["epoch"]
         loader = DataLoader(train_set, batch_size=batch_size, sampler=sampler, drop_last=True,
-                            num_workers=int(t["num_workers"]), collate_fn=collate,
+                            num_workers=int(t["num_workers"]), collate_fn=collate, worker_init_fn=ignore_sigterm,
                             pin_memory=device.type == "cuda", persistent_workers=False)
         for batch in loader:
             left, right = batch["left"].to(device, non_blocking=True), batch["right"].to(device, non_blocking=True)
@@ -416,8 +422,9 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
                 run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, now, 0
             if val_every and state["step"] % val_every == 0 and state["step"] < total_steps:
                 run_validation()
-            if deadline is not None:
-                stop = D.all_reduce_max(1.0 if time.time() >= deadline else 0.0, device) > 0
+            if deadline is not None or term.armed:
+                late = term.requested or (deadline is not None and time.time() >= deadline)
+                stop = D.all_reduce_max(1.0 if late else 0.0, device) > 0
             if state["step"] % ck_every == 0 or state["step"] == total_steps or stop:
                 if info.is_main:
                     checkpoint()
@@ -428,13 +435,17 @@ def _train(cfg, info, device, create_model, save_weights) -> dict:
             state["pos"] = 0
     if bar is not None:
         bar.close()
-    if stop and info.is_main:
+    terminated = stop and D.all_reduce_max(1.0 if term.requested else 0.0, device) > 0
+    if terminated and info.is_main:  # a scheduler's grace period is short: no validation
+        print(f"frsnet train: SIGTERM at step {state['step']}: checkpoint and weights written, stopping "
+              "(the same command resumes)", file=sys.stderr)
+    elif stop and info.is_main:
         print(f"frsnet train: train.max_seconds={t['max_seconds']} reached at step {state['step']}: "
               "validating, exporting and stopping (the same command resumes)", file=sys.stderr)
 
-    metrics = run_validation() if val_enabled or real_enabled else None
+    metrics = run_validation() if (val_enabled or real_enabled) and not terminated else None
     if info.is_main:
-        if not (val_enabled or real_enabled):
+        if terminated or not (val_enabled or real_enabled):
             export_all(None, None)
         if ck_dir.joinpath("last.pt").is_file():
             checkpoint()  # records best_epe / last_val of the final validation
