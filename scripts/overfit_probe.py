@@ -34,11 +34,15 @@ def main() -> None:
     ap.add_argument("--weights", default="coarse05", choices=["default", "coarse05", "uniform"])
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--bn-eval", action="store_true", help="BatchNorm in eval mode (running stats)")
+    ap.add_argument("--beta", type=float, default=1.0, help="Huber transition, px of each scale (0 = L1)")
+    ap.add_argument("--mode", default="mixed", help="synthetic mode of the fixed pairs")
+    ap.add_argument("--train-only", default=None, metavar="PREFIX",
+                    help="train only the parameters whose name starts with PREFIX (e.g. refinement)")
     args = ap.parse_args()
     torch.manual_seed(0)
     torch.set_num_threads(1)
     model = create_model(args.model, weights=args.init)
-    ds = SyntheticStereoDataset(tuple(args.size), length=args.pairs, seed=args.seed, mode="mixed",
+    ds = SyntheticStereoDataset(tuple(args.size), length=args.pairs, seed=args.seed, mode=args.mode,
                                 max_disp=args.max_disp)
     items = [ds[i] for i in range(args.pairs)]
     L = torch.stack([it["left"] for it in items]); R = torch.stack([it["right"] for it in items])
@@ -51,8 +55,11 @@ def main() -> None:
         w = {t: (0.5 if "/" not in t else 0.2) for t in tags if t.startswith("head@") and not t.startswith("head@3")}
     elif args.weights == "uniform":
         w = {t: 1.0 for t in tags}
-    loss_fn = MultiScaleLoss(w, max_disp=float(model.max_disparity))
-    opt = torch.optim.Adam(model.parameters(), args.lr)
+    loss_fn = MultiScaleLoss(w, max_disp=float(model.max_disparity), beta=args.beta)
+    params = [p for n, p in model.named_parameters() if args.train_only is None or n.startswith(args.train_only)]
+    if not params:
+        raise SystemExit(f"no parameter starts with {args.train_only!r}")
+    opt = torch.optim.Adam(params, args.lr)
     gen = torch.Generator().manual_seed(1)
 
     def probe(step: int, extra: str) -> None:
@@ -67,6 +74,9 @@ def main() -> None:
             g, m = resize_ground_truth(G, mask, p.factor, "area")
             e = ((p.disp - g).abs() * p.factor)[m].mean()
             cols.append(f"{p.tag}={float(e):.2f}")
+        final = out[-1]  # full resolution: its bad-1 (% of valid px with error > 1 px)
+        bad1 = 100.0 * float(((final.disp - G).abs() > 1.0)[mask].float().mean())
+        cols.append(f"bad1={bad1:.1f}%")
         print(f"step {step:4d} {extra} | " + " ".join(cols), flush=True)
 
     t0 = time.time()

@@ -295,3 +295,25 @@ def test_accumulated_micro_batches_step_like_one_large_batch(tmp_path):
     assert [r["step"] for r in rows] == ["1", "2", "3"]
     with pytest.raises(ValueError, match="train.accumulate"):
         _cfg(tmp_path, "train.accumulate=0")
+
+
+def test_trainable_prefixes_train_only_those_parameters(tmp_path):
+    from safetensors.torch import load_file
+
+    # start from a few ordinary steps: at random init the heads' maps are all 0, where the refinement's
+    # relu(disp + residual) passes no gradient at all
+    T.train(_cfg(tmp_path / "warm", "train.steps=3", "val.every=0"))
+    start = tmp_path / "warm" / "frsnet_aa_tiny.safetensors"
+    T.train(_cfg(tmp_path / "run", "train.steps=3", f"init_weights={start}", "train.trainable=[refinement]",
+                 "train.freeze_bn=true", "val.every=0"))
+    before, after = load_file(str(start)), load_file(str(tmp_path / "run" / "frsnet_aa_tiny.safetensors"))
+    moved = {k for k in before if before[k].is_floating_point()
+             and not torch.equal(before[k].to(after[k].dtype), after[k])}
+    assert moved and all(k.startswith("refinement.") for k in moved), sorted(moved)[:5]
+    assert any(k.startswith("refinement.") and k.endswith("weight") for k in moved)
+
+
+@pytest.mark.parametrize("bad", ["train.trainable=[]", "train.trainable=refinement", "train.trainable=[nothing]"])
+def test_trainable_refuses_what_matches_nothing(tmp_path, bad):
+    with pytest.raises(ValueError, match="train.trainable"):
+        T.train(_cfg(tmp_path, "train.steps=1", bad, "val.every=0"))

@@ -80,6 +80,7 @@ DEFAULTS: dict = {
         "keep_checkpoints": 2,     # step-numbered checkpoints kept besides last.pt
         "max_seconds": None,       # wall-clock budget: checkpoint, validate and export, then stop
         "freeze_bn": False,        # BatchNorm in eval mode throughout (fixed statistics; affine still learns)
+        "trainable": None,         # parameter-name prefixes to train, e.g. [refinement]; the rest stays fixed
         "ema": 0.0,                # decay of a weight EMA (frsnet.train.ema), e.g. 0.99; 0 disables it.
                                    # Every export also writes <stem>_ema[_step<N>].safetensors
     },
@@ -217,6 +218,10 @@ def validate(cfg: dict) -> None:
         raise ValueError(f"train.max_seconds must be a positive number of seconds or null, got {ms!r}")
     if not isinstance(t.get("freeze_bn"), bool):
         raise ValueError(f"train.freeze_bn must be true or false, got {t.get('freeze_bn')!r}")
+    tr = t.get("trainable")
+    if tr is not None and (not isinstance(tr, (list, tuple)) or not tr
+                           or not all(isinstance(x, str) and x for x in tr)):
+        raise ValueError(f"train.trainable must be null or a non-empty list of parameter-name prefixes, got {tr!r}")
     e = t.get("ema")
     if isinstance(e, bool) or not isinstance(e, (int, float)) or not math.isfinite(e) or not 0 <= e < 1:
         raise ValueError(f"train.ema must be a decay in [0, 1) (0 disables it), got {e!r}")

@@ -43,6 +43,7 @@ from .data import Augmented, build_data, collate, describe_data  # noqa: F401 (A
 from .ema import WeightEMA
 from .loss import MultiScaleLoss, valid_mask
 from .signals import GracefulStop, ignore_sigterm
+from .trainable import select_trainable
 from . import seeding as S
 from .validation import RealValidation, build_real_validation, validate  # noqa: F401 (validate: API)
 from .validation import autocast as _autocast
@@ -130,6 +131,11 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     model.to(device).train()
     if t["freeze_bn"]:  # before DDP wraps it; the statistics are the initial weights' (or the resumed ones)
         freeze_batchnorm(model)
+    if t.get("trainable"):  # before DDP wraps it: DDP only reduces the gradients of trainable parameters
+        n = select_trainable(model, t["trainable"])
+        if info.is_main:
+            print(f"frsnet train: training {n} parameter tensors ({', '.join(t['trainable'])}), the rest fixed",
+                  file=sys.stderr)
     max_disp = cfg["loss"]["max_disp"] or float(model.max_disparity)
     loss_fn = MultiScaleLoss(cfg["loss"]["weights"], max_disp=max_disp, gt_resize=cfg["loss"]["gt_resize"],
                             beta=float(cfg["loss"]["beta"]))
