@@ -47,8 +47,13 @@ def main() -> None:
     args = ap.parse_args()
     tensors, meta = average(args.paths)
     if "frsnet" in meta:  # record where the average came from
+        from frsnet.weights_io import read_metadata
+
         info = json.loads(meta["frsnet"])
-        info["averaged_from"] = [p.name for p in args.paths]
+        info["soup"] = {
+            "averaged_from": [{"file": str(p), "steps": read_metadata(p).get("steps")} for p in args.paths],
+            "note": "uniform average of these snapshots; 'recipe', 'data' and 'steps' are the last one's",
+        }
         meta["frsnet"] = json.dumps(info)
     save_file(tensors, str(args.out), metadata=meta)
     print(f"{args.out}: mean of {len(args.paths)} snapshots")
