@@ -61,6 +61,13 @@
 # 3.0 -> 4.5 %; docs/model-card.md, session 9): the recipe is on a plateau. A 150-step probe with the
 # camera effects off (data.options.camera=none) was the one leg that kept ETH3D below the start (2.8 %;
 # 24.0 / 9.05 %): run it longer next, then the refinement or the frsnet_aa model.
+# Round 12 (session 10) ran camera-off legs with one more change each (288x576 batch 2; Huber beta 0.2,
+# loss.beta; lr 3e-5; only the refinement, train.trainable): every single snapshot stayed within about
+# a point of the start (23.0-24.0 % Middlebury, 9.1-9.8 % KITTI; refinement-only worse), but the plain
+# mean of 8 snapshots of these legs (frozen BatchNorm: they share the start's statistics;
+# scripts/average_weights.py) was better on 23 of 30 pairs and is bundled (22.8 / 8.99 / 3.9 %;
+# docs/model-card.md, session 10). Next: the same recipe from the soup, several short legs with fresh
+# seeds side by side, and a soup of their snapshots again.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -70,10 +77,10 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 20             # a fresh seed per round: rounds 1-11 used 0-19 (round 11: 16-19)
+  seed: 26             # a fresh seed per round: rounds 1-12 used 0-25 (round 12: 21-25)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
-  options: {photos: auto, camera: default}
+  options: {photos: auto, camera: none}  # round 12's legs all ran with the camera effects off
   vflip: 0.0
 val:
   name: synthetic
@@ -107,5 +114,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r12
+out_dir: runs/campaign_r14
 resume: auto

@@ -1,0 +1,54 @@
+"""scripts/average_weights.py (how the bundled soup was made): the mean of the files, integers kept."""
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "average_weights.py"
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("average_weights", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _write(path, seed, steps):
+    g = torch.Generator().manual_seed(seed)
+    t = {"a.weight": torch.randn(3, 4, generator=g).half(), "a.bias": torch.randn(4, generator=g),
+         "bn.num_batches_tracked": torch.tensor(seed, dtype=torch.int64)}
+    save_file(t, str(path), metadata={"frsnet": json.dumps({"model": "x", "steps": steps})})
+    return t
+
+
+def test_mean_matches_a_loop_reference_and_records_the_ingredients(tmp_path, monkeypatch):
+    mod = _load()
+    files = [tmp_path / f"s{i}.safetensors" for i in range(3)]
+    tensors = [_write(p, i + 1, 100 * (i + 1)) for i, p in enumerate(files)]
+    out = tmp_path / "soup.safetensors"
+    monkeypatch.setattr("sys.argv", ["average_weights.py", "--out", str(out), *map(str, files)])
+    mod.main()
+    soup = load_file(str(out))
+    for k in ("a.weight", "a.bias"):
+        ref = torch.zeros(tensors[0][k].shape)
+        for idx in range(ref.numel()):  # element by element
+            ref.view(-1)[idx] = sum(float(t[k].float().view(-1)[idx]) for t in tensors) / 3
+        assert soup[k].dtype == tensors[0][k].dtype
+        assert torch.allclose(soup[k].float(), ref.to(soup[k].dtype).float(), atol=1e-6)
+    assert int(soup["bn.num_batches_tracked"]) == 3  # integers: the last file's
+    from frsnet.weights_io import read_metadata
+
+    meta = read_metadata(out)
+    assert [x["steps"] for x in meta["soup"]["averaged_from"]] == [100, 200, 300]
+
+
+def test_refuses_files_with_different_keys(tmp_path):
+    mod = _load()
+    _write(tmp_path / "a.safetensors", 1, 1)
+    save_file({"other": torch.zeros(2)}, str(tmp_path / "b.safetensors"))
+    with pytest.raises(SystemExit, match="keys differ"):
+        mod.average([tmp_path / "a.safetensors", tmp_path / "b.safetensors"])
