@@ -102,15 +102,12 @@ def _three_passes(net):
 
 def _upscaled(net, factor: float):
     """Run ``net`` on inputs up-sampled by ``factor`` (bilinear); (B, 1, H, W) px at the input's width."""
-    import torch.nn.functional as F
-
-    from frsnet.eval.predictors import resize_disparity
+    from frsnet.eval.predictors import resize_disparity, resize_images
 
     def run(left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
         h, w = left.shape[-2:]
         size = (round(h * factor), round(w * factor))
-        up = [F.interpolate(x, size=size, mode="bilinear", align_corners=False).clamp_(0, 1) for x in (left, right)]
-        return resize_disparity(net(*up).float(), (h, w))
+        return resize_disparity(net(resize_images(left, size), resize_images(right, size)).float(), (h, w))
 
     return run
 

@@ -17,6 +17,7 @@ import torch
 from frsnet.data.synthetic import SyntheticStereoDataset
 from frsnet.registry import create_model
 from frsnet.train.loss import MultiScaleLoss, resize_ground_truth, valid_mask
+from frsnet.train.trainable import select_trainable
 
 
 def main() -> None:
@@ -56,10 +57,9 @@ def main() -> None:
     elif args.weights == "uniform":
         w = {t: 1.0 for t in tags}
     loss_fn = MultiScaleLoss(w, max_disp=float(model.max_disparity), beta=args.beta)
-    params = [p for n, p in model.named_parameters() if args.train_only is None or n.startswith(args.train_only)]
-    if not params:
-        raise SystemExit(f"no parameter starts with {args.train_only!r}")
-    opt = torch.optim.Adam(params, args.lr)
+    if args.train_only:  # the others keep no gradient, so Adam leaves them as they are
+        select_trainable(model, [args.train_only])
+    opt = torch.optim.Adam(model.parameters(), args.lr)
     gen = torch.Generator().manual_seed(1)
 
     def probe(step: int, extra: str) -> None:

@@ -187,7 +187,7 @@ class MultiScaleLoss(torch.nn.Module):
         super().__init__()
         if gt_resize not in GT_RESIZE_MODES:
             raise ValueError(f"gt_resize must be one of {GT_RESIZE_MODES}, got {gt_resize!r}")
-        if not (beta >= 0 and beta == beta):
+        if not beta >= 0:  # NaN fails too
             raise ValueError(f"loss beta must be >= 0, got {beta}")
         self.beta = float(beta)
         self.weights = dict(weights or {})

@@ -323,7 +323,7 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     max_nonfinite = int(t["max_nonfinite"])
     run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, time.time(), 0
     deadline = time.time() + float(t["max_seconds"]) if t.get("max_seconds") else None
-    stop = False  # the wall-clock budget ran out or SIGTERM came (every rank agrees)
+    stop = terminated = False  # the wall-clock budget ran out / SIGTERM came (every rank agrees)
     micro = 0  # micro-batches of the current optimiser step seen so far (carried across epochs)
 
     while state["step"] < total_steps and not stop:
@@ -428,9 +428,10 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
                 run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, now, 0
             if val_every and state["step"] % val_every == 0 and state["step"] < total_steps:
                 run_validation()
-            if deadline is not None or term.armed:
-                late = term.requested or (deadline is not None and time.time() >= deadline)
-                stop = D.all_reduce_max(1.0 if late else 0.0, device) > 0
+            if deadline is not None or term.armed:  # one collective: 2 = SIGTERM, 1 = out of time
+                why = 2.0 if term.requested else float(deadline is not None and time.time() >= deadline)
+                why = D.all_reduce_max(why, device)
+                stop, terminated = why > 0, why >= 2
             if state["step"] % ck_every == 0 or state["step"] == total_steps or stop:
                 if info.is_main:
                     checkpoint()
@@ -441,7 +442,6 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
             state["pos"] = 0
     if bar is not None:
         bar.close()
-    terminated = stop and D.all_reduce_max(1.0 if term.requested else 0.0, device) > 0
     if terminated and info.is_main:  # a scheduler's grace period is short: no validation
         print(f"frsnet train: SIGTERM at step {state['step']}: checkpoint and weights written, stopping "
               "(the same command resumes)", file=sys.stderr)
