@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from cli_helpers import run_inprocess
 from frsnet.eval.errormap import LOG_COLORS, error_image, normalised_error
 from frsnet.eval.evaluate import FilePredictor, PairError, evaluate, resize_disparity, write_reports
 from frsnet.io.pfm import write_pfm
@@ -124,10 +125,16 @@ def test_resize_disparity_scales_values():
 # ---------------------------------------------------------------- `frsnet evaluate` end to end
 
 
-def _cli(*args, cwd=None):
+def _subprocess_cli(*args, cwd=None):
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
     return subprocess.run([sys.executable, "-m", "frsnet.cli.main", "evaluate", *map(str, args), "--quiet"],
                           capture_output=True, text=True, env=env, cwd=cwd, timeout=300)
+
+
+def _cli(*args, cwd=None):
+    """``frsnet evaluate ARGS --quiet`` in this process (:mod:`cli_helpers`); ``_subprocess_cli`` for
+    the real entry point."""
+    return run_inprocess("evaluate", *args, "--quiet", cwd=cwd)
 
 
 def _write_rgb(path, arr):
@@ -181,7 +188,7 @@ def known_errors(tmp_path):
 def test_cli_predictions_known_errors(known_errors, tmp_path):
     root, preds = known_errors
     out = tmp_path / "out"
-    r = _cli("--dataset", "kitti2015", "--data-root", root, "--predictions", preds, "-o", out,
+    r = _subprocess_cli("--dataset", "kitti2015", "--data-root", root, "--predictions", preds, "-o", out,
              "--save-errors", "1")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())

@@ -12,6 +12,7 @@ import pytest
 import torch
 from PIL import Image
 
+from cli_helpers import run_inprocess
 from frsnet.data.datasets import build_dataset
 from frsnet.data.index import COLUMNS, IndexDataset, read_manifest
 from frsnet.eval.evaluate import safe_stem
@@ -184,10 +185,15 @@ def test_file_errors_when_read_name_the_line(index_root):
 # ---------------------------------------------------------------- `frsnet evaluate --dataset index`
 
 
-def _cli(*args):
+def _subprocess_cli(*args):
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", ""), "OMP_NUM_THREADS": "1"}
     return subprocess.run([sys.executable, "-m", "frsnet.cli.main", "evaluate", *map(str, args), "--quiet"],
                           capture_output=True, text=True, env=env, timeout=300)
+
+
+def _cli(*args):
+    """``frsnet evaluate ARGS --quiet`` in this process (:mod:`cli_helpers`)."""
+    return run_inprocess("evaluate", *args, "--quiet")
 
 
 ERRORS = {"kitti/a": 0.5, "kitti/b": 4.0, "mb/art": 2.5, "mb2001/map": 1.0, "eth/terrace": 3.5}
@@ -200,7 +206,7 @@ def test_cli_pools_per_dataset_and_prints_it_last(index_root, tmp_path):
     for name, (dense, _, _) in truth.items():  # known errors: a constant offset per pair
         write_pfm(preds / f"{safe_stem(name)}_disp.pfm", (dense + ERRORS[name]).astype(np.float32))
     out = tmp_path / "out"
-    r = _cli("--dataset", "index", "--data-root", root, "--predictions", preds, "-o", out)
+    r = _subprocess_cli("--dataset", "index", "--data-root", root, "--predictions", preds, "-o", out)
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["n_ok"] == 5 and list(s["groups"]) == ["KITTI", "Middlebury half", "Middlebury 2001", "ETH3D"]
