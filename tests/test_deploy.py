@@ -101,8 +101,8 @@ def test_cli_export_and_predict_backend(exported, tmp_path, capsys):
     outs = {}
     for backend in ("torch", "onnxruntime"):
         args = ["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / backend), "--npy",
-                "--model", "frsnet_aa_fast_tiny", "--weights", str(weights)]
-        if backend != "torch":
+                "--model", "frsnet_aa_fast_tiny", "--weights", str(weights), "--passes", "2"]
+        if backend != "torch":  # the graph runs two passes (predict's default, auto, cannot be traced)
             args += ["--backend", backend, "--onnx", str(onnx_path)]
         assert main(args) == 0, capsys.readouterr().err
         outs[backend] = np.load(tmp_path / backend / "l_disp.npy")

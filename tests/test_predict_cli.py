@@ -200,6 +200,8 @@ def _bad_cases(tmp_path):
         "pass_factor_nan": ([lp, rp, "--passes", 2, "--pass-factor", "nan"], "--pass-factor must be"),
         "init_scale_one_pass": ([lp, rp, "--passes", 1, "--init-scale", 12], "--init-scale needs --passes 2"),
         "seed_and_passes": ([lp, rp, "--seed", "sgbm", "--passes", 2], "exclude each other"),
+        "seed_and_auto": ([lp, rp, "--seed", "sgbm", "--passes", "auto"], "exclude each other"),
+        "auto_onnx": ([lp, rp, "--passes", "auto", "--backend", "onnxruntime"], "--passes auto decides per pair"),
         "seed_range_nan": ([lp, rp, "--seed", "sgbm", "--seed-max-disp", "nan"], "--seed-max-disp must be"),
         "min_conf_high": ([lp, rp, "--min-confidence", 1.5], "--min-confidence must be a finite number >= 0"),
         "min_conf_neg": ([lp, rp, "--min-confidence", -0.1], "--min-confidence must be"),
@@ -212,7 +214,7 @@ def _bad_cases(tmp_path):
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
          "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan",
-         "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_alone", "hybrid_and_seed", "hybrid_confidence"]
+         "seed_and_auto", "auto_onnx", "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_alone", "hybrid_and_seed", "hybrid_confidence"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -319,6 +321,34 @@ def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: ConstModel().eval())
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out2", "--passes", 2], capsys)
     assert rc == 2 and se.count("\n") == 1 and "seeded iCFR" in se
+
+
+def test_passes_value_outside_1_2_auto_is_a_usage_error(tmp_path, capsys):
+    lp, rp = make_pair(tmp_path / "in", "p")
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", 3], capsys)
+    assert rc == 2 and se.count("\n") == 1 and "choose 1, 2 or auto" in se
+    assert nothing_written(tmp_path / "out")
+
+
+@pytest.mark.parametrize("first, seeded", [(10.0, False), (50.0, True)])
+def test_auto_passes_let_the_half_size_pass_decide(tmp_path, capsys, monkeypatch, first, seeded):
+    """``--passes auto``: the half-size pass runs; the full-size pass starts from zero where that
+    pass (up-sampled: twice its values) stays within 64 px, else it is seeded."""
+    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    calls = []
+
+    def forward(left, right, init_disp=None, init_scale=None):
+        calls.append((tuple(left.shape[-2:]), init_scale))
+        return torch.full((left.shape[0], 1, *left.shape[-2:]), first)  # px of the input it saw
+
+    net.forward = forward
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
+    lp, rp = make_pair(tmp_path / "in", "p")
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", "auto"], capsys)
+    assert rc == 0, se
+    m2 = 2 * net.pad_multiple
+    assert len(calls) == 2 and calls[0] == ((-(-40 // m2) * m2 // 2, -(-60 // m2) * m2 // 2), None)
+    assert calls[1][0] == (40, 60) and (calls[1][1] is not None) == seeded
 
 
 def test_sgbm_seed_starts_the_network_at_the_init_scale(tmp_path, capsys, monkeypatch):

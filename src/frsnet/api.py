@@ -135,7 +135,7 @@ def passes_for_max_disp(model: nn.Module, max_disp: float | None) -> int:
     return 1 if max_disp <= ONE_PASS_MAX_DISP else 2
 
 
-def default_passes(model: nn.Module) -> int:
+def default_passes(model: nn.Module) -> int | str:
     """:data:`~frsnet.registry.DEFAULT_PASSES` for a model that can be seeded (an FRSNet), else 1."""
     return DEFAULT_PASSES if hasattr(model, "reach") else 1
 

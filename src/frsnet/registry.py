@@ -8,8 +8,12 @@ from torch import nn
 
 #: The model that predict, evaluate and the demo use when none is named (docs/model-card.md says why).
 DEFAULT_MODEL = "frsnet_aa_fast"
-DEFAULT_PASSES = 2
-"""Network passes ``frsnet predict``/``evaluate`` and ``frsnet.predict`` use unless told (1 or 2)."""
+DEFAULT_PASSES = "auto"
+"""Network passes ``frsnet predict``/``evaluate`` and ``frsnet.predict`` use unless told (1, 2 or
+``"auto"``). ``"auto"`` (since session 11): the half-size pass of two runs, and the full-size pass is
+seeded by it only where it finds disparities beyond 64 px, else it runs from zero as one pass
+(:class:`~frsnet.models.passes.AutoPasses`; one pass is the more precise on small disparities,
+docs/predict.md). Exported graphs and tiled pairs run two passes for it."""
 
 _BUILDERS: dict[str, Callable[..., nn.Module]] = {}
 _TEST_ONLY: set[str] = set()

@@ -57,14 +57,39 @@ def add_resize_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def passes_arg(value: str) -> int | str:
+    """``--passes`` values: ``1``, ``2`` or ``auto`` (argparse type)."""
+    v = str(value).strip().lower()
+    if v in ("1", "2"):
+        return int(v)
+    if v == "auto":
+        return "auto"
+    raise argparse.ArgumentTypeError(f"invalid choice: {value!r} (choose 1, 2 or auto)")
+
+
+def graph_passes(passes: int | str | None, option: str = "--passes") -> int:
+    """The fixed passes of an exported graph (ONNX) for a ``--passes`` value: the default's ``auto``
+    becomes 2 (a traced graph cannot branch on the first pass's result); an explicit ``auto`` is a
+    CLIError."""
+    from frsnet.registry import DEFAULT_PASSES
+
+    if passes == "auto":
+        raise CLIError(f"{option} auto decides per pair and needs --backend torch; an exported graph "
+                       "runs a fixed 1 or 2")
+    if passes is None:
+        return 2 if DEFAULT_PASSES == "auto" else int(DEFAULT_PASSES)
+    return int(passes)
+
+
 def add_pass_options(parser: argparse.ArgumentParser) -> None:
     from frsnet.registry import DEFAULT_PASSES
 
     g = parser.add_argument_group("passes and seeds (seeded iCFR)")
-    g.add_argument("--passes", type=int, default=None, choices=[1, 2],
+    g.add_argument("--passes", type=passes_arg, default=None, metavar="{1,2,auto}",
                    help="2: a pass at 1/--pass-factor resolution seeds the full-resolution pass, for "
-                        f"disparities beyond what one pass reaches (default {DEFAULT_PASSES} for FRSNet "
-                        "models, 1 for the single-scale baselines)")
+                        "disparities beyond what one pass reaches; auto: that first pass decides, one "
+                        "full-size pass from zero where it finds nothing beyond 64 px, else the seeded "
+                        f"one (default {DEFAULT_PASSES} for FRSNet models, 1 for the single-scale baselines)")
     g.add_argument("--pass-factor", type=float, default=2.0, metavar="F",
                    help="down-scaling of the first of two passes (default 2)")
     g.add_argument("--init-scale", type=int, default=None, metavar="S",
@@ -85,8 +110,8 @@ def check_pass_options(args) -> None:
     """CLIError for bad ``--passes`` / ``--seed`` values, before any work."""
     if not (math.isfinite(args.pass_factor) and args.pass_factor > 1):
         raise CLIError(f"--pass-factor must be a number > 1, got {args.pass_factor}")
-    if args.seed_method != "none" and args.passes == 2:
-        raise CLIError("--seed sgbm and --passes 2 exclude each other (the seed replaces the first pass)")
+    if args.seed_method != "none" and args.passes in (2, "auto"):
+        raise CLIError(f"--seed sgbm and --passes {args.passes} exclude each other (the seed replaces the first pass)")
     if args.hybrid != "none" and args.seed_method != "none":
         raise CLIError("--hybrid sgbm and --seed sgbm exclude each other (choose one way to use SGBM)")
     if args.init_scale is not None and args.passes == 1 and args.seed_method == "none":

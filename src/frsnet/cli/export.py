@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import CLIError, add_model_options
+from .common import CLIError, add_model_options, graph_passes
 
 
 def add_parser(sub) -> None:
@@ -13,15 +13,14 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FILE.onnx", help="the ONNX file to write")
     add_model_options(p)
     p.add_argument("--passes", type=int, default=None, choices=[1, 2],
-                   help="1, or 2 (a half-size pass seeds the full one; the predict default)")
+                   help="1, or 2 (a half-size pass seeds the full one; default 2: predict's default 'auto' "
+                        "decides per pair, which a traced graph cannot)")
     p.add_argument("--fixed", nargs=2, type=int, default=None, metavar=("H", "W"),
                    help="a graph fixed to H x W (multiples of the size multiple) instead of dynamic sizes")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from frsnet.registry import DEFAULT_PASSES
-
     out = Path(args.output)
     if out.suffix.lower() != ".onnx":
         raise CLIError(f"-o {out}: the output must end in .onnx")
@@ -38,7 +37,7 @@ def run(args) -> int:
     model = _load_model(args, "cpu")
     if not hasattr(model, "pad_multiple"):
         raise CLIError(f"--model {args.model}: only FRSNet models can be exported (seeded iCFR, padding contract)")
-    passes = DEFAULT_PASSES if args.passes is None else args.passes
+    passes = graph_passes(args.passes)
     m = size_multiple(model, passes)
     if args.fixed and (args.fixed[0] % m or args.fixed[1] % m or min(args.fixed) < 1):
         raise CLIError(f"--fixed {args.fixed[0]} {args.fixed[1]}: both must be positive multiples of {m}")

@@ -49,6 +49,7 @@ from .common import (
     add_pass_options,
     add_resize_options,
     check_pass_options,
+    graph_passes,
     resolve_device,
     resolve_weights,
     wrap_passes,
@@ -255,7 +256,6 @@ def _onnx_model(args, device):
     try:
         if path is None:
             from frsnet.deploy.onnx_export import export_onnx
-            from frsnet.registry import DEFAULT_PASSES
 
             try:
                 import onnx  # noqa: F401
@@ -269,7 +269,7 @@ def _onnx_model(args, device):
             path = str(Path(tmp.name) / "model.onnx")
             print(f"frsnet: note: exporting {args.model} to ONNX for --backend {args.backend} (save it with "
                   "`frsnet export` and pass --onnx to skip this)", file=sys.stderr)
-            export_onnx(base, path, passes=DEFAULT_PASSES if args.passes is None else args.passes)
+            export_onnx(base, path, passes=graph_passes(args.passes))
         try:
             model = OnnxStereo(path, args.backend, threads=torch.get_num_threads(), precision=args.precision)
         except BackendUnavailable as exc:
@@ -278,9 +278,9 @@ def _onnx_model(args, device):
             raise CLIError(f"--onnx {path}: {exc}") from None
         except Exception as exc:  # the runtime's own error types
             raise CLIError(f"--onnx {path}: {args.backend} cannot load it: {' '.join(str(exc).split())}") from None
-        graph_passes = int(model.metadata.get("frsnet.passes", "0"))
-        if args.passes is not None and args.passes != graph_passes:
-            raise CLIError(f"--passes {args.passes}: the graph {path} runs {graph_passes} pass(es); export another")
+        n_graph = int(model.metadata.get("frsnet.passes", "0"))
+        if args.passes is not None and graph_passes(args.passes) != n_graph:
+            raise CLIError(f"--passes {args.passes}: the graph {path} runs {n_graph} pass(es); export another")
         return model
     finally:
         if tmp is not None:
@@ -319,6 +319,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.backend != "torch":
         if args.sequence or args.seed_method != "none":
             raise CLIError(f"--backend {args.backend} runs an exported graph: --sequence and --seed need --backend torch")
+        if args.passes == "auto":
+            graph_passes(args.passes)  # CLIError: a graph runs a fixed number of passes
         if args.onnx is not None and not Path(args.onnx).is_file():
             raise CLIError(f"--onnx {args.onnx}: no such file")
     elif args.onnx is not None:

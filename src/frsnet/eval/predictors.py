@@ -82,6 +82,19 @@ class NetworkPredictor:
         self.max_side = max_side
         self.last_confidence: np.ndarray | None = None  # (H, W) in [0, 1] when net returns (disp, conf)
 
+    @property
+    def last_passes(self) -> int | None:
+        """The passes an :class:`~frsnet.models.passes.AutoPasses` inside ``net`` (through wrappers'
+        ``inner`` / ``model``) chose for the last pair; ``None`` for any other network."""
+        net = self.net
+        for _ in range(6):
+            if net is None:
+                return None
+            if getattr(net, "last_passes", None) is not None:
+                return int(net.last_passes)
+            net = getattr(net, "inner", None) or getattr(net, "model", None)
+        return None
+
     def _forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
         with torch.inference_mode():
             if self.dtype is not None:
