@@ -416,7 +416,7 @@ def test_cli_max_disp_picks_passes_per_pair(index_root, tmp_path):
 
 
 def test_cli_auto_passes_report_each_pairs_choice(index_root, tmp_path, monkeypatch):
-    """The default ``--passes auto`` writes the passes it chose per pair into per_image.csv: a
+    """``--passes auto`` writes the passes it chose per pair into per_image.csv: a
     network whose half-size pass answers 40 px (80 px full size) gets two, one answering 10 px one."""
     import frsnet.models.passes as P
 
@@ -426,7 +426,7 @@ def test_cli_auto_passes_report_each_pairs_choice(index_root, tmp_path, monkeypa
     for half_px, want in ((40.0, "2"), (10.0, "1")):
         monkeypatch.setattr(P.TwoPass, "seed", lambda self, left, right, v=half_px: torch.full(
             (left.shape[0], 1, *left.shape[-2:]), 2 * v))  # the up-sampled first pass, full-size px
-        r = _cli(*common, "-o", tmp_path / want)
+        r = _cli(*common, "--passes", "auto", "-o", tmp_path / want)
         assert r.returncode == 0, r.stderr
         assert json.loads((tmp_path / want / "summary.json").read_text())["passes"] == "auto"
         rows = list(csv.DictReader(open(tmp_path / want / "per_image.csv")))

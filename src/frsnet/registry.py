@@ -8,12 +8,11 @@ from torch import nn
 
 #: The model that predict, evaluate and the demo use when none is named (docs/model-card.md says why).
 DEFAULT_MODEL = "frsnet_aa_fast"
-DEFAULT_PASSES = "auto"
+DEFAULT_PASSES = 2
 """Network passes ``frsnet predict``/``evaluate`` and ``frsnet.predict`` use unless told (1, 2 or
-``"auto"``). ``"auto"`` (since session 11): the half-size pass of two runs, and the full-size pass is
-seeded by it only where it finds disparities beyond 64 px, else it runs from zero as one pass
-(:class:`~frsnet.models.passes.AutoPasses`; one pass is the more precise on small disparities,
-docs/predict.md). Exported graphs and tiled pairs run two passes for it."""
+``"auto"``). Session 11 tried ``"auto"`` as the default (:class:`~frsnet.models.passes.AutoPasses`):
+better on devval ETH3D, equal on Middlebury and KITTI, worse on Middlebury 2001 and on Motorcycle
+(EPE 2.37 -> 2.85 px at 640 px, where disparities stay below 64 px): two passes stay the default."""
 
 _BUILDERS: dict[str, Callable[..., nn.Module]] = {}
 _TEST_ONLY: set[str] = set()
