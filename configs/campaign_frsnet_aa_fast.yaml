@@ -68,6 +68,11 @@
 # scripts/average_weights.py) was better on 23 of 30 pairs and is bundled (22.8 / 8.99 / 3.9 %;
 # docs/model-card.md, session 10). Next: the same recipe from the soup, several short legs with fresh
 # seeds side by side, and a soup of their snapshots again.
+# Round 14 (session 11) did that (data.seed 27-29, 200 / 200 / 150 steps, runs/r14_s27-29): every snapshot
+# stayed in the band of the single snapshots (22.0-23.8 % Middlebury, 9.1-10.1 % KITTI, ETH3D worse), and
+# their soups came back to the start's figures, no better (docs/model-card.md, session 11): not bundled.
+# More seeds of this recipe will not move the soup; the next round needs a change to what the heads learn
+# (their sub-pixel precision), not more samples of the same noise. Fresh seed 30, out_dir runs/campaign_r15.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -77,7 +82,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 26             # a fresh seed per round: rounds 1-12 used 0-25 (round 12: 21-25)
+  seed: 30             # a fresh seed per round: rounds 1-14 used 0-29 (round 14: 27-29)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none}  # round 12's legs all ran with the camera effects off
@@ -114,5 +119,5 @@ loss:
   weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r14
+out_dir: runs/campaign_r15
 resume: auto
