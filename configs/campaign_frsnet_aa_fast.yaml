@@ -72,7 +72,11 @@
 # stayed in the band of the single snapshots (22.0-23.8 % Middlebury, 9.1-10.1 % KITTI, ETH3D worse), and
 # their soups came back to the start's figures, no better (docs/model-card.md, session 11): not bundled.
 # More seeds of this recipe will not move the soup; the next round needs a change to what the heads learn
-# (their sub-pixel precision), not more samples of the same noise. Fresh seed 30, out_dir runs/campaign_r15.
+# (their sub-pixel precision), not more samples of the same noise. A last probe did change it: the DEFAULT
+# loss weights (coarse iCFR outputs 0.1 / their levels 0.05, frsnet/train/loss.py) instead of the 0.5 / 0.2
+# every recipe carried since session 1 (to leave the constant-disparity plateau): step 100 (runs/r14_lw,
+# data.seed 30) gave 22.3 / 8.76 / 3.1 % and Middlebury bad-1 41.9 % (soup 22.8 / 8.99 / 3.9 / 44.6 %) and
+# is bundled. So this file now trains with the default weights. Next: round 15 from it, fresh seed 31.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -82,7 +86,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 30             # a fresh seed per round: rounds 1-14 used 0-29 (round 14: 27-29)
+  seed: 31             # a fresh seed per round: rounds 1-14 used 0-30 (round 14: 27-30)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none}  # round 12's legs all ran with the camera effects off
@@ -116,7 +120,7 @@ train:
   checkpoint_every: 50
   keep_checkpoints: 1
 loss:
-  weights: {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2, "head@6/l2": 0.2}
+  weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
 out_dir: runs/campaign_r15
