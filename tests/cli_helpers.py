@@ -8,21 +8,14 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 from types import SimpleNamespace
 
 
-def run_inprocess(*argv, cwd=None) -> SimpleNamespace:
+def run_inprocess(*argv) -> SimpleNamespace:
     """``frsnet ARGV...`` in this process -> ``(returncode, stdout, stderr)``, like ``subprocess.run``."""
     from frsnet.cli.main import main
 
     out, err = io.StringIO(), io.StringIO()
-    here = os.getcwd()
-    try:
-        if cwd is not None:
-            os.chdir(cwd)
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            rc = main([str(a) for a in argv])
-    finally:
-        os.chdir(here)
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
     return SimpleNamespace(returncode=rc, stdout=out.getvalue(), stderr=err.getvalue())

@@ -188,7 +188,7 @@ def test_an_isolated_case_runs_the_exported_graph(tmp_path):
     import frsnet
 
     path = tmp_path / "m.onnx"
-    export_onnx(frsnet.create_model("frsnet_aa_fast_tiny").eval(), path, passes=1)
+    export_onnx(frsnet.create_model("frsnet_aa_tiny").eval(), path, passes=1)  # TINY_SPEC's model, deformable convs
     spec = {**TINY_SPEC, "backend": "onnxruntime", "onnx": str(path), "runs": 1, "warmup": 0, "count_flops": False}
     rec = profile.run_case_isolated(spec)
     assert rec["status"] == "ok" and rec["backend"] == "onnxruntime" and rec["peak_mem_bytes"] > 0, rec

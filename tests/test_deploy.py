@@ -102,7 +102,7 @@ def test_cli_export_and_predict_backend(exported, tmp_path, capsys):
     for backend in ("torch", "onnxruntime"):
         args = ["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / backend), "--npy",
                 "--model", "frsnet_aa_fast_tiny", "--weights", str(weights), "--passes", "2"]
-        if backend != "torch":  # the graph runs two passes (predict's default, auto, cannot be traced)
+        if backend != "torch":  # the graph runs two passes, as the torch run is told to
             args += ["--backend", backend, "--onnx", str(onnx_path)]
         assert main(args) == 0, capsys.readouterr().err
         outs[backend] = np.load(tmp_path / backend / "l_disp.npy")

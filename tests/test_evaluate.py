@@ -125,16 +125,16 @@ def test_resize_disparity_scales_values():
 # ---------------------------------------------------------------- `frsnet evaluate` end to end
 
 
-def _subprocess_cli(*args, cwd=None):
+def _subprocess_cli(*args):
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
     return subprocess.run([sys.executable, "-m", "frsnet.cli.main", "evaluate", *map(str, args), "--quiet"],
-                          capture_output=True, text=True, env=env, cwd=cwd, timeout=300)
+                          capture_output=True, text=True, env=env, timeout=300)
 
 
-def _cli(*args, cwd=None):
+def _cli(*args):
     """``frsnet evaluate ARGS --quiet`` in this process (:mod:`cli_helpers`); ``_subprocess_cli`` for
     the real entry point."""
-    return run_inprocess("evaluate", *args, "--quiet", cwd=cwd)
+    return run_inprocess("evaluate", *args, "--quiet")
 
 
 def _write_rgb(path, arr):

@@ -67,14 +67,14 @@ def passes_arg(value: str) -> int | str:
     raise argparse.ArgumentTypeError(f"invalid choice: {value!r} (choose 1, 2 or auto)")
 
 
-def graph_passes(passes: int | str | None, option: str = "--passes") -> int:
-    """The fixed passes of an exported graph (ONNX) for a ``--passes`` value: the default's ``auto``
-    becomes 2 (a traced graph cannot branch on the first pass's result); an explicit ``auto`` is a
-    CLIError."""
+def graph_passes(passes: int | str | None) -> int:
+    """The fixed passes of an exported graph (ONNX) for a ``--passes`` value (``None``: the default;
+    a default of ``auto`` would become 2). ``auto`` itself is a CLIError: a traced graph cannot
+    branch on the first pass's result."""
     from frsnet.registry import DEFAULT_PASSES
 
     if passes == "auto":
-        raise CLIError(f"{option} auto decides per pair and needs --backend torch; an exported graph "
+        raise CLIError("--passes auto decides per pair and needs --backend torch; an exported graph "
                        "runs a fixed 1 or 2")
     if passes is None:
         return 2 if DEFAULT_PASSES == "auto" else int(DEFAULT_PASSES)

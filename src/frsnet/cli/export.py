@@ -13,8 +13,7 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FILE.onnx", help="the ONNX file to write")
     add_model_options(p)
     p.add_argument("--passes", type=int, default=None, choices=[1, 2],
-                   help="1, or 2 (a half-size pass seeds the full one; default 2: predict's default 'auto' "
-                        "decides per pair, which a traced graph cannot)")
+                   help="1, or 2 (a half-size pass seeds the full one; the predict default)")
     p.add_argument("--fixed", nargs=2, type=int, default=None, metavar=("H", "W"),
                    help="a graph fixed to H x W (multiples of the size multiple) instead of dynamic sizes")
     p.set_defaults(func=run)

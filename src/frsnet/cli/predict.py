@@ -319,8 +319,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.backend != "torch":
         if args.sequence or args.seed_method != "none":
             raise CLIError(f"--backend {args.backend} runs an exported graph: --sequence and --seed need --backend torch")
-        if args.passes == "auto":
-            graph_passes(args.passes)  # CLIError: a graph runs a fixed number of passes
+        graph_passes(args.passes)  # CLIError for auto, before any work: a graph runs fixed passes
         if args.onnx is not None and not Path(args.onnx).is_file():
             raise CLIError(f"--onnx {args.onnx}: no such file")
     elif args.onnx is not None:
