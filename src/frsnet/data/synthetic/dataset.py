@@ -19,14 +19,16 @@ MODES = ("layers", "photo", "mixed")
 
 def generate(rng: np.random.Generator, height: int, width: int, mode: str = "layers",
              max_disp: float | None = None, scene: str | None = None, photometric_noise: bool = True,
-             photos: list[np.ndarray] | PhotoFolder | None = None, camera=None, camera_key=None) -> StereoSample:
+             photos: list[np.ndarray] | PhotoFolder | None = None, camera=None, camera_key=None,
+             supersample: int = 1) -> StereoSample:
     """One pair: ``mode`` in ``layers|photo|mixed`` (mixed: 70 % layers, 30 % photo); ``scene``
     (layers only) in ``driving|indoor|random`` or ``None`` for a random choice.
 
     ``photos``: a list of photos, a :class:`~.photos.PhotoFolder` (the pair draws its own few from
     it with ``rng``) or ``None`` (scikit-image's). ``camera``: ``None``/``"none"``, ``"default"``
     or ``{effect: probability}`` (``camera.py``); its effects draw from streams keyed by
-    ``camera_key`` (ints; ``None``: one drawn from ``rng``).
+    ``camera_key`` (ints; ``None``: one drawn from ``rng``). ``supersample``: the photo pairs'
+    render factor (:func:`~.single_photo.generate_photo`); layered pairs ignore it.
     """
     if mode not in MODES:
         raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
@@ -41,7 +43,7 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
         photos = photos.draw(rng, 1 if mode == "photo" else PHOTOS_PER_PAIR)
     if mode == "photo":
         return generate_photo(rng, height, width, max_disp, photometric_noise, photos=photos, antialias=folder,
-                              camera=cam)
+                              camera=cam, supersample=supersample)
     if scene is None:
         scene = SCENES[rng.integers(len(SCENES))]
     return generate_layers(rng, height, width, max_disp, scene, photometric_noise, photos=photos, camera=cam)
@@ -90,12 +92,15 @@ class SyntheticStereoDataset(Dataset):
     * ``max_disp_dist``: how a ``max_disp`` range ``[lo, hi]`` is drawn per pair: ``"uniform"``
       (as always) or ``"log"`` (log-uniform: as many pairs in ``[8, 16]`` px as in ``[64, 128]``,
       so small-disparity scenes, e.g. ETH3D's, are not a minority). Same stream either way.
+    * ``supersample``: ``k >= 1``; photo pairs are rendered at ``k`` times the size and reduced by
+      ``k x k`` block means, so both views are equally band-limited (``1``: as always; about ``k**2``
+      times the render time).
     """
 
     def __init__(self, size: tuple[int, int] = (256, 512), length: int = 10000, seed: int = 0,
                  mode: str = "layers", max_disp: float | None = None, scene: str | None = None,
                  photometric: bool = True, photos: str = "skimage", camera="none",
-                 max_disp_dist: str = "uniform"):
+                 max_disp_dist: str = "uniform", supersample: int = 1):
         if mode not in MODES:
             raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
         if scene is not None and scene not in SCENES:
@@ -110,6 +115,9 @@ class SyntheticStereoDataset(Dataset):
         if max_disp_dist not in MAX_DISP_DISTS:
             raise ValueError(f"unknown max_disp_dist {max_disp_dist!r}; choose one of {MAX_DISP_DISTS}")
         self.max_disp_dist = max_disp_dist
+        if isinstance(supersample, bool) or int(supersample) != supersample or supersample < 1:
+            raise ValueError(f"supersample must be an integer >= 1, got {supersample!r}")
+        self.supersample = int(supersample)
         self.scene, self.photometric = scene, photometric
         self.photos = photo_source(photos)
         self.camera = parse_camera(camera)
@@ -133,7 +141,7 @@ class SyntheticStereoDataset(Dataset):
         rng = np.random.default_rng([self.seed, int(index)])
         return generate(rng, *self.size, mode=self.mode, max_disp=self.pair_max_disp(index), scene=self.scene,
                         photometric_noise=self.photometric, photos=photos_for(self.photos),
-                        camera=self.camera, camera_key=[self.seed, int(index)])
+                        camera=self.camera, camera_key=[self.seed, int(index)], supersample=self.supersample)
 
     def __getitem__(self, index: int) -> dict:
         s = self.sample(index)

@@ -76,6 +76,53 @@ class RenderedPair:
     ids_right: np.ndarray
 
 
+def downsample_pair(pair: RenderedPair, factor: int) -> RenderedPair:
+    """A pair rendered at ``factor`` times the size, reduced to its own size as a sensor would.
+
+    The views are the mean of each ``factor x factor`` block (both views integrate the same area, so
+    neither keeps detail the other lost: the right view of a forward warp is interpolated, the left
+    one is not, and at the rendered size that difference is a fraction of a pixel's blur). The
+    disparity of a block that shows one surface is the mean of its samples (exact for a plane: the
+    value at the block's centre); a block across a depth edge takes the disparity of the sample whose
+    surface covers most of the block (the first of them on a tie), so edges stay sharp and no
+    disparity between two surfaces is invented. All disparities are divided by ``factor``; ``noc``
+    holds where every sample is visible; ``ids_*`` are those of the chosen sample (left) and of the
+    block's first sample (right).
+
+    Args:
+        pair: views ``(f*H, f*W, 3)``, ``disp``/``noc``/``ids_*`` ``(f*H, f*W)``, disparity in px of
+            that size; ``factor`` ``f >= 1`` (1 returns ``pair`` itself).
+
+    Returns:
+        the pair at ``(H, W)``, disparity in px of ``(H, W)``.
+    """
+    f = int(factor)
+    if f < 1:
+        raise ValueError(f"supersample factor must be >= 1, got {factor}")
+    if f == 1:
+        return pair
+    hh, ww = pair.disp.shape
+    if hh % f or ww % f:
+        raise ValueError(f"a {hh}x{ww} render does not split into {f}x{f} blocks")
+    h, w = hh // f, ww // f
+
+    def blocks(a: np.ndarray) -> np.ndarray:  # (f*H, f*W, ...) -> (H, W, f*f, ...)
+        b = a.reshape(h, f, w, f, *a.shape[2:]).swapaxes(1, 2)
+        return b.reshape(h, w, f * f, *a.shape[2:])
+
+    left = blocks(pair.left).mean(axis=2, dtype=np.float32)
+    right = blocks(pair.right).mean(axis=2, dtype=np.float32)
+    ids, d = blocks(pair.ids_left), blocks(pair.disp)
+    votes = (ids[:, :, :, None] == ids[:, :, None, :]).sum(axis=3)  # (H, W, f*f): samples sharing each one's surface
+    pick = np.argmax(votes, axis=2)[..., None]
+    one_surface = (votes == f * f).all(axis=2)
+    disp = np.where(one_surface, d.mean(axis=2), np.take_along_axis(d, pick, 2)[..., 0]) / np.float32(f)
+    noc = blocks(pair.noc).all(axis=2)
+    ids_left = np.take_along_axis(ids, pick, 2)[..., 0]
+    ids_right = pair.ids_right[::f, ::f]
+    return RenderedPair(left, right, disp.astype(np.float32), noc, ids_left, ids_right)
+
+
 def finish(rng: np.random.Generator, pair: RenderedPair, photometric_noise: bool, camera=None,
            size: tuple[int, int] | None = None, clip: bool = True) -> StereoSample:
     """Camera effects (``camera``: a :class:`~.camera.Camera` or ``None``) and photometric differences.

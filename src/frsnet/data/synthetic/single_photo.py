@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .photos import natural_images
-from .sample import RenderedPair, StereoSample, default_max_disp, finish, visible_mask
+from .sample import RenderedPair, StereoSample, default_max_disp, downsample_pair, finish, visible_mask
 from .textures import _bilinear, _box_blur, _resize, noise_bank, value_noise
 
 
@@ -36,7 +36,8 @@ def _segments(img: np.ndarray, rng: np.random.Generator, n_segments: int) -> np.
 
 def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: float | None = None,
                    photometric_noise: bool = True, image: np.ndarray | None = None,
-                   photos: list[np.ndarray] | None = None, antialias: bool = False, camera=None) -> StereoSample:
+                   photos: list[np.ndarray] | None = None, antialias: bool = False, camera=None,
+                   supersample: int = 1) -> StereoSample:
     """A pair from one photograph (Watson et al. 2020) with a random piecewise-planar disparity.
 
     The disparity is a smooth global plane (often growing towards the bottom) plus a random plane
@@ -48,6 +49,9 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     ``image`` fixes the photo; else one of ``photos`` (``None``: :func:`~.photos.natural_images`).
     ``antialias``: box-filter the crop before shrinking it 2x or more (large photos; off
     for scikit-image's, as it always was). ``camera``: a :class:`~.camera.Camera` or ``None``.
+    ``supersample`` ``k``: render the pair at ``k`` times the size (crop, segments, planes and warp)
+    and reduce both views by ``k x k`` block means (:func:`~.sample.downsample_pair`), so the two
+    views are equally band-limited; ``1`` (the default) is the pair as it always was.
     """
     if height < 4 or width < 4:
         raise ValueError(f"image size must be at least 4x4, got {height}x{width}")
@@ -55,6 +59,11 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     size = (height, width)
     if camera is not None:  # a stretching camera renders a source it resamples to (height, width)
         height, width, max_disp = camera.source_size(height, width, max_disp)
+    k = int(supersample)
+    if k < 1:
+        raise ValueError(f"supersample must be an integer >= 1, got {supersample}")
+    out_h, out_w = height, width
+    height, width, max_disp = height * k, width * k, max_disp * k
     if image is None:
         photos = natural_images() if photos is None else photos
         if photos:
@@ -98,7 +107,9 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     right, owner = forward_warp(left, disp, lab, fill_texture=noise_bank()[rng.integers(len(noise_bank()))],
                                 fill_rng=rng)
     noc = visible_mask(disp, lab, owner)
-    return finish(rng, RenderedPair(left, right, disp, noc, lab, owner), photometric_noise, camera, size, clip=False)
+    pair = downsample_pair(RenderedPair(left, right, disp, noc, lab, owner), k)
+    assert pair.disp.shape == (out_h, out_w)
+    return finish(rng, pair, photometric_noise, camera, size, clip=False)
 
 
 def forward_warp(left: np.ndarray, disp: np.ndarray, labels: np.ndarray,

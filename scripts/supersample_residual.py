@@ -1,0 +1,48 @@
+"""How well the ground truth explains synthetic photo pairs at each ``supersample`` factor.
+
+Mean |left - right sampled at x - d| over non-occluded pixels (no photometric changes), at the
+ground truth and with the disparity 0.5 px off (docs/synthetic.md, "Supersampled photo pairs").
+
+    OMP_NUM_THREADS=1 python scripts/supersample_residual.py --factors 1 2 3
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from frsnet.data.synthetic import SyntheticStereoDataset
+
+
+def residual(s, offset: float = 0.0) -> float:
+    """Mean |left - right(x - d - offset)| over ``noc`` pixels whose match lies inside the image."""
+    h, w = s.disp.shape
+    xr = np.arange(w)[None] - s.disp + offset
+    x0 = np.clip(np.floor(xr).astype(int), 0, w - 2)
+    t = (xr - x0)[..., None]
+    rows = np.arange(h)[:, None]
+    warped = s.right[rows, x0] * (1 - t) + s.right[rows, x0 + 1] * t
+    ok = s.noc & (xr >= 0) & (xr <= w - 1)
+    return float(np.abs(warped - s.left).mean(-1)[ok].mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--factors", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--size", type=int, nargs=2, default=[192, 384])
+    ap.add_argument("--count", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--photos", default="auto")
+    args = ap.parse_args()
+    print("| supersample | residual at the ground truth | at +0.5 px | ratio |\n|---|---|---|---|")
+    for k in args.factors:
+        ds = SyntheticStereoDataset(tuple(args.size), length=args.count, seed=args.seed, mode="photo",
+                                    max_disp=[8, 128], photos=args.photos, photometric=False, supersample=k)
+        pairs = [ds.sample(i) for i in range(args.count)]
+        r0 = np.mean([residual(s) for s in pairs])
+        r1 = np.mean([residual(s, 0.5) for s in pairs])
+        print(f"| {k} | {r0:.4f} | {r1:.4f} | {r1 / r0:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
