@@ -180,3 +180,81 @@ def test_config_refuses_a_bad_beta(tmp_path, bad):
     with pytest.raises(ValueError, match="loss.beta"):
         load_config(tiny, [f"out_dir={tmp_path}", bad])
     assert load_config(tiny, [f"out_dir={tmp_path}", "loss.beta=0.25"])["loss"]["beta"] == 0.25
+
+
+def _ref_edge_weights(gt, mask, extra, radius, jump=2.0):
+    """Explicit loops: a pixel is an edge pixel if it and its right or lower (or left or upper)
+    neighbour are valid and differ by more than ``jump``; weights 1 + extra within ``radius`` (square)."""
+    b, _, h, w = gt.shape
+    edge = torch.zeros(b, 1, h, w, dtype=torch.bool)
+    for n in range(b):
+        for y in range(h):
+            for x in range(w):
+                for dy, dx in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                    yy, xx = y + dy, x + dx
+                    if 0 <= yy < h and 0 <= xx < w and mask[n, 0, y, x] and mask[n, 0, yy, xx] \
+                            and abs(float(gt[n, 0, y, x] - gt[n, 0, yy, xx])) > jump:
+                        edge[n, 0, y, x] = True
+    out = torch.ones(b, 1, h, w)
+    for n in range(b):
+        for y in range(h):
+            for x in range(w):
+                ys, xs = slice(max(0, y - radius), y + radius + 1), slice(max(0, x - radius), x + radius + 1)
+                if edge[n, 0, ys, xs].any():
+                    out[n, 0, y, x] = 1 + extra
+    return out
+
+
+@pytest.mark.parametrize("radius", [0, 1, 3])
+def test_edge_weights_match_loop_reference(radius):
+    from frsnet.train.loss import edge_weights
+
+    torch.manual_seed(radius)
+    gt = torch.randint(0, 4, (2, 1, 9, 11)).float() * 3  # steps of 3 px: many edges
+    mask = torch.rand(2, 1, 9, 11) > 0.2
+    got = edge_weights(gt, mask, 2.5, radius)
+    assert torch.equal(got, _ref_edge_weights(gt, mask, 2.5, radius))
+
+
+def test_edge_weighted_loss_is_a_weighted_mean_per_prediction():
+    """Loop reference: each prediction's term is sum(w l) / sum(w) over its valid cells, a cell weighing
+    as its most-weighted pixel; edge_weight 0 is exactly the plain loss."""
+    torch.manual_seed(0)
+    gt = torch.zeros(1, 1, 8, 12)
+    gt[..., 6:] = 20.0  # one vertical depth edge between columns 5 and 6
+    gt += torch.rand_like(gt)
+    preds = [Prediction(torch.rand(1, 1, 8, 12) * 20, 1, "refine", "refine@1"),
+             Prediction(torch.rand(1, 1, 4, 6) * 10, 2, "refine", "refine@2"),
+             Prediction(torch.rand(1, 1, 3, 4) * 7, 3, "head_final", "head@3")]
+    plain_total, plain = MultiScaleLoss(gt_resize="area")(preds, gt)
+    zero_total, zero = MultiScaleLoss(gt_resize="area", edge_weight=0.0)(preds, gt)
+    assert zero == plain and float(zero_total) == float(plain_total)
+    total, parts = MultiScaleLoss(gt_resize="area", edge_weight=3.0, edge_radius=2)(preds, gt)
+    wfull = _ref_edge_weights(gt, torch.ones_like(gt, dtype=torch.bool), 3.0, 2)
+    assert wfull[0, 0, 0, 3] == wfull[0, 0, 0, 8] == 4.0 and wfull[0, 0, 0, 2] == wfull[0, 0, 0, 9] == 1.0
+    for p in preds:
+        f = p.factor
+        g, m = resize_ground_truth(gt, torch.ones_like(gt, dtype=torch.bool), f, "area")
+        num = den = 0.0
+        for i in range(g.shape[-2]):
+            for j in range(g.shape[-1]):
+                if m[0, 0, i, j]:
+                    wc = float(wfull[0, 0, i * f:(i + 1) * f, j * f:(j + 1) * f].max())
+                    num += wc * float(smooth_l1(p.disp[0, 0, i, j] - g[0, 0, i, j]))
+                    den += wc
+        assert parts[p.tag] == pytest.approx(num / den, rel=1e-5)
+        assert parts[p.tag] != pytest.approx(plain[p.tag], rel=1e-3)  # the weighting does something
+
+
+@pytest.mark.parametrize("bad", ["loss.edge_weight=-1", "loss.edge_weight=yes", "loss.edge_radius=1.5",
+                                 "loss.edge_radius=-2"])
+def test_config_refuses_bad_edge_weighting(tmp_path, bad):
+    from pathlib import Path
+
+    from frsnet.train.config import load_config
+
+    tiny = Path(__file__).resolve().parents[1] / "configs" / "tiny_test.yaml"
+    with pytest.raises(ValueError, match=bad.split("=")[0]):
+        load_config(tiny, [f"out_dir={tmp_path}", bad])
+    cfg = load_config(tiny, [f"out_dir={tmp_path}", "loss.edge_weight=2", "loss.edge_radius=4"])
+    assert cfg["loss"]["edge_weight"] == 2 and cfg["loss"]["edge_radius"] == 4

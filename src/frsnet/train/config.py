@@ -84,7 +84,8 @@ DEFAULTS: dict = {
         "ema": 0.0,                # decay of a weight EMA (frsnet.train.ema), e.g. 0.99; 0 disables it.
                                    # Every export also writes <stem>_ema[_step<N>].safetensors
     },
-    "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto", "beta": 1.0},
+    # edge_weight: pixels within edge_radius px of a ground-truth depth edge weigh 1 + edge_weight (0: off)
+    "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto", "beta": 1.0, "edge_weight": 0.0, "edge_radius": 8},
     # seeded training (frsnet.train.seeding): with probability prob a batch starts the iCFR loop at
     # init_scale from a corrupted ground truth, so the finer heads learn to correct a prior
     "seeding": dict(SEEDING_DEFAULTS),
@@ -234,6 +235,11 @@ def validate(cfg: dict) -> None:
     b = cfg["loss"]["beta"]
     if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or b < 0:
         raise ValueError(f"loss.beta must be a finite number >= 0 (px of each scale; 0 = L1), got {b!r}")
+    ew, er = cfg["loss"]["edge_weight"], cfg["loss"]["edge_radius"]
+    if isinstance(ew, bool) or not isinstance(ew, (int, float)) or not math.isfinite(ew) or ew < 0:
+        raise ValueError(f"loss.edge_weight must be a finite number >= 0 (0 = off), got {ew!r}")
+    if isinstance(er, bool) or not isinstance(er, int) or er < 0:
+        raise ValueError(f"loss.edge_radius must be an integer >= 0 (px), got {er!r}")
     for sect in ("data", "val"):
         d = cfg[sect]
         if d.get("name") in (None, "none") and sect == "data":

@@ -41,6 +41,13 @@ coarser intermediate levels             0.05    from drifting; small so the pape
                                                 dominate the total
 =====================================  ======  ==========================================
 
+Depth edges (``edge_weight``, off by default): pixels within ``edge_radius`` px (a square
+neighbourhood, px of the ground truth given) of a ground-truth depth edge — a jump of more than
+``edge_jump`` px to the right or lower valid neighbour — weigh ``1 + edge_weight``, the rest 1; a
+prediction's cell weighs as its most-weighted pixel, and each loss becomes the weighted mean
+``sum(w l) / sum(w)`` over its valid cells (so its scale stays that of a mean). On the real pairs the
+network's errors concentrate 3-20 px from depth edges (docs/model-card.md, session 12).
+
 With ``n`` intermediate levels at the finest scale the weights are ``0.6 * k / (n + 1)``,
 ``k = 1 .. n`` coarse to fine (0.2, 0.4 for the paper's two).
 """
@@ -130,6 +137,23 @@ def resize_ground_truth(gt: Tensor, mask: Tensor, factor: int, mode: str = "area
     return g, m
 
 
+def edge_weights(gt: Tensor, mask: Tensor, edge_weight: float, radius: int, jump: float = 2.0) -> Tensor:
+    """``(B, 1, H, W)`` float pixel weights: ``1 + edge_weight`` within ``radius`` px (square) of a depth
+    edge of ``gt`` (``|gt(x) - gt(x')| > jump`` for the right or lower neighbour ``x'``, both in ``mask``),
+    1 elsewhere."""
+    g, m = gt.float(), mask.bool()
+    edge = torch.zeros_like(m)
+    dx = ((g[..., :, 1:] - g[..., :, :-1]).abs() > jump) & m[..., :, 1:] & m[..., :, :-1]
+    dy = ((g[..., 1:, :] - g[..., :-1, :]).abs() > jump) & m[..., 1:, :] & m[..., :-1, :]
+    edge[..., :, :-1] |= dx
+    edge[..., :, 1:] |= dx
+    edge[..., :-1, :] |= dy
+    edge[..., 1:, :] |= dy
+    r = int(radius)
+    near = F.max_pool2d(edge.float(), 2 * r + 1, 1, r) if r > 0 else edge.float()
+    return 1.0 + float(edge_weight) * near
+
+
 def default_weight(tag: str, kind: str, factor: int, finest_scale: int, finest_levels: Sequence[int] = ()) -> float:
     """Default weight of one prediction (table in the module doc).
 
@@ -180,11 +204,19 @@ class MultiScaleLoss(torch.nn.Module):
         max_disp: px at full resolution; ground truth at or above it is ignored (None: no bound).
         gt_resize: ``"auto"`` | ``"nearest"`` | ``"area"``.
         beta: the Huber transition, px of each prediction's scale (1 = the paper; 0 = L1).
+        edge_weight: extra weight of pixels near ground-truth depth edges (0 = off, the paper);
+        edge_radius: how near, px of the ground truth (see the module doc).
     """
 
     def __init__(self, weights: Mapping[str, float] | None = None, max_disp: float | None = None,
-                 gt_resize: str = "auto", beta: float = 1.0) -> None:
+                 gt_resize: str = "auto", beta: float = 1.0, edge_weight: float = 0.0,
+                 edge_radius: int = 8) -> None:
         super().__init__()
+        if not edge_weight >= 0:
+            raise ValueError(f"loss edge_weight must be >= 0, got {edge_weight}")
+        if int(edge_radius) != edge_radius or edge_radius < 0:
+            raise ValueError(f"loss edge_radius must be an integer >= 0, got {edge_radius}")
+        self.edge_weight, self.edge_radius = float(edge_weight), int(edge_radius)
         if gt_resize not in GT_RESIZE_MODES:
             raise ValueError(f"gt_resize must be one of {GT_RESIZE_MODES}, got {gt_resize!r}")
         if not beta >= 0:  # NaN fails too
@@ -215,6 +247,7 @@ class MultiScaleLoss(torch.nn.Module):
         weights = prediction_weights(preds, self.weights, allow_missing)
         total = gt.new_zeros((), dtype=torch.float32)
         parts: dict[str, float] = {}
+        wmap = edge_weights(gt, mask, self.edge_weight, self.edge_radius) if self.edge_weight > 0 else None
         for p in preds:
             g, m = resize_ground_truth(gt, mask, p.factor, mode)
             d = p.disp.float()
@@ -224,6 +257,10 @@ class MultiScaleLoss(torch.nn.Module):
             n = m.sum()
             if n.item() == 0:
                 term = d.sum() * 0.0  # keeps every parameter in the graph (DDP needs a gradient for each)
+            elif wmap is not None:
+                w = wmap if p.factor == 1 else F.max_pool2d(wmap, p.factor, p.factor, ceil_mode=True)
+                w = w * m
+                term = (smooth_l1(d - g, self.beta) * w).sum() / w.sum()
             else:
                 term = (smooth_l1(d - g, self.beta) * m).sum() / n
             parts[p.tag] = float(term.detach())
