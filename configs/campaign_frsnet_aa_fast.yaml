@@ -76,7 +76,12 @@
 # loss weights (coarse iCFR outputs 0.1 / their levels 0.05, frsnet/train/loss.py) instead of the 0.5 / 0.2
 # every recipe carried since session 1 (to leave the constant-disparity plateau): step 100 (runs/r14_lw,
 # data.seed 30) gave 22.3 / 8.76 / 3.1 % and Middlebury bad-1 41.9 % (soup 22.8 / 8.99 / 3.9 / 44.6 %) and
-# is bundled. So this file now trains with the default weights. Next: round 15 from it, fresh seed 31.
+# is bundled. So this file now trains with the default weights. Round 15 (session 12, data.seed 31) ran it from
+# that file as is (runs/campaign_r15), with supersampled photo pairs (data.options.supersample=2, runs/r15_ss)
+# and with depth-edge loss weighting (loss.edge_weight=1.0, runs/r15_edge), ~200 steps each: single snapshots
+# in the usual band; the mean of the start and the step-200 snapshots of the first two is bundled (22.2 / 8.63
+# / 2.9 %; docs/model-card.md, session 12, which also shows the gap to SGBM sits within ~20 px of depth edges).
+# Next: round 16 from it, data.seed 32; longer edge-weighted or supersampled legs, then a soup again.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -86,7 +91,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 31             # a fresh seed per round: rounds 1-14 used 0-30 (round 14: 27-30)
+  seed: 32             # a fresh seed per round: rounds 1-15 used 0-31 (round 15: 31)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none}  # round 12's legs all ran with the camera effects off
@@ -123,5 +128,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r15
+out_dir: runs/campaign_r16
 resume: auto
