@@ -12,18 +12,7 @@ import argparse
 import numpy as np
 
 from frsnet.data.synthetic import SyntheticStereoDataset
-
-
-def residual(s, offset: float = 0.0) -> float:
-    """Mean |left - right(x - d - offset)| over ``noc`` pixels whose match lies inside the image."""
-    h, w = s.disp.shape
-    xr = np.arange(w)[None] - s.disp + offset
-    x0 = np.clip(np.floor(xr).astype(int), 0, w - 2)
-    t = (xr - x0)[..., None]
-    rows = np.arange(h)[:, None]
-    warped = s.right[rows, x0] * (1 - t) + s.right[rows, x0 + 1] * t
-    ok = s.noc & (xr >= 0) & (xr <= w - 1)
-    return float(np.abs(warped - s.left).mean(-1)[ok].mean())
+from frsnet.data.synthetic.sample import warp_residual
 
 
 def main() -> None:
@@ -39,8 +28,8 @@ def main() -> None:
         ds = SyntheticStereoDataset(tuple(args.size), length=args.count, seed=args.seed, mode="photo",
                                     max_disp=[8, 128], photos=args.photos, photometric=False, supersample=k)
         pairs = [ds.sample(i) for i in range(args.count)]
-        r0 = np.mean([residual(s) for s in pairs])
-        r1 = np.mean([residual(s, 0.5) for s in pairs])
+        r0 = np.mean([warp_residual(s) for s in pairs])
+        r1 = np.mean([warp_residual(s, 0.5) for s in pairs])
         print(f"| {k} | {r0:.4f} | {r1:.4f} | {r1 / r0:.1f} |")
 
 

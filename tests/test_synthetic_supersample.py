@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from frsnet.data.synthetic import SyntheticStereoDataset
-from frsnet.data.synthetic.sample import RenderedPair, downsample_pair
+from frsnet.data.synthetic.sample import RenderedPair, downsample_pair, warp_residual
 from frsnet.data.synthetic.single_photo import generate_photo
 
 
@@ -62,25 +62,13 @@ def test_a_plane_reduces_to_its_value_at_the_block_centre():
     np.testing.assert_allclose(out.disp, (0.3 * (f * x + 0.5) + 0.1 * (f * y + 0.5) + 4.0) / f, atol=1e-5)
 
 
-def _gt_warp_residual(s) -> float:
-    """Mean |left - right sampled at x - d| over the non-occluded pixels (no photometric changes)."""
-    h, w = s.disp.shape
-    xr = np.arange(w)[None] - s.disp
-    x0 = np.clip(np.floor(xr).astype(int), 0, w - 2)
-    t = (xr - x0)[..., None]
-    rows = np.arange(h)[:, None]
-    warped = s.right[rows, x0] * (1 - t) + s.right[rows, x0 + 1] * t
-    ok = s.noc & (xr >= 0) & (xr <= w - 1)
-    return float(np.abs(warped - s.left).mean(-1)[ok].mean())
-
-
 def test_supersampled_pairs_fit_their_ground_truth_better():
     """The right view of a forward warp is interpolated and the left one is not; rendered at twice the
     size and block-reduced, the two views agree better under the ground truth (same photos, seeds)."""
     def residual(k):
         ds = SyntheticStereoDataset((48, 96), length=6, seed=11, mode="photo", max_disp=[8, 32],
                                     photometric=False, supersample=k)
-        return np.mean([_gt_warp_residual(ds.sample(i)) for i in range(6)])
+        return np.mean([warp_residual(ds.sample(i)) for i in range(6)])
     r1, r2 = residual(1), residual(2)
     assert r2 < 0.85 * r1, (r1, r2)
 

@@ -10,7 +10,7 @@ from torch.utils.data import Dataset
 
 from .camera import Camera, parse_camera
 from .photos import PHOTOS_PER_PAIR, PhotoFolder, photo_source, photos_for
-from .sample import StereoSample, default_max_disp
+from .sample import StereoSample, check_supersample, default_max_disp
 from .scenes import SCENES, generate_layers
 from .single_photo import generate_photo
 
@@ -115,9 +115,7 @@ class SyntheticStereoDataset(Dataset):
         if max_disp_dist not in MAX_DISP_DISTS:
             raise ValueError(f"unknown max_disp_dist {max_disp_dist!r}; choose one of {MAX_DISP_DISTS}")
         self.max_disp_dist = max_disp_dist
-        if isinstance(supersample, bool) or int(supersample) != supersample or supersample < 1:
-            raise ValueError(f"supersample must be an integer >= 1, got {supersample!r}")
-        self.supersample = int(supersample)
+        self.supersample = check_supersample(supersample)
         self.scene, self.photometric = scene, photometric
         self.photos = photo_source(photos)
         self.camera = parse_camera(camera)

@@ -76,6 +76,26 @@ class RenderedPair:
     ids_right: np.ndarray
 
 
+def check_supersample(factor) -> int:
+    """``factor`` as an int, or ``ValueError`` unless it is an integer ``>= 1`` (bools refused)."""
+    if isinstance(factor, bool) or int(factor) != factor or factor < 1:
+        raise ValueError(f"supersample must be an integer >= 1, got {factor!r}")
+    return int(factor)
+
+
+def warp_residual(sample: StereoSample, offset: float = 0.0) -> float:
+    """Mean ``|left - right sampled at x - d - offset|`` (bilinear) over the non-occluded pixels whose
+    match lies inside the image: how well the ground truth (``offset`` px off) explains the pair."""
+    h, w = sample.disp.shape
+    xr = np.arange(w)[None] - sample.disp + offset
+    x0 = np.clip(np.floor(xr).astype(int), 0, w - 2)
+    t = (xr - x0)[..., None]
+    rows = np.arange(h)[:, None]
+    warped = sample.right[rows, x0] * (1 - t) + sample.right[rows, x0 + 1] * t
+    ok = sample.noc & (xr >= 0) & (xr <= w - 1)
+    return float(np.abs(warped - sample.left).mean(-1)[ok].mean())
+
+
 def downsample_pair(pair: RenderedPair, factor: int) -> RenderedPair:
     """A pair rendered at ``factor`` times the size, reduced to its own size as a sensor would.
 
@@ -96,9 +116,7 @@ def downsample_pair(pair: RenderedPair, factor: int) -> RenderedPair:
     Returns:
         the pair at ``(H, W)``, disparity in px of ``(H, W)``.
     """
-    f = int(factor)
-    if f < 1:
-        raise ValueError(f"supersample factor must be >= 1, got {factor}")
+    f = check_supersample(factor)
     if f == 1:
         return pair
     hh, ww = pair.disp.shape

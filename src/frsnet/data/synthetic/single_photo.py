@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from .photos import natural_images
-from .sample import RenderedPair, StereoSample, default_max_disp, downsample_pair, finish, visible_mask
+from .sample import (RenderedPair, StereoSample, check_supersample, default_max_disp, downsample_pair, finish,
+                     visible_mask)
 from .textures import _bilinear, _box_blur, _resize, noise_bank, value_noise
 
 
@@ -59,10 +60,7 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     size = (height, width)
     if camera is not None:  # a stretching camera renders a source it resamples to (height, width)
         height, width, max_disp = camera.source_size(height, width, max_disp)
-    k = int(supersample)
-    if k < 1:
-        raise ValueError(f"supersample must be an integer >= 1, got {supersample}")
-    out_h, out_w = height, width
+    k = check_supersample(supersample)
     height, width, max_disp = height * k, width * k, max_disp * k
     if image is None:
         photos = natural_images() if photos is None else photos
@@ -108,7 +106,6 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
                                 fill_rng=rng)
     noc = visible_mask(disp, lab, owner)
     pair = downsample_pair(RenderedPair(left, right, disp, noc, lab, owner), k)
-    assert pair.disp.shape == (out_h, out_w)
     return finish(rng, pair, photometric_noise, camera, size, clip=False)
 
 
