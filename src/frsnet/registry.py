@@ -65,7 +65,8 @@ def is_test_model(name: str) -> bool:
     return name in _TEST_ONLY
 
 
-def create_model(name: str | None = None, weights: str | None = None, **overrides) -> nn.Module:
+def create_model(name: str | None = None, weights: str | None = None, warm_start: bool = False,
+                 **overrides) -> nn.Module:
     """Build a registered model, optionally with weights.
 
     Args:
@@ -74,6 +75,9 @@ def create_model(name: str | None = None, weights: str | None = None, **override
         weights: None (random initialisation), ``"default"`` (the weights bundled with the package for
             this model), or a path to a ``.safetensors`` file written by :func:`frsnet.weights_io.save_weights`.
             The file's stored builder settings are applied before ``overrides``.
+        warm_start: let ``weights`` lack the modules the model lists in ``warm_start_missing`` (new
+            modules that start as the identity, e.g. ``upsample="guided"`` over a bilinear file); they
+            keep their initialisation. Inference loads strictly.
         **overrides: builder keyword arguments (ablation settings, channels, …).
     """
     from . import weights_io
@@ -107,6 +111,7 @@ def create_model(name: str | None = None, weights: str | None = None, **override
     if hasattr(model, "config"):
         model.config = {"name": name, **kwargs}
     if path is not None:
-        weights_io.load_weights(model, path)
+        allow = tuple(getattr(model, "warm_start_missing", ())) if warm_start else ()
+        weights_io.load_weights(model, path, allow_missing=allow)
         model.weights_metadata = meta
     return model

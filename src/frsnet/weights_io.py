@@ -65,8 +65,11 @@ def read_metadata(path: str | os.PathLike) -> dict:
     return json.loads(raw) if raw else {}
 
 
-def load_weights(model: nn.Module, path: str | os.PathLike) -> dict:
+def load_weights(model: nn.Module, path: str | os.PathLike, allow_missing: tuple[str, ...] = ()) -> dict:
     """Load weights into ``model`` strictly; returns the metadata record.
+
+    ``allow_missing``: state-dict key prefixes the file may lack (a warm start into a model with new
+    modules that start as the identity, ``FRSNet.warm_start_missing``); those keep their initial values.
 
     Raises ``ValueError`` listing missing / unexpected keys or mismatched shapes, or naming the file
     when a tensor holds NaN or infinite values.
@@ -75,7 +78,7 @@ def load_weights(model: nn.Module, path: str | os.PathLike) -> dict:
 
     state = load_file(str(path))
     own = model.state_dict()
-    missing = sorted(set(own) - set(state))
+    missing = sorted(k for k in set(own) - set(state) if not k.startswith(tuple(allow_missing)))
     unexpected = sorted(set(state) - set(own))
     shapes = sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
     if missing or unexpected or shapes:
@@ -91,5 +94,6 @@ def load_weights(model: nn.Module, path: str | os.PathLike) -> dict:
     if bad:  # a diverged run or a corrupt file: it would predict NaN everywhere
         raise ValueError(f"weights {path} contain NaN or infinite values in {len(bad)} tensor(s), e.g. {bad[0]}")
     converted = {k: v.to(own[k].dtype) for k, v in state.items()}
-    model.load_state_dict(converted, strict=True)
+    kept = {k: v for k, v in own.items() if k not in converted}  # only allowed prefixes get here
+    model.load_state_dict({**kept, **converted}, strict=True)
     return read_metadata(path)

@@ -5,7 +5,8 @@
     feats_l, feats_r = extractor(left), extractor(right)
     disp = 0 at the coarsest scale
     for s in scales (coarse -> fine):
-        disp = upsample(disp) * (s_prev / s)        # values scale with resolution
+        disp = upsample(disp) * (s_prev / s)        # values scale with resolution (bilinear, or
+                                                    # guided by the left features: upsample.py)
         residual = head[s](feats_l[s], warp(feats_r[s], disp))
         disp = disp + residual
     disp_full = refinement(disp, left, right)       # 1/3 -> 1/2 -> full
@@ -67,13 +68,16 @@ class FRSNet(nn.Module):
         refinement: module ``(disp (B,1,H/3,W/3), left, right) -> [per-stage disparities]`` with a
             ``factors`` attribute (e.g. ``(2, 1)``), or None to up-sample the 1/3 result bilinearly.
         config: the builder's name and keyword arguments (stored with weights).
+        upsamplers: ``{s: module}`` mapping ``(disp (B,1,h,w) px, left features at s (B,C,2h,2w))`` to
+            ``(B,1,2h,2w)`` px, used to bring the coarser scale's disparity to scale ``s``
+            (:class:`~frsnet.models.upsample.GuidedUpsample`); scales without one up-sample bilinearly.
 
     ``max_disparity = Σ_s reach(D_s) · s`` px at full resolution, with ``reach = D/2`` for the
     symmetric volume (paper Eq. 2) and ``D − 1`` for the plain ``0 … D−1`` volume.
     """
 
     def __init__(self, extractor: nn.Module, heads: dict[int, nn.Module], refinement: nn.Module | None = None,
-                 config: dict | None = None) -> None:
+                 config: dict | None = None, upsamplers: dict[int, nn.Module] | None = None) -> None:
         super().__init__()
         if not heads:
             raise ValueError("FRSNet needs at least one prediction head")
@@ -82,10 +86,31 @@ class FRSNet(nn.Module):
         self.heads = nn.ModuleDict({str(s): heads[s] for s in self.scales})
         self.refinement = refinement
         self.config = dict(config or {})
+        bad = sorted(set(upsamplers or {}) - set(self.scales[1:]))
+        if bad:
+            raise ValueError(f"upsamplers {bad} are not iCFR scales below the coarsest {self.scales[1:]}")
+        self.upsamplers = nn.ModuleDict({str(s): m for s, m in sorted((upsamplers or {}).items())}) \
+            if upsamplers else None
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         deepest = max(s * max(h.level_factors) for s, h in zip(self.scales, self.heads.values()))
         self.pad_multiple = math.lcm(48, deepest, 32 if refinement is not None else 1)
+
+    @property
+    def warm_start_missing(self) -> tuple[str, ...]:
+        """State-dict prefixes a warm start may leave at their initialisation: modules that start as the
+        identity of the network without them (the guided up-samplers start as bilinear up-sampling)."""
+        return ("upsamplers.",) if self.upsamplers is not None else ()
+
+    def _upsample(self, s: int, disp: Tensor, guide: Tensor) -> Tensor:
+        """The disparity of the previous (coarser) scale, ``(B,1,h,w)`` px → ``(B,1,*guide.shape[-2:])`` px at ``s``."""
+        size = tuple(guide.shape[-2:])
+        if tuple(disp.shape[-2:]) == size:  # a seed on this scale's grid
+            return disp
+        if self.upsamplers is not None and str(s) in self.upsamplers \
+                and size == (2 * disp.shape[-2], 2 * disp.shape[-1]):
+            return self.upsamplers[str(s)](disp, guide)
+        return upsample_disparity(disp, size)
 
     @property
     def max_disparity(self) -> float:
@@ -204,7 +229,7 @@ class FRSNet(nn.Module):
                 disp = fl.new_zeros(b, 1, *fl.shape[-2:], dtype=torch.float32)
                 fr_w = fr
             else:
-                disp = upsample_disparity(disp, tuple(fl.shape[-2:]))
+                disp = self._upsample(s, disp, fl)
                 fr_w, _ = warp(fr, disp)
                 fr_w = fr_w.to(fr.dtype)
             head = self.heads[str(s)]

@@ -9,6 +9,9 @@ from .features import FeatureExtractor
 from .frsnet import FRSNet
 from .heads.aa import AAHead
 from .refinement import HourglassRefinement
+from .upsample import GuidedUpsample
+
+UPSAMPLE_MODES = ("bilinear", "guided")
 
 
 def _per_scale(value, scales: Sequence[int], what: str) -> list[int]:
@@ -42,12 +45,17 @@ def build_frsnet_aa(
     deformable_refinement: bool = True,
     refinement_channels: Sequence[int] = (16, 32, 48, 64, 96),
     deformable_refinement_start: bool = False,
+    upsample: str = "bilinear",
 ) -> FRSNet:
     """FRSNet with AAHeads (paper §3.6).
 
     ``scales``: iCFR scales as down-sampling factors (any subset of 3, 6, 12, 24; AA drops 48 because
     its nested pyramid needs two levels below). ``num_disp``: D_cv per scale (int or one per scale).
+    ``upsample``: how the loop brings a disparity to the next finer scale, ``"bilinear"`` (the paper)
+    or ``"guided"`` (a learnt convex combination of the coarse neighbours, frsnet/models/upsample.py).
     """
+    if upsample not in UPSAMPLE_MODES:
+        raise ValueError(f"upsample must be one of {UPSAMPLE_MODES}, got {upsample!r}")
     scales = icfr_scales(scales)
     ds = _per_scale(num_disp, scales, "num_disp")
     extractor = FeatureExtractor(tuple(channels), deformable=deformable_features)
@@ -62,7 +70,8 @@ def build_frsnet_aa(
         if refinement
         else None
     )
-    return FRSNet(extractor, heads, ref)
+    ups = {s: GuidedUpsample(extractor.channels[s]) for s in scales[1:]} if upsample == "guided" else None
+    return FRSNet(extractor, heads, ref, upsamplers=ups)
 
 
 @register_model

@@ -127,7 +127,9 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     random.seed(seed)
     m = cfg["model"]
     init = cfg.get("init_weights")
-    model = create_model(m["name"], weights=None if init in (None, "none") else init, **(m.get("overrides") or {}))
+    # warm start: modules the file lacks that start as the identity (e.g. guided up-samplers) keep their init
+    model = create_model(m["name"], weights=None if init in (None, "none") else init, warm_start=True,
+                         **(m.get("overrides") or {}))
     model.to(device).train()
     if t["freeze_bn"]:  # before DDP wraps it; the statistics are the initial weights' (or the resumed ones)
         freeze_batchnorm(model)
