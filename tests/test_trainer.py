@@ -310,6 +310,44 @@ def test_trainable_prefixes_train_only_those_parameters(tmp_path):
     assert any(k.startswith("refinement.") and k.endswith("weight") for k in moved)
 
 
+def test_param_groups_split_by_prefix():
+    from frsnet.train.trainable import param_groups
+
+    m = torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Linear(2, 3))
+    groups = param_groups(m, 1e-4, {"1.weight": 5, "1.": 10})  # the first matching prefix wins
+    by_mult = {g["lr_mult"]: g for g in groups}
+    assert sorted(by_mult) == [1.0, 5.0, 10.0]
+    assert by_mult[10.0]["lr"] == pytest.approx(1e-3)
+    assert [id(p) for p in by_mult[5.0]["params"]] == [id(m[1].weight)]
+    assert [id(p) for p in by_mult[10.0]["params"]] == [id(m[1].bias)]
+    assert {id(p) for p in by_mult[1.0]["params"]} == {id(m[0].weight), id(m[0].bias)}
+    assert len(param_groups(m, 1e-4, None)) == 1
+    with pytest.raises(ValueError, match="match no parameter"):
+        param_groups(m, 1e-4, {"2.": 3})
+
+
+def test_lr_mult_scales_the_steps_of_its_prefix(tmp_path):
+    """Adam moves each parameter by about its lr: 1000x on the refinement, 1x elsewhere."""
+    from safetensors.torch import load_file
+
+    T.train(_cfg(tmp_path / "warm", "train.steps=3", "val.every=0"))
+    start = tmp_path / "warm" / "frsnet_aa_tiny.safetensors"
+    T.train(_cfg(tmp_path / "run", "train.steps=3", f"init_weights={start}", "train.lr=1.0e-6",
+                 "train.lr_mult={refinement.: 1000}", "train.freeze_bn=true", "val.every=0"))
+    before, after = load_file(str(start)), load_file(str(tmp_path / "run" / "frsnet_aa_tiny.safetensors"))
+
+    def moved(prefix_is_refinement):
+        d = [(after[k].float() - before[k].float()).abs().mean() for k in before
+             if before[k].is_floating_point() and k.endswith("weight") and "bn" not in k
+             and k.startswith("refinement.") == prefix_is_refinement]
+        return float(torch.stack(d).mean())
+
+    assert moved(True) > 50 * moved(False) > 0
+    for bad in ("train.lr_mult={refinement.: 0}", "train.lr_mult=[refinement]"):
+        with pytest.raises(ValueError, match="train.lr_mult"):
+            _cfg(tmp_path, bad)
+
+
 @pytest.mark.parametrize("bad", ["train.trainable=[]", "train.trainable=refinement", "train.trainable=[nothing]"])
 def test_trainable_refuses_what_matches_nothing(tmp_path, bad):
     with pytest.raises(ValueError, match="train.trainable"):

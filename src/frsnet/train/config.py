@@ -81,6 +81,7 @@ DEFAULTS: dict = {
         "max_seconds": None,       # wall-clock budget: checkpoint, validate and export, then stop
         "freeze_bn": False,        # BatchNorm in eval mode throughout (fixed statistics; affine still learns)
         "trainable": None,         # parameter-name prefixes to train, e.g. [refinement]; the rest stays fixed
+        "lr_mult": {},             # {parameter-name prefix: factor} on lr, e.g. {upsamplers.: 10} (trainable.py)
         "ema": 0.0,                # decay of a weight EMA (frsnet.train.ema), e.g. 0.99; 0 disables it.
                                    # Every export also writes <stem>_ema[_step<N>].safetensors
     },
@@ -223,6 +224,11 @@ def validate(cfg: dict) -> None:
     if tr is not None and (not isinstance(tr, (list, tuple)) or not tr
                            or not all(isinstance(x, str) and x for x in tr)):
         raise ValueError(f"train.trainable must be null or a non-empty list of parameter-name prefixes, got {tr!r}")
+    lm = t.get("lr_mult")
+    if lm is not None and (not isinstance(lm, dict) or not all(
+            isinstance(k, str) and k and not isinstance(v, bool) and isinstance(v, (int, float))
+            and math.isfinite(v) and v > 0 for k, v in lm.items())):
+        raise ValueError(f"train.lr_mult must map parameter-name prefixes to positive factors, got {lm!r}")
     e = t.get("ema")
     if isinstance(e, bool) or not isinstance(e, (int, float)) or not math.isfinite(e) or not 0 <= e < 1:
         raise ValueError(f"train.ema must be a decay in [0, 1) (0 disables it), got {e!r}")

@@ -43,7 +43,7 @@ from .data import Augmented, build_data, collate, describe_data  # noqa: F401 (A
 from .ema import WeightEMA
 from .loss import MultiScaleLoss, valid_mask
 from .signals import GracefulStop, ignore_sigterm
-from .trainable import select_trainable
+from .trainable import param_groups, select_trainable
 from . import seeding as S
 from .validation import RealValidation, build_real_validation, validate  # noqa: F401 (validate: API)
 from .validation import autocast as _autocast
@@ -172,8 +172,8 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     milestones = sorted([int(s) for s in t["milestones"] or []]
                         + [int(e) * steps_per_epoch for e in t["milestone_epochs"] or []])
 
-    opt = torch.optim.Adam(model.parameters(), lr=float(t["lr"]), betas=tuple(t["betas"]),
-                           weight_decay=float(t["weight_decay"]))
+    opt = torch.optim.Adam(param_groups(model, float(t["lr"]), t.get("lr_mult")), lr=float(t["lr"]),
+                           betas=tuple(t["betas"]), weight_decay=float(t["weight_decay"]))
     scaler = torch.amp.GradScaler("cuda", enabled=amp_dtype == torch.float16)
 
     state = {"step": 0, "epoch": 0, "pos": 0, "best_epe": math.inf, "nonfinite": 0, "skipped": 0,
@@ -341,7 +341,7 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
             gt, valid = batch["disp"].to(device), batch["valid"].to(device)
             if micro == 0:  # the first micro-batch of an optimiser step
                 for g in opt.param_groups:
-                    g["lr"] = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"]))
+                    g["lr"] = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"])) * g.get("lr_mult", 1.0)
                 opt.zero_grad(set_to_none=True)
                 bad, acc = False, torch.zeros(2, device=device)
             # from (seed, step, micro-batch): the same after a resume; accumulate=1 draws as before
