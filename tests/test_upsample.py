@@ -137,7 +137,17 @@ def test_preset_option_and_warm_start(tmp_path):
     assert (a - b).abs().max() < 0.05
     # it learns: the new layers get gradients through the training outputs
     guided.train()
-    sum(p.disp.mean() for p in guided(left, right)).backward()
+    preds = guided(left, right)
+    ups = [p for p in preds if p.kind == "up"]
+    assert [(p.tag, p.factor, tuple(p.disp.shape[-2:])) for p in ups] == \
+        [("up@12", 12, (8, 16)), ("up@6", 6, (16, 32)), ("up@3", 3, (32, 64))]
+    from frsnet.train.loss import UPSAMPLE_WEIGHT, prediction_weights
+
+    assert all(prediction_weights(preds)[p.tag] == UPSAMPLE_WEIGHT for p in ups)
+    # a seed on the 1/12 grid is not up-sampled there: no up@12
+    seeded = guided(left, right, init_disp=torch.full((1, 1, 96, 192), 4.0), init_scale=12)
+    assert [p.tag for p in seeded if p.kind == "up"] == ["up@6", "up@3"]
+    sum(p.disp.mean() for p in preds).backward()
     assert guided.upsamplers["3"].conv2.weight.grad.abs().sum() > 0
     # and a file saved from it rebuilds the guided model from its metadata
     path2 = tmp_path / "guided.safetensors"

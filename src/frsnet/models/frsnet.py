@@ -36,7 +36,8 @@ class Prediction(NamedTuple):
 
     ``disp``: ``(B, 1, ceil(H/factor), ceil(W/factor))`` float32 absolute disparity in pixels of that
     resolution. ``factor``: down-sampling factor w.r.t. the input. ``kind``: ``"head"``,
-    ``"head_final"`` (the finest iCFR scale's own output) or ``"refine"``. ``tag``: unique label.
+    ``"head_final"`` (the finest iCFR scale's own output), ``"up"`` (a guided up-sampler's output,
+    before that scale's head adds its residual) or ``"refine"``. ``tag``: unique label.
     """
 
     disp: Tensor
@@ -102,15 +103,17 @@ class FRSNet(nn.Module):
         identity of the network without them (the guided up-samplers start as bilinear up-sampling)."""
         return ("upsamplers.",) if self.upsamplers is not None else ()
 
+    def _guided(self, s: int, disp: Tensor, guide: Tensor) -> bool:
+        """Whether scale ``s`` up-samples ``disp`` with its guided up-sampler (it has one, and the
+        coarser map is exactly half its size: not a seed on its own grid)."""
+        return self.upsamplers is not None and str(s) in self.upsamplers \
+            and tuple(guide.shape[-2:]) == (2 * disp.shape[-2], 2 * disp.shape[-1])
+
     def _upsample(self, s: int, disp: Tensor, guide: Tensor) -> Tensor:
         """The disparity of the previous (coarser) scale, ``(B,1,h,w)`` px → ``(B,1,*guide.shape[-2:])`` px at ``s``."""
-        size = tuple(guide.shape[-2:])
-        if tuple(disp.shape[-2:]) == size:  # a seed on this scale's grid
-            return disp
-        if self.upsamplers is not None and str(s) in self.upsamplers \
-                and size == (2 * disp.shape[-2], 2 * disp.shape[-1]):
+        if self._guided(s, disp, guide):
             return self.upsamplers[str(s)](disp, guide)
-        return upsample_disparity(disp, size)
+        return upsample_disparity(disp, tuple(guide.shape[-2:]))  # bilinear; a no-op for a seed on this grid
 
     @property
     def max_disparity(self) -> float:
@@ -229,7 +232,10 @@ class FRSNet(nn.Module):
                 disp = fl.new_zeros(b, 1, *fl.shape[-2:], dtype=torch.float32)
                 fr_w = fr
             else:
+                guided = self._guided(s, disp, fl)
                 disp = self._upsample(s, disp, fl)
+                if self.training and guided:  # supervised directly (loss weight of kind "up")
+                    preds.append(Prediction(disp, s, "up", f"up@{s}"))
                 fr_w, _ = warp(fr, disp)
                 fr_w = fr_w.to(fr.dtype)
             head = self.heads[str(s)]

@@ -39,6 +39,9 @@ final output (``refine@1``)             1.0
 coarser iCFR outputs (``head@24`` ...)  0.1     weak deep supervision keeps the coarse heads
 coarser intermediate levels             0.05    from drifting; small so the paper's four
                                                 dominate the total
+guided up-sampler outputs (``up@6`` …)  0.1     direct supervision of the convex weights
+                                                (``upsample="guided"`` only), before the
+                                                head at that scale corrects them
 =====================================  ======  ==========================================
 
 Depth edges (``edge_weight``, off by default): pixels within ``edge_radius`` px (a square
@@ -66,6 +69,7 @@ DENSE_FRACTION = 0.5
 
 COARSE_OUTPUT_WEIGHT = 0.1
 COARSE_LEVEL_WEIGHT = 0.05
+UPSAMPLE_WEIGHT = 0.1
 HALF_REFINE_WEIGHT = 0.8
 FINAL_WEIGHT = 1.0
 FINEST_OUTPUT_WEIGHT = 0.6
@@ -164,6 +168,8 @@ def default_weight(tag: str, kind: str, factor: int, finest_scale: int, finest_l
         return FINAL_WEIGHT if factor == 1 else HALF_REFINE_WEIGHT
     if kind == "head_final":
         return FINEST_OUTPUT_WEIGHT
+    if kind == "up":
+        return UPSAMPLE_WEIGHT
     m = _TAG.match(tag)
     scale = int(m.group(1)) if m else None
     level = int(m.group(2)) if m and m.group(2) else None
