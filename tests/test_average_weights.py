@@ -52,3 +52,15 @@ def test_refuses_files_with_different_keys(tmp_path):
     save_file({"other": torch.zeros(2)}, str(tmp_path / "b.safetensors"))
     with pytest.raises(SystemExit, match="keys differ"):
         mod.average([tmp_path / "a.safetensors", tmp_path / "b.safetensors"])
+
+
+def test_union_averages_each_key_over_the_files_that_hold_it(tmp_path):
+    mod = _load()
+    a = _write(tmp_path / "a.safetensors", 1, 1)
+    b = {**_write(tmp_path / "b.safetensors", 2, 2), "new.weight": torch.full((2,), 3.0)}
+    save_file(b, str(tmp_path / "b.safetensors"), metadata={"frsnet": json.dumps({"model": "x", "steps": 2})})
+    out, _ = mod.average([tmp_path / "a.safetensors", tmp_path / "b.safetensors"], union=True)
+    assert torch.equal(out["new.weight"], torch.full((2,), 3.0))  # only b holds it
+    assert torch.allclose(out["a.bias"], (a["a.bias"] + b["a.bias"]) / 2)
+    with pytest.raises(SystemExit, match="must hold every key"):  # the last file sets the metadata
+        mod.average([tmp_path / "b.safetensors", tmp_path / "a.safetensors"], union=True)
