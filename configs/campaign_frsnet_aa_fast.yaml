@@ -82,6 +82,11 @@
 # in the usual band; the mean of the start and the step-200 snapshots of the first two is bundled (22.2 / 8.63
 # / 2.9 %; docs/model-card.md, session 12, which also shows the gap to SGBM sits within ~20 px of depth edges).
 # Next: round 16 from it, data.seed 32; longer edge-weighted or supersampled legs, then a soup again.
+# Round 16 (session 13, data.seed 32-34, data.options.supersample 2 in every leg) added guided up-sampling
+# between the scales (model.overrides.upsample=guided, "train.lr_mult={upsamplers.: 10}"): the modules learn
+# the oracle task but barely change the maps in the network (the coarse maps are already smooth at edges);
+# the mean of three of its snapshots, up-samplers dropped, is bundled (21.6 / 8.36 / 3.4 %; docs/model-card.md,
+# session 13). Round 17: data.seed 35; sharper coarse outputs are the lever (see the model card's "Next").
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -91,10 +96,10 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 32             # a fresh seed per round: rounds 1-15 used 0-31 (round 15: 31)
+  seed: 35             # a fresh seed per round: rounds 1-16 used 0-34 (round 16: 32-34)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
-  options: {photos: auto, camera: none}  # round 12's legs all ran with the camera effects off
+  options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
   vflip: 0.0
 val:
   name: synthetic
@@ -128,5 +133,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r16
+out_dir: runs/campaign_r17
 resume: auto

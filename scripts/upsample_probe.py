@@ -8,8 +8,10 @@ forward pass and compares the module's output with bilinear up-sampling of the s
 * ``edge share``: the share of pixels that move by more than 0.5 px.
 
 ``--strip OUT`` also writes the same weights without the up-samplers (bilinear, ``upsample:
-bilinear`` in the metadata), to score the two side by side with scripts/devval_score.py. Validation
-only: nothing is tuned here.
+bilinear`` in the metadata), to score the two side by side with scripts/devval_score.py. ``--time H W``
+instead times one forward (two passes, the predict default) of the bundled ``frsnet_aa_fast`` with
+bilinear and with guided up-sampling (new modules: the cost does not depend on their values), side by
+side, median of 5 after one warm-up. Validation only: nothing is tuned here.
 
     OMP_NUM_THREADS=1 python scripts/upsample_probe.py --weights runs/r16_gx/frsnet_aa_fast_step0000150.safetensors \\
         --group "Middlebury 2005" --limit 4 --strip runs/avg/gx150_bilinear.safetensors
@@ -53,14 +55,42 @@ def probe(model, items) -> dict[str, dict[str, float]]:
     return {s: {k: sum(r[i] for r in rows) / len(rows) for i, k in enumerate(keys)} for s, rows in acc.items()}
 
 
+def time_both(h: int, w: int, runs: int = 5) -> None:
+    import statistics
+    import time
+
+    from frsnet.api import with_passes
+
+    left, right = torch.rand(1, 3, h, w), torch.rand(1, 3, h, w)
+    nets = {"bilinear": frsnet.create_model("frsnet_aa_fast", weights="default"),
+            "guided": frsnet.create_model("frsnet_aa_fast", weights="default", warm_start=True, upsample="guided")}
+    times: dict[str, list[float]] = {k: [] for k in nets}
+    with torch.no_grad():
+        for k, net in nets.items():
+            with_passes(net.eval(), 2)(left, right)  # warm-up
+        for _ in range(runs):  # interleaved, so drift hits both alike
+            for k, net in nets.items():
+                t0 = time.perf_counter()
+                with_passes(net, 2)(left, right)
+                times[k].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"{h}x{w}, two passes, {torch.get_num_threads()} threads: bilinear {med['bilinear']:.3f} s, "
+          f"guided {med['guided']:.3f} s ({med['guided'] / med['bilinear']:.2f}x)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--weights", required=True, help="a .safetensors file trained with upsample=guided")
+    ap.add_argument("--weights", help="a .safetensors file trained with upsample=guided")
+    ap.add_argument("--time", type=int, nargs=2, metavar=("H", "W"), help="time bilinear vs guided at H x W")
     ap.add_argument("--data-root", default="../shared/devval")
     ap.add_argument("--group", default="Middlebury 2005", help="substring of the manifest group to use")
     ap.add_argument("--limit", type=int, default=4, help="pairs (the first of the group)")
     ap.add_argument("--strip", metavar="OUT", help="also write the weights without the up-samplers here")
     args = ap.parse_args()
+    if args.time:
+        return time_both(*args.time)
+    if not args.weights:
+        ap.error("--weights is required (or --time H W)")
     model = frsnet.create_model(weights=args.weights).eval()
     if getattr(model, "upsamplers", None) is None:
         raise SystemExit(f"{args.weights}: the model has no guided up-samplers (upsample != guided)")
