@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -26,21 +25,17 @@ import frsnet
 from frsnet.data.synthetic.dataset import SyntheticStereoDataset
 from frsnet.models.refinement import upsample_disparity
 from frsnet.models.upsample import GuidedUpsample
+from frsnet.train.loss import edge_weights, resize_ground_truth
 
 
 def pool(d: torch.Tensor, k: int) -> torch.Tensor:
-    """``(B, 1, H, W)`` px → area mean over ``k × k`` blocks, px of that scale."""
-    return F.avg_pool2d(d, k) / k
+    """Dense ``(B, 1, H, W)`` px → area mean over ``k × k`` blocks, px of that scale (the loss's GT)."""
+    return resize_ground_truth(d, torch.ones_like(d, dtype=torch.bool), k, "area")[0]
 
 
 def edge_mask(gt: torch.Tensor, cells: int = 2, jump: float = 1.0) -> torch.Tensor:
-    """Cells within ``cells`` of a jump of more than ``jump`` px to a right or lower neighbour."""
-    dx = (gt[..., :, 1:] - gt[..., :, :-1]).abs() > jump
-    dy = (gt[..., 1:, :] - gt[..., :-1, :]).abs() > jump
-    e = torch.zeros_like(gt, dtype=torch.bool)
-    e[..., :, :-1] |= dx
-    e[..., :-1, :] |= dy
-    return F.max_pool2d(e.float(), 2 * cells + 1, 1, cells) > 0
+    """Cells within ``cells`` of a jump of more than ``jump`` px between neighbours (the loss's edges)."""
+    return edge_weights(gt, torch.ones_like(gt, dtype=torch.bool), 1.0, cells, jump) > 1
 
 
 def scores(pred: torch.Tensor, gt: torch.Tensor, edges: torch.Tensor) -> str:

@@ -95,13 +95,7 @@ def main() -> None:
     if getattr(model, "upsamplers", None) is None:
         raise SystemExit(f"{args.weights}: the model has no guided up-samplers (upsample != guided)")
     ds = IndexDataset(args.data_root)
-    items = []
-    for i in range(len(ds)):
-        item = ds[i]
-        if args.group in item["group"]:
-            items.append(item)
-        if len(items) >= args.limit:
-            break
+    items = [ds[i] for i in [i for i, g in enumerate(ds.groups) if args.group in g][: args.limit]]
     print(f"{args.weights}: one pass on {len(items)} pairs of '{args.group}'\n")
     print("| scale | mean abs(guided - bilinear) px | max px | weights L1 | share moved > 0.5 px |")
     print("|---|---|---|---|---|")

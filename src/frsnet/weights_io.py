@@ -94,6 +94,5 @@ def load_weights(model: nn.Module, path: str | os.PathLike, allow_missing: tuple
     if bad:  # a diverged run or a corrupt file: it would predict NaN everywhere
         raise ValueError(f"weights {path} contain NaN or infinite values in {len(bad)} tensor(s), e.g. {bad[0]}")
     converted = {k: v.to(own[k].dtype) for k, v in state.items()}
-    kept = {k: v for k, v in own.items() if k not in converted}  # only allowed prefixes get here
-    model.load_state_dict({**kept, **converted}, strict=True)
+    model.load_state_dict(converted, strict=not allow_missing)  # missing keys were checked above
     return read_metadata(path)

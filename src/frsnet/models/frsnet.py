@@ -109,12 +109,6 @@ class FRSNet(nn.Module):
         return self.upsamplers is not None and str(s) in self.upsamplers \
             and tuple(guide.shape[-2:]) == (2 * disp.shape[-2], 2 * disp.shape[-1])
 
-    def _upsample(self, s: int, disp: Tensor, guide: Tensor) -> Tensor:
-        """The disparity of the previous (coarser) scale, ``(B,1,h,w)`` px → ``(B,1,*guide.shape[-2:])`` px at ``s``."""
-        if self._guided(s, disp, guide):
-            return self.upsamplers[str(s)](disp, guide)
-        return upsample_disparity(disp, tuple(guide.shape[-2:]))  # bilinear; a no-op for a seed on this grid
-
     @property
     def max_disparity(self) -> float:
         total = 0.0
@@ -232,10 +226,12 @@ class FRSNet(nn.Module):
                 disp = fl.new_zeros(b, 1, *fl.shape[-2:], dtype=torch.float32)
                 fr_w = fr
             else:
-                guided = self._guided(s, disp, fl)
-                disp = self._upsample(s, disp, fl)
-                if self.training and guided:  # supervised directly (loss weight of kind "up")
-                    preds.append(Prediction(disp, s, "up", f"up@{s}"))
+                if self._guided(s, disp, fl):
+                    disp = self.upsamplers[str(s)](disp, fl)
+                    if self.training:  # supervised directly (loss weight of kind "up")
+                        preds.append(Prediction(disp, s, "up", f"up@{s}"))
+                else:  # bilinear; a no-op for a seed on this scale's grid
+                    disp = upsample_disparity(disp, tuple(fl.shape[-2:]))
                 fr_w, _ = warp(fr, disp)
                 fr_w = fr_w.to(fr.dtype)
             head = self.heads[str(s)]

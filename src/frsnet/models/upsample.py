@@ -99,7 +99,7 @@ class GuidedUpsample(nn.Module):
                              f"guide {tuple(guide.shape)}")
         cand = nearest2(torch.cat(neighbours(disp), dim=1)) * 2.0  # (B, 9, H, W) px of the fine scale
         prior = self.prior.to(cand.dtype).repeat(1, h, w).unsqueeze(0)  # (1, 9, H, W)
-        bil = (prior.exp() * cand).sum(1, keepdim=True) / prior.exp().sum(1, keepdim=True)
+        bil = (torch.softmax(prior, dim=1) * cand).sum(1, keepdim=True)  # = delta 0
         rel = ((cand - bil) / self.disp_scale).clamp(-8.0, 8.0)
         sims = parent_similarity(guide.to(cand.dtype))
         x = torch.cat([guide.to(self.conv1.weight.dtype), rel.to(self.conv1.weight.dtype),
