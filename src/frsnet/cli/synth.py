@@ -46,6 +46,9 @@ def add_parser(sub) -> None:
     p.add_argument("--supersample", type=int, default=1, metavar="K",
                    help="render photo pairs at K times the size and reduce both views by KxK block means "
                         "(default 1: off; about K^2 times the render time)")
+    p.add_argument("--edge-contrast", type=float, default=0.0, metavar="T",
+                   help="photo pairs: merge segments whose shared border has a colour contrast below T "
+                        "(0-0.99) on most of it, so depth edges follow the photo's edges (default 0: off)")
     p.set_defaults(func=run)
 
 
@@ -59,6 +62,7 @@ def _check(args) -> None:
     check_number("--height", args.height, low=4, high=MAX_SIDE, integer=True)
     check_number("--width", args.width, low=4, high=MAX_SIDE, integer=True)
     check_number("--supersample", args.supersample, low=1, high=8, integer=True)
+    check_number("--edge-contrast", args.edge_contrast, low=0, high=0.99)
     check_number("--max-disp", args.max_disp, low=0, low_open=True, high=args.width)
     check_output_dir(args.out, "OUT")
 
@@ -98,7 +102,8 @@ def run(args) -> int:
         ds = SyntheticStereoDataset((args.height, args.width), length=args.start + args.count, seed=args.seed,
                                     mode=args.mode, max_disp=args.max_disp, scene=args.scene,
                                     photometric=not args.no_photometric, photos=args.photos,
-                                    camera=args.camera, supersample=args.supersample)
+                                    camera=args.camera, supersample=args.supersample,
+                                    edge_contrast=args.edge_contrast)
     except (ValueError, FileNotFoundError) as exc:
         return fail(f"--photos {args.photos}: {exc}" if "photo" in str(exc).lower() else str(exc))
     dirs = {k: os.path.join(args.out, k) for k in ("left", "right", "disp", "disp_png", "noc")}
@@ -109,7 +114,7 @@ def run(args) -> int:
     meta = {"generator": "frsnet.data.synthetic", "seed": args.seed, "start": args.start, "count": args.count,
             "height": args.height, "width": args.width, "mode": args.mode, "scene": args.scene,
             "max_disp": ds.max_disp, "photometric": not args.no_photometric, "supersample": args.supersample,
-            "disparity": "left view, px, x_right = x_left - d"}
+            "edge_contrast": args.edge_contrast, "disparity": "left view, px, x_right = x_left - d"}
     atomic_write_bytes(os.path.join(args.out, "meta.json"), (json.dumps(meta, indent=2) + "\n").encode())
     clipped = 0
     for i in tqdm(range(args.start, args.start + args.count), desc="synth", unit="pair"):

@@ -20,7 +20,7 @@ MODES = ("layers", "photo", "mixed")
 def generate(rng: np.random.Generator, height: int, width: int, mode: str = "layers",
              max_disp: float | None = None, scene: str | None = None, photometric_noise: bool = True,
              photos: list[np.ndarray] | PhotoFolder | None = None, camera=None, camera_key=None,
-             supersample: int = 1) -> StereoSample:
+             supersample: int = 1, edge_contrast: float = 0.0) -> StereoSample:
     """One pair: ``mode`` in ``layers|photo|mixed`` (mixed: 70 % layers, 30 % photo); ``scene``
     (layers only) in ``driving|indoor|random`` or ``None`` for a random choice.
 
@@ -28,7 +28,8 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
     it with ``rng``) or ``None`` (scikit-image's). ``camera``: ``None``/``"none"``, ``"default"``
     or ``{effect: probability}`` (``camera.py``); its effects draw from streams keyed by
     ``camera_key`` (ints; ``None``: one drawn from ``rng``). ``supersample``: the photo pairs'
-    render factor (:func:`~.single_photo.generate_photo`); layered pairs ignore it.
+    render factor and ``edge_contrast`` their segment merging (:func:`~.single_photo.generate_photo`);
+    layered pairs ignore both.
     """
     if mode not in MODES:
         raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
@@ -43,7 +44,7 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
         photos = photos.draw(rng, 1 if mode == "photo" else PHOTOS_PER_PAIR)
     if mode == "photo":
         return generate_photo(rng, height, width, max_disp, photometric_noise, photos=photos, antialias=folder,
-                              camera=cam, supersample=supersample)
+                              camera=cam, supersample=supersample, edge_contrast=edge_contrast)
     if scene is None:
         scene = SCENES[rng.integers(len(SCENES))]
     return generate_layers(rng, height, width, max_disp, scene, photometric_noise, photos=photos, camera=cam)
@@ -95,12 +96,15 @@ class SyntheticStereoDataset(Dataset):
     * ``supersample``: ``k >= 1``; photo pairs are rendered at ``k`` times the size and reduced by
       ``k x k`` block means, so both views are equally band-limited (``1``: as always; about ``k**2``
       times the render time).
+    * ``edge_contrast``: ``t >= 0``; photo pairs merge the segments whose shared border is flat in
+      the photo (contrast below ``t`` on most of it), so depth edges follow the photo's edges
+      (:func:`~.single_photo.merge_flat_borders`; ``0``: as always).
     """
 
     def __init__(self, size: tuple[int, int] = (256, 512), length: int = 10000, seed: int = 0,
                  mode: str = "layers", max_disp: float | None = None, scene: str | None = None,
                  photometric: bool = True, photos: str = "skimage", camera="none",
-                 max_disp_dist: str = "uniform", supersample: int = 1):
+                 max_disp_dist: str = "uniform", supersample: int = 1, edge_contrast: float = 0.0):
         if mode not in MODES:
             raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
         if scene is not None and scene not in SCENES:
@@ -116,6 +120,9 @@ class SyntheticStereoDataset(Dataset):
             raise ValueError(f"unknown max_disp_dist {max_disp_dist!r}; choose one of {MAX_DISP_DISTS}")
         self.max_disp_dist = max_disp_dist
         self.supersample = check_supersample(supersample)
+        if not (isinstance(edge_contrast, (int, float)) and 0 <= edge_contrast < 1):
+            raise ValueError(f"edge_contrast must be a colour contrast in [0, 1) (0 = off), got {edge_contrast!r}")
+        self.edge_contrast = float(edge_contrast)
         self.scene, self.photometric = scene, photometric
         self.photos = photo_source(photos)
         self.camera = parse_camera(camera)
@@ -139,7 +146,8 @@ class SyntheticStereoDataset(Dataset):
         rng = np.random.default_rng([self.seed, int(index)])
         return generate(rng, *self.size, mode=self.mode, max_disp=self.pair_max_disp(index), scene=self.scene,
                         photometric_noise=self.photometric, photos=photos_for(self.photos),
-                        camera=self.camera, camera_key=[self.seed, int(index)], supersample=self.supersample)
+                        camera=self.camera, camera_key=[self.seed, int(index)], supersample=self.supersample,
+                        edge_contrast=self.edge_contrast)
 
     def __getitem__(self, index: int) -> dict:
         s = self.sample(index)

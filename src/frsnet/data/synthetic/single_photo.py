@@ -2,7 +2,9 @@
 
 A photograph becomes the left view; a random piecewise-planar disparity follows its own colour
 segments; the right view is the scanline forward warp of the left view with a z-buffer,
-disocclusions filled from the background side.
+disocclusions filled from the background side. ``edge_contrast`` merges segments whose shared
+border is flat in the photo, so that depth edges sit where the photo has an edge
+(:func:`merge_flat_borders`).
 """
 from __future__ import annotations
 
@@ -35,10 +37,67 @@ def _segments(img: np.ndarray, rng: np.random.Generator, n_segments: int) -> np.
     return lab.reshape(h, w)
 
 
+def border_contrast(img: np.ndarray, step: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Colour contrast across each horizontal and vertical pixel border of ``img`` ``(H, W, C)``:
+    ``(dx (H, W-1), dy (H-1, W))``, the largest channel's absolute difference between two pixels
+    ``step`` px apart across the border (``step`` > 1 for a photo rendered ``step`` times larger,
+    whose edges are that much wider), clamped at the image border."""
+    h, w = img.shape[:2]
+    a = step // 2
+    xs0 = np.clip(np.arange(w - 1) - (step - 1 - a), 0, w - 1)
+    xs1 = np.clip(np.arange(1, w) + a, 0, w - 1)
+    ys0 = np.clip(np.arange(h - 1) - (step - 1 - a), 0, h - 1)
+    ys1 = np.clip(np.arange(1, h) + a, 0, h - 1)
+    dx = np.abs(img[:, xs1] - img[:, xs0]).max(axis=2)
+    dy = np.abs(img[ys1] - img[ys0]).max(axis=2)
+    return dx, dy
+
+
+def merge_flat_borders(labels: np.ndarray, img: np.ndarray, threshold: float, step: int = 1) -> np.ndarray:
+    """Merge neighbouring segments whose shared border is mostly flat in ``img``.
+
+    Two segments of ``labels`` ``(H, W)`` int that touch are merged when fewer than half of their
+    border pixel pairs have a colour contrast (:func:`border_contrast`, ``img`` in [0, 1]) of at
+    least ``threshold``: a depth edge is then only drawn where the photo shows an edge, as real
+    depth edges nearly always are (devval Middlebury: 4 % of depth-edge pixels have a contrast below
+    0.02, the unmerged photo pairs 18 %; docs/synthetic.md). Merging is transitive (union-find).
+
+    Returns:
+        ``(H, W)`` int labels ``0 … n-1``, the same partition coarsened.
+    """
+    if threshold <= 0:
+        return labels
+    n = int(labels.max()) + 1
+    dx, dy = border_contrast(img, step)
+    a = np.concatenate([labels[:, :-1].ravel(), labels[:-1].ravel()])
+    b = np.concatenate([labels[:, 1:].ravel(), labels[1:].ravel()])
+    c = np.concatenate([dx.ravel(), dy.ravel()])
+    cut = a != b
+    a, b, c = a[cut], b[cut], c[cut]
+    key = np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
+    total = np.bincount(key, minlength=n * n)
+    strong = np.bincount(key, weights=(c >= threshold).astype(np.float64), minlength=n * n)
+    parent = np.arange(n)
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for k in np.nonzero((total > 0) & (strong < 0.5 * total))[0]:
+        ra, rb = root(int(k // n)), root(int(k % n))
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    roots = np.array([root(i) for i in range(n)])
+    _, lab = np.unique(roots[labels], return_inverse=True)
+    return lab.reshape(labels.shape)
+
+
 def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: float | None = None,
                    photometric_noise: bool = True, image: np.ndarray | None = None,
                    photos: list[np.ndarray] | None = None, antialias: bool = False, camera=None,
-                   supersample: int = 1) -> StereoSample:
+                   supersample: int = 1, edge_contrast: float = 0.0) -> StereoSample:
     """A pair from one photograph (Watson et al. 2020) with a random piecewise-planar disparity.
 
     The disparity is a smooth global plane (often growing towards the bottom) plus a random plane
@@ -53,6 +112,9 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     ``supersample`` ``k``: render the pair at ``k`` times the size (crop, segments, planes and warp)
     and reduce both views by ``k x k`` block means (:func:`~.sample.downsample_pair`), so the two
     views are equally band-limited; ``1`` (the default) is the pair as it always was.
+    ``edge_contrast`` ``t`` > 0: segments whose shared border is flat (fewer than half its pixels
+    with a colour contrast >= ``t``) are merged before the planes are drawn
+    (:func:`merge_flat_borders`); ``0`` (the default) keeps every segment, as it always was.
     """
     if height < 4 or width < 4:
         raise ValueError(f"image size must be at least 4x4, got {height}x{width}")
@@ -84,6 +146,8 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
         left = left[:, ::-1].copy()  # a mirrored photo is still a photo (the pair is built after)
 
     lab = _segments(left, rng, int(rng.integers(8, 40)))
+    if edge_contrast > 0:
+        lab = merge_flat_borders(lab, left, float(edge_contrast), step=k)
     nseg = int(lab.max()) + 1
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
     # global plane: disparity grows towards the bottom (ground-like) with prob. 0.6
