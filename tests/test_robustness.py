@@ -167,6 +167,8 @@ CASES = [
     ("synth-max-disp-nan", ["synth", "{t}/sout", "--max-disp", "nan"], None, "--max-disp", True),
     ("synth-seed-negative", ["synth", "{t}/sout", "--seed", "-1"], None, "--seed", True),
     ("synth-count-negative", ["synth", "{t}/sout", "--count", "-2"], None, "--count", True),
+    ("synth-edge-contrast-negative", ["synth", "{t}/sout", "--edge-contrast", "-0.1"], None, "--edge-contrast", True),
+    ("synth-objects-missing", ["synth", "{t}/sout", "--objects", "{t}/nope"], None, "--objects", True),
     ("train-lr-nan", TRAIN + ["out_dir={t}/tout"], _config("train: {lr: .nan}\n"), "train.lr", True),
     ("train-lr-inf", TRAIN + ["out_dir={t}/tout", "train.lr=.inf"], _config(""), "train.lr", True),
     ("train-lr-negative", TRAIN + ["out_dir={t}/tout", "train.lr=-1e-3"], _config(""), "train.lr", True),

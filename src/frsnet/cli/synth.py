@@ -49,6 +49,9 @@ def add_parser(sub) -> None:
     p.add_argument("--edge-contrast", type=float, default=0.0, metavar="T",
                    help="photo pairs: merge segments whose shared border has a colour contrast below T "
                         "(0-0.99) on most of it, so depth edges follow the photo's edges (default 0: off)")
+    p.add_argument("--objects", default="none", metavar="SRC",
+                   help="photo pairs: paste photographed cut-out objects in front (docs/synthetic.md): none "
+                        "(default), auto (the cache of scripts/fetch_objects.py if present) or a folder of RGBA PNGs")
     p.set_defaults(func=run)
 
 
@@ -103,9 +106,12 @@ def run(args) -> int:
                                     mode=args.mode, max_disp=args.max_disp, scene=args.scene,
                                     photometric=not args.no_photometric, photos=args.photos,
                                     camera=args.camera, supersample=args.supersample,
-                                    edge_contrast=args.edge_contrast)
+                                    edge_contrast=args.edge_contrast, objects=args.objects)
     except (ValueError, FileNotFoundError) as exc:
-        return fail(f"--photos {args.photos}: {exc}" if "photo" in str(exc).lower() else str(exc))
+        msg = str(exc)
+        if "objects" in msg.lower():
+            return fail(f"--objects {args.objects}: {exc}")
+        return fail(f"--photos {args.photos}: {exc}" if "photo" in msg.lower() else msg)
     dirs = {k: os.path.join(args.out, k) for k in ("left", "right", "disp", "disp_png", "noc")}
     for d in dirs.values():
         os.makedirs(d, exist_ok=True)
@@ -114,7 +120,7 @@ def run(args) -> int:
     meta = {"generator": "frsnet.data.synthetic", "seed": args.seed, "start": args.start, "count": args.count,
             "height": args.height, "width": args.width, "mode": args.mode, "scene": args.scene,
             "max_disp": ds.max_disp, "photometric": not args.no_photometric, "supersample": args.supersample,
-            "edge_contrast": args.edge_contrast, "disparity": "left view, px, x_right = x_left - d"}
+            "edge_contrast": args.edge_contrast, "objects": ds.objects, "disparity": "left view, px, x_right = x_left - d"}
     atomic_write_bytes(os.path.join(args.out, "meta.json"), (json.dumps(meta, indent=2) + "\n").encode())
     clipped = 0
     for i in tqdm(range(args.start, args.start + args.count), desc="synth", unit="pair"):

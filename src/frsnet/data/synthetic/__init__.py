@@ -11,12 +11,14 @@ Two modes (see docs/synthetic.md):
 * ``photo`` (``single_photo.py``): a single photograph becomes the left view (Watson et al.,
   *Learning Stereo from Single Images*, ECCV 2020): a random piecewise-planar disparity aligned
   with the photo's segments, the right view by forward warping each scanline with a z-buffer,
-  disocclusions filled from the background side.
+  disocclusions filled from the background side; optionally with photographed cut-out objects
+  pasted in front (``objects.py``).
 
 The package, one idea per module: ``textures.py`` (bilinear sampling, value noise, layer
 textures), ``photos.py`` (photo sources: scikit-image's photos, the fetched photo cache),
 ``sample.py`` (:class:`StereoSample`, visibility, photometric differences), ``scenes.py``
 (layers, the three scene types, rendering), ``single_photo.py`` (photo mode, forward warp),
+``objects.py`` (cut-out objects in front of a photo pair's scene, off by default),
 ``camera.py`` (camera realism effects, off by default), ``dataset.py`` (:func:`generate`,
 :class:`SyntheticStereoDataset`).
 
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 from .camera import DEFAULT_CAMERA, EFFECTS, Camera, parse_camera
 from .dataset import MODES, SyntheticStereoDataset, _parse_max_disp, generate
+from .objects import OBJECTS_PER_PAIR, default_object_dir, object_source, objects_for, paste_objects
 from .photos import (_PHOTO_CACHE, _PHOTO_NAMES, PHOTOS_PER_PAIR, PhotoFolder, default_photo_dir, natural_images,
                      photo_source, photos_for)
 from .sample import RenderedPair, StereoSample, default_max_disp, finish, photometric, visible_mask
@@ -38,8 +41,9 @@ from .single_photo import _segments, forward_warp, generate_photo
 from .textures import (_NOISE_BANK, Texture, _bilinear, _box_blur, _colour_mix, _random_affine,
                        _random_texture, _resize, noise_bank, value_noise)
 
-__all__ = ["DEFAULT_CAMERA", "EFFECTS", "MODES", "SCENES", "Camera", "Layer", "PhotoFolder", "StereoSample",
-           "SyntheticStereoDataset", "Texture", "default_max_disp", "default_photo_dir", "forward_warp", "generate",
-           "generate_layers", "generate_photo", "natural_images", "noise_bank", "parse_camera", "photo_source",
+__all__ = ["DEFAULT_CAMERA", "EFFECTS", "MODES", "OBJECTS_PER_PAIR", "SCENES", "Camera", "Layer", "PhotoFolder", "StereoSample",
+           "SyntheticStereoDataset", "Texture", "default_max_disp", "default_object_dir", "default_photo_dir", "forward_warp", "generate",
+           "generate_layers", "generate_photo", "natural_images", "noise_bank", "object_source", "objects_for", "parse_camera", "paste_objects",
+           "photo_source",
            "photometric", "render_layers", "scene_driving", "scene_indoor", "scene_random", "value_noise",
            "visible_mask"]

@@ -1,7 +1,7 @@
 """The generator's entry points: :func:`generate` (one pair, any mode) and
 :class:`SyntheticStereoDataset` (item ``i`` a pure function of ``(seed, i)``), with the options
-``photos`` (``photos.py``) and ``camera`` (``camera.py``); both off by default, which leaves every
-pair bit-identical to what the generator always made."""
+``photos`` (``photos.py``), ``camera`` (``camera.py``), ``objects`` (``objects.py``) and more; all
+off by default, which leaves every pair bit-identical to what the generator always made."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,6 +9,7 @@ import torch
 from torch.utils.data import Dataset
 
 from .camera import Camera, parse_camera
+from .objects import OBJECTS_PER_PAIR, object_source, objects_for
 from .photos import PHOTOS_PER_PAIR, PhotoFolder, photo_source, photos_for
 from .sample import StereoSample, check_supersample, default_max_disp
 from .scenes import SCENES, generate_layers
@@ -20,7 +21,8 @@ MODES = ("layers", "photo", "mixed")
 def generate(rng: np.random.Generator, height: int, width: int, mode: str = "layers",
              max_disp: float | None = None, scene: str | None = None, photometric_noise: bool = True,
              photos: list[np.ndarray] | PhotoFolder | None = None, camera=None, camera_key=None,
-             supersample: int = 1, edge_contrast: float = 0.0) -> StereoSample:
+             supersample: int = 1, edge_contrast: float = 0.0, objects: PhotoFolder | None = None,
+             objects_per_pair: int = OBJECTS_PER_PAIR) -> StereoSample:
     """One pair: ``mode`` in ``layers|photo|mixed`` (mixed: 70 % layers, 30 % photo); ``scene``
     (layers only) in ``driving|indoor|random`` or ``None`` for a random choice.
 
@@ -29,7 +31,9 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
     or ``{effect: probability}`` (``camera.py``); its effects draw from streams keyed by
     ``camera_key`` (ints; ``None``: one drawn from ``rng``). ``supersample``: the photo pairs'
     render factor and ``edge_contrast`` their segment merging (:func:`~.single_photo.generate_photo`);
-    layered pairs ignore both.
+    ``objects`` (an RGBA :class:`~.photos.PhotoFolder`, :func:`~.objects.objects_for`): each photo pair
+    pastes ``0 … objects_per_pair`` cut-outs drawn from it (:func:`~.objects.paste_objects`);
+    layered pairs ignore all three.
     """
     if mode not in MODES:
         raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
@@ -43,8 +47,12 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
     if folder:
         photos = photos.draw(rng, 1 if mode == "photo" else PHOTOS_PER_PAIR)
     if mode == "photo":
+        cutouts = None
+        if objects is not None:
+            n = int(rng.integers(0, objects_per_pair + 1))
+            cutouts = objects.draw(rng, n) if n else []
         return generate_photo(rng, height, width, max_disp, photometric_noise, photos=photos, antialias=folder,
-                              camera=cam, supersample=supersample, edge_contrast=edge_contrast)
+                              camera=cam, supersample=supersample, edge_contrast=edge_contrast, cutouts=cutouts)
     if scene is None:
         scene = SCENES[rng.integers(len(SCENES))]
     return generate_layers(rng, height, width, max_disp, scene, photometric_noise, photos=photos, camera=cam)
@@ -99,12 +107,17 @@ class SyntheticStereoDataset(Dataset):
     * ``edge_contrast``: ``t >= 0``; photo pairs merge the segments whose shared border is flat in
       the photo (contrast below ``t`` on most of it), so depth edges follow the photo's edges
       (:func:`~.single_photo.merge_flat_borders`; ``0``: as always).
+    * ``objects``: ``"none"`` (as always), ``"auto"`` (the cut-out cache of scripts/fetch_objects.py,
+      ``$FRSNET_OBJECT_DIR`` or ``~/.cache/frsnet/objects``, when present, else none) or a folder of
+      RGBA cut-outs; each photo pair pastes ``0 … objects_per_pair`` of them in front of its scene
+      (:mod:`~.objects`). ``self.objects`` is the resolved source.
     """
 
     def __init__(self, size: tuple[int, int] = (256, 512), length: int = 10000, seed: int = 0,
                  mode: str = "layers", max_disp: float | None = None, scene: str | None = None,
                  photometric: bool = True, photos: str = "skimage", camera="none",
-                 max_disp_dist: str = "uniform", supersample: int = 1, edge_contrast: float = 0.0):
+                 max_disp_dist: str = "uniform", supersample: int = 1, edge_contrast: float = 0.0,
+                 objects: str = "none", objects_per_pair: int = OBJECTS_PER_PAIR):
         if mode not in MODES:
             raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
         if scene is not None and scene not in SCENES:
@@ -123,6 +136,9 @@ class SyntheticStereoDataset(Dataset):
         if not (isinstance(edge_contrast, (int, float)) and 0 <= edge_contrast < 1):
             raise ValueError(f"edge_contrast must be a colour contrast in [0, 1) (0 = off), got {edge_contrast!r}")
         self.edge_contrast = float(edge_contrast)
+        if not (isinstance(objects_per_pair, int) and objects_per_pair >= 1):
+            raise ValueError(f"objects_per_pair must be an integer >= 1, got {objects_per_pair!r}")
+        self.objects, self.objects_per_pair = object_source(objects), objects_per_pair
         self.scene, self.photometric = scene, photometric
         self.photos = photo_source(photos)
         self.camera = parse_camera(camera)
@@ -147,7 +163,8 @@ class SyntheticStereoDataset(Dataset):
         return generate(rng, *self.size, mode=self.mode, max_disp=self.pair_max_disp(index), scene=self.scene,
                         photometric_noise=self.photometric, photos=photos_for(self.photos),
                         camera=self.camera, camera_key=[self.seed, int(index)], supersample=self.supersample,
-                        edge_contrast=self.edge_contrast)
+                        edge_contrast=self.edge_contrast, objects=objects_for(self.objects),
+                        objects_per_pair=self.objects_per_pair)
 
     def __getitem__(self, index: int) -> dict:
         s = self.sample(index)

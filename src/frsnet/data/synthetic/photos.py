@@ -76,7 +76,8 @@ def folder_files(root: str | os.PathLike, kinds: tuple[str, ...] | None = ("phot
 
 class PhotoFolder:
     """Photographs in a folder, read lazily: ``folder[i]`` is file ``i`` (sorted names) as float32
-    ``(h, w, 3)`` in [0, 1], downscaled to at most ``max_side`` px on its longer side.
+    ``(h, w, channels)`` in [0, 1] (``channels`` 4: RGBA, for cut-outs, :mod:`.objects`), downscaled
+    to at most ``max_side`` px on its longer side.
 
     Decoded photos are kept (uint8) in a per-process least-recently-used cache of at most
     ``max_bytes``; the cache only saves time, so a pair's photos depend on the drawing rng alone,
@@ -84,10 +85,13 @@ class PhotoFolder:
     """
 
     def __init__(self, root: str | os.PathLike, kinds: tuple[str, ...] | None = ("photo",), max_side: int = 1024,
-                 max_bytes: int = 256 << 20):
+                 max_bytes: int = 256 << 20, channels: int = 3):
         self.root = Path(root)
         if not self.root.is_dir():
             raise FileNotFoundError(f"photo folder {self.root} does not exist (make it with scripts/fetch_photos.py)")
+        if channels not in (3, 4):
+            raise ValueError(f"channels must be 3 (RGB) or 4 (RGBA), got {channels!r}")
+        self.channels = channels
         self.files = folder_files(self.root, kinds)
         if not self.files:
             raise ValueError(f"photo folder {self.root} holds no images"
@@ -100,15 +104,16 @@ class PhotoFolder:
         return len(self.files)
 
     def load(self, i: int) -> np.ndarray:
-        """File ``i`` as uint8 ``(h, w, 3)``, longer side <= ``max_side`` (Pillow, Lanczos); cached."""
+        """File ``i`` as uint8 ``(h, w, channels)``, longer side <= ``max_side`` (Pillow, Lanczos); cached."""
         if i in self._cache:
             self._cache.move_to_end(i)
             return self._cache[i]
         from PIL import Image
 
+        mode = "RGB" if self.channels == 3 else "RGBA"
         with Image.open(self.root / self.files[i]) as im:
             im.draft("RGB", (self.max_side, self.max_side))  # JPEG: decode at a reduced scale
-            im = im.convert("RGB")
+            im = im.convert(mode)
             s = self.max_side / max(im.size)
             if s < 1:
                 im = im.resize((max(1, round(im.width * s)), max(1, round(im.height * s))), Image.LANCZOS)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .objects import paste_objects
 from .photos import natural_images
 from .sample import (RenderedPair, StereoSample, check_supersample, default_max_disp, downsample_pair, finish,
                      visible_mask)
@@ -97,7 +98,8 @@ def merge_flat_borders(labels: np.ndarray, img: np.ndarray, threshold: float, st
 def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: float | None = None,
                    photometric_noise: bool = True, image: np.ndarray | None = None,
                    photos: list[np.ndarray] | None = None, antialias: bool = False, camera=None,
-                   supersample: int = 1, edge_contrast: float = 0.0) -> StereoSample:
+                   supersample: int = 1, edge_contrast: float = 0.0,
+                   cutouts: list[np.ndarray] | None = None) -> StereoSample:
     """A pair from one photograph (Watson et al. 2020) with a random piecewise-planar disparity.
 
     The disparity is a smooth global plane (often growing towards the bottom) plus a random plane
@@ -115,6 +117,8 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     ``edge_contrast`` ``t`` > 0: segments whose shared border is flat (fewer than half its pixels
     with a colour contrast >= ``t``) are merged before the planes are drawn
     (:func:`merge_flat_borders`); ``0`` (the default) keeps every segment, as it always was.
+    ``cutouts``: RGBA object photographs ``(h, w, 4)`` pasted in front of the scene before the warp
+    (:func:`~.objects.paste_objects`); ``None``/empty (the default): none.
     """
     if height < 4 or width < 4:
         raise ValueError(f"image size must be at least 4x4, got {height}x{width}")
@@ -166,6 +170,8 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     my = np.bincount(lab.ravel(), ys.ravel(), nseg) / np.maximum(cnt, 1)
     disp = base + off[lab] + sa[lab] * (xs - mx[lab]) + sb[lab] * (ys - my[lab])
     disp = np.clip(disp, 0.0, max_disp).astype(np.float32)
+    if cutouts:
+        left, disp, lab = paste_objects(rng, left, disp, lab, cutouts, max_disp)
     right, owner = forward_warp(left, disp, lab, fill_texture=noise_bank()[rng.integers(len(noise_bank()))],
                                 fill_rng=rng)
     noc = visible_mask(disp, lab, owner)
