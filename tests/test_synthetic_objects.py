@@ -134,3 +134,12 @@ def test_object_folder_and_dataset(tmp_path, monkeypatch):
         SyntheticStereoDataset((48, 64), objects=str(tmp_path / "nope"), **kw)
     with pytest.raises(ValueError, match="objects_per_pair"):
         SyntheticStereoDataset((48, 64), objects=str(tmp_path), objects_per_pair=0, **kw)
+
+
+def test_trainer_names_the_synthetic_sources(tmp_path):
+    from frsnet.train.data import Augmented, synthetic_sources
+
+    ds = SyntheticStereoDataset((32, 48), length=2, mode="photo", photos="none", objects="none")
+    assert synthetic_sources(ds) == "photo pairs, photos none, objects none"
+    assert synthetic_sources(Augmented(ds, None)) == synthetic_sources(ds)
+    assert synthetic_sources([1, 2]) == ""

@@ -87,6 +87,19 @@ def build_data(d: dict, train: bool = True) -> Dataset:
     return ds
 
 
+def synthetic_sources(ds: Dataset) -> str:
+    """``"photos SRC, objects SRC"`` for a (wrapped) synthetic dataset, ``""`` for any other: what the
+    ``auto`` options resolved to (a cache folder, or the fallback when it is missing)."""
+    from frsnet.data.synthetic import SyntheticStereoDataset
+
+    while not isinstance(ds, SyntheticStereoDataset):
+        inner = getattr(ds, "dataset", None) or getattr(ds, "base", None)
+        if inner is None:
+            return ""
+        ds = inner
+    return f"{ds.mode} pairs, photos {ds.photos}, objects {ds.objects}"
+
+
 def describe_data(d: dict) -> dict:
     keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop", "limit", "options")
     return {k: d.get(k) for k in keys if d.get(k) is not None}

@@ -39,7 +39,7 @@ from . import distributed as D
 from .batchnorm import freeze_batchnorm
 from .checkpoint import (CKPT_FORMAT, _rng_state, _set_rng_state, load_checkpoint,  # noqa: F401 (API)
                          param_checksum, save_checkpoint)
-from .data import Augmented, build_data, collate, describe_data  # noqa: F401 (API)
+from .data import Augmented, build_data, collate, describe_data, synthetic_sources  # noqa: F401 (API)
 from .ema import WeightEMA
 from .loss import MultiScaleLoss, valid_mask
 from .signals import GracefulStop, ignore_sigterm
@@ -161,6 +161,9 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
             raise ValueError(f"seeding.{exc}") from None
 
     train_set = build_data(cfg["data"], train=True)
+    sources = synthetic_sources(train_set)
+    if sources and info.is_main:  # "auto" falls back quietly when a cache is missing: say what is used
+        print(f"frsnet train: synthetic {sources}", file=sys.stderr)
     batch_size = int(t["batch_size"])
     accum = int(t["accumulate"])  # micro-batches of batch_size per optimiser step
     sampler = D.ResumableSampler(len(train_set), info.rank, info.world_size, seed=seed, shuffle=True)
