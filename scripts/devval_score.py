@@ -143,7 +143,10 @@ def main() -> None:
     ap.add_argument("--variants", nargs="+", default=["p1"])
     ap.add_argument("--sgbm", action="store_true", help="also OpenCV SGBM 3-way, range from each pair's GT")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--override", action="append", default=[], metavar="KEY=JSON",
+                    help="a model keyword for create_model, e.g. propagate=[6,3] (repeatable)")
     args = ap.parse_args()
+    overrides = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.override)}
     torch.set_num_threads(1)
     import frsnet
     from frsnet.api import with_passes
@@ -157,7 +160,7 @@ def main() -> None:
         print(f"sgbm done ({results[-1]['seconds']:.0f} s)", flush=True)
     for spec in args.weights:
         label, path = spec.split("=", 1)
-        net = frsnet.create_model(args.model, weights=path).eval()
+        net = frsnet.create_model(args.model, weights=path, **overrides).eval()
         fuse_batchnorm(net)
         for var in args.variants:
             if var == "p1":

@@ -72,13 +72,18 @@ class FRSNet(nn.Module):
         upsamplers: ``{s: module}`` mapping ``(disp (B,1,h,w) px, left features at s (B,C,2h,2w))`` to
             ``(B,1,2h,2w)`` px, used to bring the coarser scale's disparity to scale ``s``
             (:class:`~frsnet.models.upsample.GuidedUpsample`); scales without one up-sample bilinearly.
+        propagation: ``{s: module}`` mapping ``(disp (B,1,h,w) px, left, right features (B,C,2h,2w))``
+            to ``(B,1,2h,2w)`` px (:class:`~frsnet.models.propagation.Propagation`, no parameters):
+            candidate propagation instead of bilinear up-sampling at scale ``s``; the features are the
+            head's first projection when it has one (``head.pyramid[0]``, the AA head's).
 
     ``max_disparity = Σ_s reach(D_s) · s`` px at full resolution, with ``reach = D/2`` for the
     symmetric volume (paper Eq. 2) and ``D − 1`` for the plain ``0 … D−1`` volume.
     """
 
     def __init__(self, extractor: nn.Module, heads: dict[int, nn.Module], refinement: nn.Module | None = None,
-                 config: dict | None = None, upsamplers: dict[int, nn.Module] | None = None) -> None:
+                 config: dict | None = None, upsamplers: dict[int, nn.Module] | None = None,
+                 propagation: dict[int, nn.Module] | None = None) -> None:
         super().__init__()
         if not heads:
             raise ValueError("FRSNet needs at least one prediction head")
@@ -92,6 +97,14 @@ class FRSNet(nn.Module):
             raise ValueError(f"upsamplers {bad} are not iCFR scales below the coarsest {self.scales[1:]}")
         self.upsamplers = nn.ModuleDict({str(s): m for s, m in sorted((upsamplers or {}).items())}) \
             if upsamplers else None
+        bad = sorted(set(propagation or {}) - set(self.scales[1:]))
+        if bad:
+            raise ValueError(f"propagation {bad} is not at iCFR scales below the coarsest {self.scales[1:]}")
+        both = sorted(set(propagation or {}) & set(upsamplers or {}))
+        if both:
+            raise ValueError(f"scales {both} have both a guided up-sampler and propagation: choose one")
+        self.propagation = nn.ModuleDict({str(s): m for s, m in sorted((propagation or {}).items())}) \
+            if propagation else None
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         deepest = max(s * max(h.level_factors) for s, h in zip(self.scales, self.heads.values()))
@@ -108,6 +121,18 @@ class FRSNet(nn.Module):
         coarser map is exactly half its size: not a seed on its own grid)."""
         return self.upsamplers is not None and str(s) in self.upsamplers \
             and tuple(guide.shape[-2:]) == (2 * disp.shape[-2], 2 * disp.shape[-1])
+
+    def _propagates(self, s: int, disp: Tensor, fl: Tensor) -> bool:
+        """Whether scale ``s`` brings ``disp`` to its grid by candidate propagation (it has it, and the
+        coarser map is exactly half its size: not a seed on its own grid)."""
+        return self.propagation is not None and str(s) in self.propagation \
+            and tuple(fl.shape[-2:]) == (2 * disp.shape[-2], 2 * disp.shape[-1])
+
+    def _propagate(self, s: int, disp: Tensor, fl: Tensor, fr: Tensor) -> Tensor:
+        proj = getattr(self.heads[str(s)], "pyramid", None)
+        if proj is not None:
+            fl, fr = proj[0](fl), proj[0](fr)
+        return self.propagation[str(s)](disp, fl, fr)
 
     @property
     def max_disparity(self) -> float:
@@ -230,6 +255,8 @@ class FRSNet(nn.Module):
                     disp = self.upsamplers[str(s)](disp, fl)
                     if self.training:  # supervised directly (loss weight of kind "up")
                         preds.append(Prediction(disp, s, "up", f"up@{s}"))
+                elif self._propagates(s, disp, fl):
+                    disp = self._propagate(s, disp, fl, fr)
                 else:  # bilinear; a no-op for a seed on this scale's grid
                     disp = upsample_disparity(disp, tuple(fl.shape[-2:]))
                 fr_w, _ = warp(fr, disp)

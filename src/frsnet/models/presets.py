@@ -9,6 +9,7 @@ from .features import FeatureExtractor
 from .frsnet import FRSNet
 from .heads.aa import AAHead
 from .refinement import HourglassRefinement
+from .propagation import Propagation
 from .upsample import GuidedUpsample
 
 UPSAMPLE_MODES = ("bilinear", "guided")
@@ -46,6 +47,7 @@ def build_frsnet_aa(
     refinement_channels: Sequence[int] = (16, 32, 48, 64, 96),
     deformable_refinement_start: bool = False,
     upsample: str = "bilinear",
+    propagate: Sequence[int] = (),
 ) -> FRSNet:
     """FRSNet with AAHeads (paper §3.6).
 
@@ -53,6 +55,9 @@ def build_frsnet_aa(
     its nested pyramid needs two levels below). ``num_disp``: D_cv per scale (int or one per scale).
     ``upsample``: how the loop brings a disparity to the next finer scale, ``"bilinear"`` (the paper)
     or ``"guided"`` (a learnt convex combination of the coarse neighbours, frsnet/models/upsample.py).
+    ``propagate``: scales (below the coarsest) that bring the coarser map to their grid by candidate
+    propagation instead (no parameters, frsnet/models/propagation.py), e.g. ``(6, 3)``; with bilinear
+    up-sampling only.
     """
     if upsample not in UPSAMPLE_MODES:
         raise ValueError(f"upsample must be one of {UPSAMPLE_MODES}, got {upsample!r}")
@@ -71,7 +76,10 @@ def build_frsnet_aa(
         else None
     )
     ups = {s: GuidedUpsample(extractor.channels[s]) for s in scales[1:]} if upsample == "guided" else None
-    return FRSNet(extractor, heads, ref, upsamplers=ups)
+    if propagate and upsample != "bilinear":
+        raise ValueError(f"propagate replaces bilinear up-sampling: it needs upsample='bilinear', got {upsample!r}")
+    prop = {int(s): Propagation() for s in propagate} or None
+    return FRSNet(extractor, heads, ref, upsamplers=ups, propagation=prop)
 
 
 @register_model

@@ -1,0 +1,180 @@
+"""Candidate propagation between iCFR scales (frsnet/models/propagation.py) against explicit loops."""
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+import frsnet
+from frsnet.models.propagation import INVALID, Propagation, match_scores, propagate, window_candidates
+from frsnet.models.refinement import upsample_disparity
+
+
+def _sample_row(row, x):
+    """Linear interpolation of ``row (C, W)`` at ``x``; ``None`` outside ``[0, W-1]``."""
+    w = row.shape[-1]
+    if x < 0 or x > w - 1:
+        return None
+    x0 = min(int(math.floor(x)), w - 1)
+    x1 = min(x0 + 1, w - 1)
+    t = x - x0
+    return row[:, x0] * (1 - t) + row[:, x1] * t
+
+
+def _candidates_loops(disp, size, k):
+    b, _, h, w = disp.shape
+    H, W = size
+    f = W / w
+    up = upsample_disparity(disp, size)
+    out = torch.zeros(b, 1 + k * k, H, W, dtype=disp.dtype)
+    for n in range(b):
+        for y in range(H):
+            for x in range(W):
+                out[n, 0, y, x] = up[n, 0, y, x]
+                cy, cx = min(int(y * h / H), h - 1), min(int(x * w / W), w - 1)  # nearest coarse cell
+                i = 1
+                for dy in range(-(k // 2), k // 2 + 1):
+                    for dx in range(-(k // 2), k // 2 + 1):
+                        yy, xx = min(max(cy + dy, 0), h - 1), min(max(cx + dx, 0), w - 1)
+                        out[n, i, y, x] = disp[n, 0, yy, xx] * f
+                        i += 1
+    return out
+
+
+def _scores_loops(left, right, cand, box):
+    b, c, h, w = left.shape
+    corr = torch.zeros(b, cand.shape[1], h, w, dtype=torch.float64)
+    ok = torch.zeros_like(corr, dtype=torch.bool)
+    for n in range(b):
+        for i in range(cand.shape[1]):
+            for y in range(h):
+                for x in range(w):
+                    r = _sample_row(right[n, :, y].double(), x - float(cand[n, i, y, x]))
+                    if r is not None:
+                        corr[n, i, y, x] = (left[n, :, y, x].double() * r).mean()
+                        ok[n, i, y, x] = True
+                    # outside: the warp's zeros (the box mean counts them as 0, like the layer)
+    out = torch.zeros_like(corr)
+    rad = box // 2
+    for n in range(b):
+        for i in range(cand.shape[1]):
+            for y in range(h):
+                for x in range(w):
+                    ys = range(max(y - rad, 0), min(y + rad + 1, h))
+                    xs = range(max(x - rad, 0), min(x + rad + 1, w))
+                    vals = [corr[n, i, yy, xx] for yy in ys for xx in xs]
+                    out[n, i, y, x] = sum(vals) / len(vals) if ok[n, i, y, x] else INVALID
+    return out
+
+
+@pytest.mark.parametrize("k", [1, 3, 5])
+def test_window_candidates_match_loops(k):
+    torch.manual_seed(k)
+    disp = torch.rand(2, 1, 3, 4) * 5
+    got = window_candidates(disp, (6, 8), k)
+    ref = _candidates_loops(disp, (6, 8), k)
+    torch.testing.assert_close(got, ref)
+
+
+@pytest.mark.parametrize("box", [1, 3])
+def test_match_scores_match_loops(box):
+    torch.manual_seed(box)
+    left, right = torch.randn(1, 3, 4, 7), torch.randn(1, 3, 4, 7)
+    cand = torch.rand(1, 3, 4, 7) * 4 - 0.5  # some matches leave the image
+    got = match_scores(left, right, cand, box)
+    ref = _scores_loops(left, right, cand, box)
+    torch.testing.assert_close(got.double(), ref, atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_propagate_matches_loops(seed):
+    torch.manual_seed(seed)
+    disp = torch.rand(1, 1, 3, 5) * 3
+    left, right = torch.randn(1, 4, 6, 10), torch.randn(1, 4, 6, 10)
+    k, tau, box = 3, 1.0, 3
+    got = propagate(disp, left, right, k, tau, box)
+    cand = _candidates_loops(disp, (6, 10), k)
+    scores = _scores_loops(left, right, cand, box)
+    ref = torch.zeros(1, 1, 6, 10)
+    for y in range(6):
+        for x in range(10):
+            window = cand[0, 1:, y, x]
+            if float(window.max() - window.min()) > tau:
+                best = max(range(cand.shape[1]), key=lambda i: (float(scores[0, i, y, x]), -i))
+                ref[0, 0, y, x] = cand[0, best, y, x]
+            else:
+                ref[0, 0, y, x] = cand[0, 0, y, x]
+    torch.testing.assert_close(got, ref)
+    assert (got != cand[:, :1]).any()  # the test exercises the choice
+
+
+def test_propagate_recovers_an_edge():
+    """A step edge blurred by the coarse grid: propagation gives the fine pixels the true side's value,
+    bilinear up-sampling invents values between the two."""
+    torch.manual_seed(0)
+    h, w, c = 8, 48, 16
+    right = torch.randn(1, c, h, w)
+    true = torch.full((1, 1, h, w), 4.0)
+    true[..., 24:] = 12.0  # fine-scale disparity, px
+    xs = torch.arange(w).view(1, 1, 1, w).float() - true
+    from frsnet.ops.warp import warp
+
+    left, _ = warp(right, true)  # left features = right ones at x - d: exact matches
+    coarse = torch.nn.functional.avg_pool2d(true, 2) / 2  # 2 | 6 px at half resolution
+    coarse[..., 11], coarse[..., 12] = 3.0, 5.0  # blurred across the edge, as a coarse head leaves it
+    bil = upsample_disparity(coarse, (h, w))
+    got = propagate(coarse, left, right, k=5, tau=2.0, box=3)
+    inside = (xs >= 0) & (torch.arange(w).view(1, 1, 1, w) >= 8)
+    assert (got - true).abs()[inside].mean() < (bil - true).abs()[inside].mean() / 4
+
+
+def test_gradient_flows_to_the_chosen_values():
+    torch.manual_seed(1)
+    disp = (torch.rand(1, 1, 3, 4, dtype=torch.float64) * 3).requires_grad_()
+    left, right = torch.randn(1, 2, 6, 8, dtype=torch.float64), torch.randn(1, 2, 6, 8, dtype=torch.float64)
+    # the choice is piecewise constant in disp: away from ties the map is linear in disp
+    torch.autograd.gradcheck(lambda d: propagate(d, left, right, 3, 0.5, 3), (disp,), eps=1e-7, atol=1e-5)
+
+
+def test_module_checks_its_arguments():
+    with pytest.raises(ValueError, match="odd"):
+        Propagation(k=4)
+    with pytest.raises(ValueError, match="tau"):
+        Propagation(tau=-1)
+
+
+def test_frsnet_with_propagation():
+    torch.manual_seed(0)
+    left, right = torch.rand(1, 3, 96, 96), torch.rand(1, 3, 96, 96)
+    plain = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    prop = frsnet.create_model("frsnet_aa_fast_tiny", propagate=[6, 3]).eval()
+    prop.load_state_dict(plain.state_dict())  # no parameters of its own: strict loading works
+    assert sorted(prop.propagation) == ["3", "6"] and prop.config["propagate"] == [6, 3]
+    with torch.no_grad():
+        a, b = plain(left, right), prop(left, right)
+        for m in prop.propagation.values():
+            m.tau = 1e9  # never propagates: the bilinear network
+        c = prop(left, right)
+    assert b.shape == a.shape and torch.isfinite(b).all()
+    torch.testing.assert_close(c, a)
+    prop.train()
+    preds = prop(left.repeat(2, 1, 1, 1), right.repeat(2, 1, 1, 1))
+    preds[-1].disp.mean().backward()  # trains through it
+
+
+def test_frsnet_propagation_rejects_bad_scales():
+    with pytest.raises(ValueError, match="coarsest"):
+        frsnet.create_model("frsnet_aa_fast_tiny", propagate=[24])
+    with pytest.raises(ValueError, match="bilinear"):
+        frsnet.create_model("frsnet_aa_fast_tiny", propagate=[6], upsample="guided")
+
+
+def test_saved_weights_rebuild_with_propagation(tmp_path):
+    from frsnet.weights_io import save_weights
+
+    net = frsnet.create_model("frsnet_aa_fast_tiny", propagate=[3])
+    path = tmp_path / "w.safetensors"
+    save_weights(net, path)
+    again = frsnet.create_model("frsnet_aa_fast_tiny", weights=str(path))
+    assert again.propagation is not None and sorted(again.propagation) == ["3"]
