@@ -178,3 +178,22 @@ def test_saved_weights_rebuild_with_propagation(tmp_path):
     save_weights(net, path)
     again = frsnet.create_model("frsnet_aa_fast_tiny", weights=str(path))
     assert again.propagation is not None and sorted(again.propagation) == ["3"]
+
+
+def test_extremes_scores_only_the_window_ends():
+    torch.manual_seed(3)
+    disp = torch.rand(1, 1, 3, 5) * 3
+    left, right = torch.randn(1, 4, 6, 10), torch.randn(1, 4, 6, 10)
+    got = propagate(disp, left, right, 3, 0.5, 3, candidates="extremes")
+    cand = _candidates_loops(disp, (6, 10), 3)
+    three = torch.cat([cand[:, :1], cand[:, 1:].amin(1, keepdim=True), cand[:, 1:].amax(1, keepdim=True)], 1)
+    scores = _scores_loops(left, right, three, 3)
+    for y in range(6):
+        for x in range(10):
+            if float(three[0, 2, y, x] - three[0, 1, y, x]) > 0.5:
+                best = max(range(3), key=lambda i: (float(scores[0, i, y, x]), -i))
+                assert float(got[0, 0, y, x]) == pytest.approx(float(three[0, best, y, x]))
+            else:
+                assert float(got[0, 0, y, x]) == pytest.approx(float(three[0, 0, y, x]))
+    with pytest.raises(ValueError, match="candidates"):
+        Propagation(candidates="all")

@@ -56,12 +56,23 @@ def match_scores(left: Tensor, right: Tensor, cand: Tensor, box: int) -> Tensor:
     return torch.cat(out, dim=1)
 
 
-def propagate(disp: Tensor, left: Tensor, right: Tensor, k: int = 5, tau: float = 4.0, box: int = 7) -> Tensor:
+CANDIDATES = ("window", "extremes")
+
+
+def propagate(disp: Tensor, left: Tensor, right: Tensor, k: int = 5, tau: float = 4.0, box: int = 7,
+              candidates: str = "window") -> Tensor:
     """``disp (B, 1, h, w)`` px of the coarse scale, ``left/right (B, C, H, W)`` fine features →
-    ``(B, 1, H, W)`` px of the fine scale (see the module doc)."""
+    ``(B, 1, H, W)`` px of the fine scale (see the module doc). ``candidates="extremes"`` scores only
+    the bilinear value and the window's smallest and largest (the two sides of an edge): 3 warps
+    instead of ``1 + k²``."""
+    if candidates not in CANDIDATES:
+        raise ValueError(f"candidates must be one of {CANDIDATES}, got {candidates!r}")
     size = tuple(left.shape[-2:])
     cand = window_candidates(disp.to(torch.promote_types(disp.dtype, torch.float32)), size, k)
-    spread = cand[:, 1:].amax(1, keepdim=True) - cand[:, 1:].amin(1, keepdim=True)
+    lo, hi = cand[:, 1:].amin(1, keepdim=True), cand[:, 1:].amax(1, keepdim=True)
+    spread = hi - lo
+    if candidates == "extremes":
+        cand = torch.cat([cand[:, :1], lo, hi], dim=1)
     with torch.no_grad():  # the choice is not differentiable; the chosen value is
         best = match_scores(left, right, cand.to(left.dtype), box).argmax(1, keepdim=True)
     return torch.where(spread > tau, cand.gather(1, best), cand[:, :1])
@@ -70,8 +81,11 @@ def propagate(disp: Tensor, left: Tensor, right: Tensor, k: int = 5, tau: float 
 class Propagation(nn.Module):
     """:func:`propagate` as a module (no parameters): ``(disp (B,1,h,w), left, right (B,C,H,W)) → (B,1,H,W)``."""
 
-    def __init__(self, k: int = 5, tau: float = 4.0, box: int = 7) -> None:
+    def __init__(self, k: int = 5, tau: float = 4.0, box: int = 7, candidates: str = "window") -> None:
         super().__init__()
+        if candidates not in CANDIDATES:
+            raise ValueError(f"candidates must be one of {CANDIDATES}, got {candidates!r}")
+        self.candidates = candidates
         if k < 1 or k % 2 == 0:
             raise ValueError(f"propagation window k must be odd and >= 1, got {k}")
         if not tau >= 0 or box < 1:
@@ -79,7 +93,7 @@ class Propagation(nn.Module):
         self.k, self.tau, self.box = int(k), float(tau), int(box)
 
     def forward(self, disp: Tensor, left: Tensor, right: Tensor) -> Tensor:
-        return propagate(disp, left, right, self.k, self.tau, self.box)
+        return propagate(disp, left, right, self.k, self.tau, self.box, self.candidates)
 
     def extra_repr(self) -> str:
-        return f"k={self.k}, tau={self.tau}, box={self.box}"
+        return f"k={self.k}, tau={self.tau}, box={self.box}, candidates={self.candidates!r}"
