@@ -197,3 +197,29 @@ def test_extremes_scores_only_the_window_ends():
                 assert float(got[0, 0, y, x]) == pytest.approx(float(three[0, 0, y, x]))
     with pytest.raises(ValueError, match="candidates"):
         Propagation(candidates="all")
+
+
+def test_cli_propagate_flag(tmp_path, capsys, monkeypatch):
+    import frsnet.api
+    from frsnet.cli.main import main
+
+    seen = {}
+    real = frsnet.api.load_model
+
+    def spy(model, weights, device, **kw):
+        seen.update(kw)
+        return real("frsnet_aa_fast_tiny", None, device, **kw)
+
+    monkeypatch.setattr(frsnet.api, "load_model", spy)
+    import numpy as np
+    from PIL import Image
+
+    img = np.random.default_rng(0).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    Image.fromarray(img).save(tmp_path / "l.png")
+    Image.fromarray(np.roll(img, -2, axis=1)).save(tmp_path / "r.png")
+    rc = main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "out"),
+               "--propagate", "--weights", "none"])
+    assert rc == 0, capsys.readouterr().err
+    assert seen == {"propagate": (6, 3)}
+    with pytest.raises(ValueError, match="propagation"):
+        real("frsnet_ga_tiny", None, "cpu", propagate=(6, 3))

@@ -102,9 +102,14 @@ def check_memory(height: int, width: int, max_side: int | None, device: torch.de
 
 # ------------------------------------------------------------------------------------------ model
 def load_model(
-    model: str | nn.Module | None = None, weights: str | None = "default", device: torch.device | str = "cpu"
+    model: str | nn.Module | None = None, weights: str | None = "default", device: torch.device | str = "cpu",
+    propagate: tuple[int, ...] | None = None,
 ) -> nn.Module:
-    """A model in eval mode on ``device``: a registered name (built with ``weights``) or a module as is."""
+    """A model in eval mode on ``device``: a registered name (built with ``weights``) or a module as is.
+
+    ``propagate``: iCFR scales that use candidate propagation instead of bilinear up-sampling
+    (``(6, 3)``; FRSNet-AA names only, frsnet/models/propagation.py); ``None`` keeps what the weights say.
+    """
     from .registry import create_model
 
     device = torch.device(device)
@@ -113,7 +118,13 @@ def load_model(
     if isinstance(model, str):
         from .models.fuse import fuse_batchnorm
 
-        model = create_model(model, weights=weights).eval()
+        kw = {} if propagate is None else {"propagate": [int(x) for x in propagate]}
+        try:
+            model = create_model(model, weights=weights, **kw).eval()
+        except TypeError as exc:
+            if kw:
+                raise ValueError(f"{model} has no candidate propagation (FRSNet-AA models only): {exc}") from None
+            raise
         fuse_batchnorm(model)  # ours, built for inference only: fold BN (same outputs, ~15 % faster on CPU)
     elif not isinstance(model, nn.Module):
         raise TypeError(f"model must be None, a registered name or an nn.Module, got {type(model).__name__}")

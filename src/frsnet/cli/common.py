@@ -101,9 +101,17 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--hybrid", default="none", choices=["none", "sgbm"],
                    help="sgbm: keep OpenCV SGBM's disparity where SGBM passes its own uniqueness and "
                         "left-right checks, the network's (two passes) everywhere else (docs/predict.md)")
+    g.add_argument("--propagate", action="store_true",
+                   help="candidate propagation instead of bilinear up-sampling at 1/6 and 1/3 (FRSNet-AA "
+                        "models): sharper depth edges, about 1.4x the time (docs/foundation.md)")
     g.add_argument("--seed-max-disp", type=float, default=192.0, metavar="PX",
                    help="SGBM search range for --seed sgbm and --hybrid sgbm (px at the prediction "
                         "resolution; default 192)")
+
+
+def propagate_scales(args) -> dict:
+    """``load_model`` keywords for ``--propagate``: ``{"propagate": (6, 3)}``, else none (the weights' own)."""
+    return {"propagate": (6, 3)} if getattr(args, "propagate", False) else {}
 
 
 def check_pass_options(args) -> None:

@@ -20,11 +20,12 @@ from .common import (
     add_model_options,
     add_pass_options,
     add_resize_options,
-    check_pass_options,
-    wrap_passes,
     autocast_dtype,
+    check_pass_options,
+    propagate_scales,
     resolve_device,
     resolve_weights,
+    wrap_passes,
 )
 from .guards import check_number, check_output_dir, dataset_files, refuse_overwriting_inputs
 
@@ -223,7 +224,7 @@ def _build_predictor(args):
         raise CLIError(f"weights file {weights} does not exist")
     try:
         device = resolve_device(args.device)
-        model = load_model(args.model, weights, device)
+        model = load_model(args.model, weights, device, **propagate_scales(args))
     except (OSError, ValueError, KeyError) as exc:
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
     from frsnet.api import default_passes
