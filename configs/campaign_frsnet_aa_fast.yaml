@@ -87,6 +87,12 @@
 # the oracle task but barely change the maps in the network (the coarse maps are already smooth at edges);
 # the mean of three of its snapshots, up-samplers dropped, is bundled (21.6 / 8.36 / 3.4 %; docs/model-card.md,
 # session 13). Round 17: data.seed 35; sharper coarse outputs are the lever (see the model card's "Next").
+# Round 18 (session 14, data.seed 36-41): depth edges on photo edges (data.options.edge_contrast=0.015),
+# photographed objects in front (data.options.objects=auto, scripts/fetch_objects.py), candidate propagation
+# in the loop ("model.overrides.propagate=[6,3]") and lr 3e-5: every leg raised KITTI D1 within 50 steps,
+# no soup improved Middlebury and KITTI together; not bundled. Propagation at inference alone gives the
+# bundled file 21.2 / 8.5 / 3.2 % (frsnet predict --propagate). Next round: data.seed 42; the synthetic
+# pairs, not the optimisation, are what limits (docs/model-card.md, session 14).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -96,7 +102,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 35             # a fresh seed per round: rounds 1-16 used 0-34 (round 16: 32-34)
+  seed: 42             # a fresh seed per round: rounds 1-18 used 0-41 (round 18: 36-41)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -133,5 +139,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r17
+out_dir: runs/campaign_r19
 resume: auto
