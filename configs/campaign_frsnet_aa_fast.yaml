@@ -91,8 +91,8 @@
 # photographed objects in front (data.options.objects=auto, scripts/fetch_objects.py), candidate propagation
 # in the loop ("model.overrides.propagate=[6,3]") and lr 3e-5: every leg raised KITTI D1 within 50 steps,
 # no soup improved Middlebury and KITTI together; not bundled. Propagation at inference alone gives the
-# bundled file 21.2 / 8.5 / 3.2 % (frsnet predict --propagate). Next round: data.seed 42; the synthetic
-# pairs, not the optimisation, are what limits (docs/model-card.md, session 14).
+# bundled file 21.2 / 8.5 / 3.2 % (frsnet predict --propagate). Next round: data.seed 43; the synthetic
+# pairs, not the optimisation, are what limits (docs/model-card.md, session 14). Leg s (seed 42): supersample 1.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -102,7 +102,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 42             # a fresh seed per round: rounds 1-18 used 0-41 (round 18: 36-41)
+  seed: 43             # a fresh seed per round: rounds 1-18 used 0-42 (round 18: 36-42)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16

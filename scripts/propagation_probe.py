@@ -41,9 +41,21 @@ def build(args, scales):
 def timing(args) -> None:
     torch.set_num_threads(2)
     h, w = args.time
-    left, right = torch.rand(1, 3, h, w), torch.rand(1, 3, h, w)
+    # a real pair (Middlebury 2014 Motorcycle, shipped with scikit-image) resized to H x W: how many
+    # pixels propagate, and so the cost of the sparse path, depends on the scene's edges
+    from skimage.data import stereo_motorcycle
+
+    import torch.nn.functional as F
+
+    pair = stereo_motorcycle()[:2]
+    left, right = (F.interpolate(torch.from_numpy(a).permute(2, 0, 1)[None].float() / 255, size=(h, w),
+                                 mode="area") for a in pair)
+    dense = build(args, args.scales)
+    for m in dense.propagation.values():
+        m.sparse = False
     nets = {"bilinear": with_passes(build(args, []), 2, 2.0),
-            f"propagate {args.scales} ({args.candidates})": with_passes(build(args, args.scales), 2, 2.0)}
+            f"propagate {args.scales} ({args.candidates})": with_passes(build(args, args.scales), 2, 2.0),
+            f"propagate {args.scales} ({args.candidates}, dense)": with_passes(dense, 2, 2.0)}
     times = {k: [] for k in nets}
     with torch.no_grad():
         for _ in range(4):  # interleaved; the first round is warm-up

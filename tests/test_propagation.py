@@ -7,7 +7,8 @@ import pytest
 import torch
 
 import frsnet
-from frsnet.models.propagation import INVALID, Propagation, match_scores, propagate, window_candidates
+from frsnet.models.propagation import (INVALID, Propagation, match_scores, match_scores_at, propagate,
+                                       window_candidates)
 from frsnet.models.refinement import upsample_disparity
 
 
@@ -223,3 +224,30 @@ def test_cli_propagate_flag(tmp_path, capsys, monkeypatch):
     assert seen == {"propagate": (6, 3)}
     with pytest.raises(ValueError, match="propagation"):
         real("frsnet_ga_tiny", None, "cpu", propagate=(6, 3))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sparse_scores_equal_the_dense_ones(seed):
+    torch.manual_seed(seed)
+    b, c, h, w = 2, 5, 9, 13
+    left, right = torch.randn(b, c, h, w), torch.randn(b, c, h, w)
+    cand = torch.rand(b, 4, h, w) * 6 - 1  # some matches leave the image (both sides)
+    active = torch.rand(b, 1, h, w) < 0.3
+    for box in (1, 3, 5):
+        dense = match_scores(left, right, cand, box)  # checked against loops above
+        sparse = match_scores_at(left, right, cand, box, active)
+        ref = dense.permute(0, 2, 3, 1).reshape(-1, 4)[active.flatten()]
+        torch.testing.assert_close(sparse, ref, atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("candidates", ["window", "extremes"])
+def test_sparse_propagate_equals_dense(candidates):
+    torch.manual_seed(4)
+    disp = torch.rand(2, 1, 6, 8) * 6
+    left, right = torch.randn(2, 8, 12, 16), torch.randn(2, 8, 12, 16)
+    a = propagate(disp, left, right, 5, 1.5, 3, candidates, sparse=True)
+    d = propagate(disp, left, right, 5, 1.5, 3, candidates, sparse=False)
+    torch.testing.assert_close(a, d)
+    assert (a != upsample_disparity(disp, (12, 16))).any()
+    none = propagate(disp, left, right, 5, 1e9, 3, candidates, sparse=True)  # nothing active
+    torch.testing.assert_close(none, upsample_disparity(disp, (12, 16)))

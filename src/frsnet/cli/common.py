@@ -103,7 +103,7 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
                         "left-right checks, the network's (two passes) everywhere else (docs/predict.md)")
     g.add_argument("--propagate", action="store_true",
                    help="candidate propagation instead of bilinear up-sampling at 1/6 and 1/3 (FRSNet-AA "
-                        "models): sharper depth edges, about 1.4x the time (docs/foundation.md)")
+                        "models): sharper depth edges, about 1.15x the time (docs/foundation.md)")
     g.add_argument("--seed-max-disp", type=float, default=192.0, metavar="PX",
                    help="SGBM search range for --seed sgbm and --hybrid sgbm (px at the prediction "
                         "resolution; default 192)")

@@ -56,15 +56,59 @@ def match_scores(left: Tensor, right: Tensor, cand: Tensor, box: int) -> Tensor:
     return torch.cat(out, dim=1)
 
 
+def _sample_rows(flat: Tensor, rows: Tensor, x: Tensor, w: int) -> Tensor:
+    """Linear samples ``(N, C)`` of ``flat`` (``(B*H*W, C)``, a feature map's pixels) at ``x`` (N,) px
+    along the rows whose first pixel is ``rows`` (N,), zero where ``x`` is outside ``[0, W-1]`` — what
+    :func:`~frsnet.ops.warp.warp` gives on an integer row."""
+    x0 = torch.floor(x).clamp(0, w - 1)
+    t = (x - x0).clamp(0, 1).unsqueeze(1).to(flat.dtype)
+    x0 = x0.long()
+    out = flat[rows + x0] * (1 - t) + flat[rows + (x0 + 1).clamp(max=w - 1)] * t
+    inside = ((x >= 0) & (x <= w - 1)).unsqueeze(1).to(flat.dtype)
+    return out * inside
+
+
+def match_scores_at(left: Tensor, right: Tensor, cand: Tensor, box: int, active: Tensor) -> Tensor:
+    """:func:`match_scores` at the ``active`` pixels only (``(B, 1, H, W)`` bool), as ``(N, n_cand)`` for
+    ``active.nonzero()``'s order: the correlations are computed on the active pixels and their
+    ``box`` neighbourhood alone (a sparse warp), so the cost follows the number of edge pixels."""
+    b, c, h, w = left.shape
+    n = cand.shape[1]
+    need = F.max_pool2d(active.float(), box, 1, box // 2) > 0 if box > 1 else active
+    idx = need.flatten().nonzero().squeeze(1)  # over B*H*W, row-major
+    rows = idx - idx % w
+    xs = (idx % w).to(cand.dtype)
+    lf = left.permute(0, 2, 3, 1).reshape(-1, c)
+    rf = right.permute(0, 2, 3, 1).reshape(-1, c)
+    lsel = lf[idx]
+    cflat = cand.permute(0, 2, 3, 1).reshape(-1, n)[idx]  # (M, n)
+    act_idx = active.flatten().nonzero().squeeze(1)
+    out = torch.empty(act_idx.numel(), n, dtype=torch.float32, device=left.device)
+    for k in range(n):
+        xr = xs - cflat[:, k]
+        corr = (lsel * _sample_rows(rf, rows, xr, w)).mean(1).float()
+        dense = torch.zeros(b * h * w, dtype=torch.float32, device=left.device)
+        dense[idx] = corr
+        dense = dense.view(b, 1, h, w)
+        if box > 1:
+            dense = F.avg_pool2d(dense, box, 1, box // 2, count_include_pad=False)
+        xa = (act_idx % w).to(cand.dtype) - cand.permute(0, 2, 3, 1).reshape(-1, n)[act_idx, k]
+        valid = (xa >= 0) & (xa <= w - 1)
+        out[:, k] = torch.where(valid, dense.flatten()[act_idx], torch.full_like(out[:, k], INVALID))
+    return out
+
+
 CANDIDATES = ("window", "extremes")
 
 
 def propagate(disp: Tensor, left: Tensor, right: Tensor, k: int = 5, tau: float = 4.0, box: int = 7,
-              candidates: str = "window") -> Tensor:
+              candidates: str = "window", sparse: bool = True) -> Tensor:
     """``disp (B, 1, h, w)`` px of the coarse scale, ``left/right (B, C, H, W)`` fine features →
     ``(B, 1, H, W)`` px of the fine scale (see the module doc). ``candidates="extremes"`` scores only
     the bilinear value and the window's smallest and largest (the two sides of an edge): 3 warps
-    instead of ``1 + k²``."""
+    instead of ``1 + k²``. ``sparse`` (the default) scores only the pixels that propagate, and their box
+    neighbourhood (:func:`match_scores_at`); ``False`` scores every pixel (:func:`match_scores`), the
+    same result at a cost that does not depend on how many pixels sit at edges."""
     if candidates not in CANDIDATES:
         raise ValueError(f"candidates must be one of {CANDIDATES}, got {candidates!r}")
     size = tuple(left.shape[-2:])
@@ -73,16 +117,29 @@ def propagate(disp: Tensor, left: Tensor, right: Tensor, k: int = 5, tau: float 
     spread = hi - lo
     if candidates == "extremes":
         cand = torch.cat([cand[:, :1], lo, hi], dim=1)
-    with torch.no_grad():  # the choice is not differentiable; the chosen value is
-        best = match_scores(left, right, cand.to(left.dtype), box).argmax(1, keepdim=True)
-    return torch.where(spread > tau, cand.gather(1, best), cand[:, :1])
+    active = spread > tau
+    if not sparse:
+        with torch.no_grad():  # the choice is not differentiable; the chosen value is
+            best = match_scores(left, right, cand.to(left.dtype), box).argmax(1, keepdim=True)
+        return torch.where(active, cand.gather(1, best), cand[:, :1])
+    n = cand.shape[1]
+    flat = cand.permute(0, 2, 3, 1).reshape(-1, n)
+    act = active.flatten().nonzero().squeeze(1)
+    with torch.no_grad():
+        best = match_scores_at(left, right, cand.detach().to(left.dtype), box, active).argmax(1)
+    out = cand[:, :1].permute(0, 2, 3, 1).reshape(-1).clone()
+    out[act] = flat[act, best]
+    b, _, h, w = cand.shape
+    return out.view(b, h, w, 1).permute(0, 3, 1, 2)
 
 
 class Propagation(nn.Module):
     """:func:`propagate` as a module (no parameters): ``(disp (B,1,h,w), left, right (B,C,H,W)) → (B,1,H,W)``."""
 
-    def __init__(self, k: int = 5, tau: float = 4.0, box: int = 7, candidates: str = "window") -> None:
+    def __init__(self, k: int = 5, tau: float = 4.0, box: int = 7, candidates: str = "window",
+                 sparse: bool = True) -> None:
         super().__init__()
+        self.sparse = bool(sparse)
         if candidates not in CANDIDATES:
             raise ValueError(f"candidates must be one of {CANDIDATES}, got {candidates!r}")
         self.candidates = candidates
@@ -93,7 +150,7 @@ class Propagation(nn.Module):
         self.k, self.tau, self.box = int(k), float(tau), int(box)
 
     def forward(self, disp: Tensor, left: Tensor, right: Tensor) -> Tensor:
-        return propagate(disp, left, right, self.k, self.tau, self.box, self.candidates)
+        return propagate(disp, left, right, self.k, self.tau, self.box, self.candidates, self.sparse)
 
     def extra_repr(self) -> str:
         return f"k={self.k}, tau={self.tau}, box={self.box}, candidates={self.candidates!r}"
