@@ -92,7 +92,7 @@
 # in the loop ("model.overrides.propagate=[6,3]") and lr 3e-5: every leg raised KITTI D1 within 50 steps,
 # no soup improved Middlebury and KITTI together; not bundled. Propagation at inference alone gives the
 # bundled file 21.2 / 8.5 / 3.2 % (frsnet predict --propagate). Next round: data.seed 43; the synthetic
-# pairs, not the optimisation, are what limits (docs/model-card.md, session 14). Leg s (seed 42): supersample 1.
+# pairs, not the optimisation, are what limits (docs/model-card.md, session 14); leg s (seed 42, supersample 1) too.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
