@@ -251,3 +251,78 @@ def test_sparse_propagate_equals_dense(candidates):
     assert (a != upsample_disparity(disp, (12, 16))).any()
     none = propagate(disp, left, right, 5, 1e9, 3, candidates, sparse=True)  # nothing active
     torch.testing.assert_close(none, upsample_disparity(disp, (12, 16)))
+
+
+def test_onnx_export_with_propagation(tmp_path):
+    """The exported graph (dense scoring) equals torch (sparse scoring) at the traced size and another."""
+    import torch.nn.functional as F
+
+    from frsnet.api import with_passes
+    from frsnet.deploy.onnx_export import export_onnx, size_multiple
+    from frsnet.deploy.runtimes import OnnxStereo
+
+    torch.manual_seed(0)
+    m = frsnet.create_model("frsnet_aa_fast_tiny", propagate=[6, 3]).eval()
+    with torch.no_grad():
+        m.refinement.stages[-1].final.bias.add_(5.0)
+        for head in m.heads.values():  # the heads start at a zero residual: make the maps vary
+            for conv in head.final:
+                conv.weight.normal_(0, 50.0)
+    for p in m.propagation.values():
+        p.tau = 0.0  # propagate wherever the maps vary at all
+    path = tmp_path / "prop.onnx"
+    export_onnx(m, path, passes=2)
+    assert all(p.sparse for p in m.propagation.values())  # restored after the trace
+    runner = OnnxStereo(path, "onnxruntime")
+    mult = size_multiple(m, 2)
+    net = with_passes(m, 2)
+    for h, w in [(mult, 2 * mult), (150, 260)]:
+        g = torch.Generator().manual_seed(h)
+        left, right = torch.rand(1, 3, h, w, generator=g), torch.rand(1, 3, h, w, generator=g)
+        ph, pw = (-h) % mult, (-w) % mult
+        lp, rp = (F.pad(x, (0, pw, 0, ph), mode="replicate") for x in (left, right))
+        with torch.no_grad():
+            want = net(lp, rp)[..., :h, :w]
+            for p in m.propagation.values():
+                p.tau = 1e9
+            plain = net(lp, rp)[..., :h, :w]
+            for p in m.propagation.values():
+                p.tau = 0.0
+        assert (want - plain).abs().max() > 1e-3  # propagation changed the map (a little: random heads)
+        # an argmax between near-equal scores may flip between runtimes: a few pixels by a few 1e-3 px
+        diff = (runner(left, right) - want).abs()
+        assert float(diff.mean()) < 1e-4 and float(diff.max()) < 0.05
+
+
+def test_onnx_propagation_module_equals_torch(tmp_path):
+    """The module alone, traced on the dense path, at two sizes (dynamic), against the sparse torch path
+    on inputs where it changes most pixels."""
+    import onnxruntime as ort
+
+    from frsnet.deploy.onnx_export import OPSET
+
+    class Wrap(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.p = Propagation(k=5, tau=1.0, box=3, sparse=False)
+
+        def forward(self, disp, left, right):
+            return self.p(disp, left, right)
+
+    path = tmp_path / "p.onnx"
+    torch.manual_seed(0)
+    ex = (torch.rand(1, 1, 6, 8) * 6, torch.randn(1, 4, 12, 16), torch.randn(1, 4, 12, 16))
+    axes = {"disp": {2: "h", 3: "w"}, "left": {2: "H", 3: "W"}, "right": {2: "H", 3: "W"}}
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer notes
+        torch.onnx.export(Wrap().eval(), ex, str(path), dynamo=False, opset_version=OPSET,
+                          input_names=["disp", "left", "right"], output_names=["out"], dynamic_axes=axes)
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    for h, w in [(6, 8), (9, 13)]:
+        disp, left, right = torch.rand(1, 1, h, w) * 6, torch.randn(1, 4, 2 * h, 2 * w), torch.randn(1, 4, 2 * h, 2 * w)
+        want = propagate(disp, left, right, 5, 1.0, 3, sparse=True)
+        got = sess.run(None, {"disp": disp.numpy(), "left": left.numpy(), "right": right.numpy()})[0]
+        assert (want != upsample_disparity(disp, (2 * h, 2 * w))).float().mean() > 0.2
+        torch.testing.assert_close(torch.from_numpy(got), want, atol=1e-4, rtol=1e-4)

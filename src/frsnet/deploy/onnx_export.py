@@ -71,6 +71,12 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
 
         net = TwoPass(model, factor=2.0)
     graph = _Graph(net).eval()
+    # candidate propagation: the sparse path picks its pixels with data-dependent shapes, which a
+    # trace would freeze; the dense path (the same result, tests/test_propagation.py) traces as is
+    props = list((getattr(model, "propagation", None) or {}).values())
+    sparse = [p.sparse for p in props]
+    for p in props:
+        p.sparse = False
     g = torch.Generator().manual_seed(0)
     example = (torch.rand(1, 3, h, w, generator=g), torch.rand(1, 3, h, w, generator=g))
     axes = {"left": {2: "height", 3: "width"}, "right": {2: "height", 3: "width"},
@@ -80,6 +86,8 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
         torch.onnx.export(graph, example, os.fspath(path), dynamo=False, opset_version=OPSET,
                           input_names=["left", "right"], output_names=["disparity"], dynamic_axes=axes,
                           do_constant_folding=True)
+    for p, sp in zip(props, sparse):
+        p.sparse = sp
     meta = {
         "frsnet.model": (model.config or {}).get("name", type(model).__name__),
         "frsnet.config": json.dumps(model.config or {}, sort_keys=True),
