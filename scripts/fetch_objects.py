@@ -28,7 +28,7 @@ import numpy as np
 from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fetch_photos import licence_for, parse_copyright, run  # noqa: E402
+from fetch_photos import licence_for, parse_copyright, unique_name, unpack  # noqa: E402
 
 PACKAGE = "tuxpaint-stamps-default"
 SKIP_PARTS = ("/symbols/", "cartoon")
@@ -58,16 +58,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     work = args.work or Path(tempfile.mkdtemp(prefix="frsnet_objects_"))
     work.mkdir(parents=True, exist_ok=True)
-    debs = list(work.glob("*.deb"))
-    if not debs:
-        run(["apt-get", "download", PACKAGE], work)
-        debs = list(work.glob("*.deb"))
-    version = run(["dpkg-deb", "-f", str(debs[0]), "Version"], work).strip()
-    tree = work / "tree"
-    if not tree.exists():
-        run(["dpkg-deb", "-x", str(debs[0]), str(tree)], work)
-    cp = tree / "usr" / "share" / "doc" / PACKAGE / "copyright"
-    text = cp.read_text(errors="replace") if cp.exists() else ""
+    version, tree, text = unpack(PACKAGE, work)
     stanzas = parse_copyright(text)
     for old in out.glob("*.png"):
         old.unlink()
@@ -90,12 +81,7 @@ def main() -> None:
             a = np.asarray(im)
         n = colours(a)
         stem = re.sub(r"[^A-Za-z0-9]+", "_", str(Path(rel).with_suffix("")).split("stamps/", 1)[-1]).strip("_")
-        name = f"{stem}.png"
-        k = 1
-        while name in names:
-            k += 1
-            name = f"{stem}_{k}.png"
-        names.add(name)
+        name = unique_name(stem, ".png", names)
         im.save(out / name)
         rows.append((name, PACKAGE, version, "/" + rel, licence_for(rel, stanzas, text), str(im.width),
                      str(im.height), str(n), "photo" if n >= args.min_colours else "graphic"))

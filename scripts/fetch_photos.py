@@ -72,6 +72,32 @@ def run(cmd: list[str], cwd: Path) -> str:
     return r.stdout
 
 
+def unpack(pkg: str, pdir: Path) -> tuple[str, Path, str]:
+    """``apt-get download`` Debian package ``pkg`` into ``pdir`` (unless a ``.deb`` is there already)
+    and unpack it to ``pdir/tree`` (unless done): ``(version, tree, its copyright file's text)``.
+    ``RuntimeError`` when a command fails."""
+    debs = list(pdir.glob("*.deb"))
+    if not debs:
+        run(["apt-get", "download", pkg], pdir)
+        debs = list(pdir.glob("*.deb"))
+    version = run(["dpkg-deb", "-f", str(debs[0]), "Version"], pdir).strip()
+    tree = pdir / "tree"
+    if not tree.exists():
+        run(["dpkg-deb", "-x", str(debs[0]), str(tree)], pdir)
+    cp = tree / "usr" / "share" / "doc" / pkg / "copyright"
+    return version, tree, cp.read_text(errors="replace") if cp.exists() else ""
+
+
+def unique_name(stem: str, ext: str, names: set[str]) -> str:
+    """``stem + ext``, or ``stem_2 + ext``, ``stem_3 + ext`` … the first not in ``names`` (added to it)."""
+    name, k = stem + ext, 1
+    while name in names:
+        k += 1
+        name = f"{stem}_{k}{ext}"
+    names.add(name)
+    return name
+
+
 def parse_copyright(text: str) -> list[tuple[list[str], str]]:
     """DEP-5 ``(Files patterns, License short name)`` stanzas, in file order; ``[]`` if not DEP-5."""
     out = []
@@ -183,21 +209,11 @@ def main() -> None:
     for pkg in args.packages:
         pdir = work / pkg
         pdir.mkdir(exist_ok=True)
-        debs = list(pdir.glob("*.deb"))
-        if not debs:
-            try:
-                run(["apt-get", "download", pkg], pdir)
-            except RuntimeError as e:
-                print(f"skip {pkg}: {e}", file=sys.stderr)
-                continue
-            debs = list(pdir.glob("*.deb"))
-        deb = debs[0]
-        version = run(["dpkg-deb", "-f", str(deb), "Version"], pdir).strip()
-        tree = pdir / "tree"
-        if not tree.exists():
-            run(["dpkg-deb", "-x", str(deb), str(tree)], pdir)
-        cp = tree / "usr" / "share" / "doc" / pkg / "copyright"
-        text = cp.read_text(errors="replace") if cp.exists() else ""
+        try:
+            version, tree, text = unpack(pkg, pdir)
+        except RuntimeError as e:
+            print(f"skip {pkg}: {e}", file=sys.stderr)
+            continue
         stanzas = parse_copyright(text)
         found = candidates(tree, args.min_side)
         for p, w, h in found:
@@ -233,12 +249,7 @@ def main() -> None:
     for i in kept:
         pkg, version, rel, lic, p, w, h = entries[i]
         stem = re.sub(r"[^A-Za-z0-9]+", "_", str(Path(rel).with_suffix("")).split("/", 3)[-1]).strip("_")
-        name = f"{pkg}__{stem}.jpg"
-        k = 1
-        while name in names:
-            k += 1
-            name = f"{pkg}__{stem}_{k}.jpg"
-        names.add(name)
+        name = unique_name(f"{pkg}__{stem}", ".jpg", names)
         with Image.open(p) as im:
             im = to_rgb(im)
             if im.width > args.max_width:

@@ -81,13 +81,15 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
     example = (torch.rand(1, 3, h, w, generator=g), torch.rand(1, 3, h, w, generator=g))
     axes = {"left": {2: "height", 3: "width"}, "right": {2: "height", 3: "width"},
             "disparity": {2: "height", 3: "width"}} if dynamic else None
-    with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # tracer warnings about Python-side shape arithmetic
-        torch.onnx.export(graph, example, os.fspath(path), dynamo=False, opset_version=OPSET,
-                          input_names=["left", "right"], output_names=["disparity"], dynamic_axes=axes,
-                          do_constant_folding=True)
-    for p, sp in zip(props, sparse):
-        p.sparse = sp
+    try:
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # tracer warnings about Python-side shape arithmetic
+            torch.onnx.export(graph, example, os.fspath(path), dynamo=False, opset_version=OPSET,
+                              input_names=["left", "right"], output_names=["disparity"], dynamic_axes=axes,
+                              do_constant_folding=True)
+    finally:  # the caller's model keeps its own setting, whether or not the export worked
+        for p, sp in zip(props, sparse):
+            p.sparse = sp
     meta = {
         "frsnet.model": (model.config or {}).get("name", type(model).__name__),
         "frsnet.config": json.dumps(model.config or {}, sort_keys=True),

@@ -116,16 +116,12 @@ class FRSNet(nn.Module):
         identity of the network without them (the guided up-samplers start as bilinear up-sampling)."""
         return ("upsamplers.",) if self.upsamplers is not None else ()
 
-    def _guided(self, s: int, disp: Tensor, guide: Tensor) -> bool:
-        """Whether scale ``s`` up-samples ``disp`` with its guided up-sampler (it has one, and the
-        coarser map is exactly half its size: not a seed on its own grid)."""
-        return self.upsamplers is not None and str(s) in self.upsamplers \
-            and tuple(guide.shape[-2:]) == (2 * disp.shape[-2], 2 * disp.shape[-1])
-
-    def _propagates(self, s: int, disp: Tensor, fl: Tensor) -> bool:
-        """Whether scale ``s`` brings ``disp`` to its grid by candidate propagation (it has it, and the
-        coarser map is exactly half its size: not a seed on its own grid)."""
-        return self.propagation is not None and str(s) in self.propagation \
+    @staticmethod
+    def _uses(modules: nn.ModuleDict | None, s: int, disp: Tensor, fl: Tensor) -> bool:
+        """Whether scale ``s`` brings ``disp`` to its grid with its module in ``modules`` (the guided
+        up-samplers or the propagation): it has one, and the coarser map is exactly half the size of
+        the scale's features ``fl`` (not a seed on its own grid)."""
+        return modules is not None and str(s) in modules \
             and tuple(fl.shape[-2:]) == (2 * disp.shape[-2], 2 * disp.shape[-1])
 
     def _propagate(self, s: int, disp: Tensor, fl: Tensor, fr: Tensor) -> Tensor:
@@ -251,11 +247,11 @@ class FRSNet(nn.Module):
                 disp = fl.new_zeros(b, 1, *fl.shape[-2:], dtype=torch.float32)
                 fr_w = fr
             else:
-                if self._guided(s, disp, fl):
+                if self._uses(self.upsamplers, s, disp, fl):
                     disp = self.upsamplers[str(s)](disp, fl)
                     if self.training:  # supervised directly (loss weight of kind "up")
                         preds.append(Prediction(disp, s, "up", f"up@{s}"))
-                elif self._propagates(s, disp, fl):
+                elif self._uses(self.propagation, s, disp, fl):
                     disp = self._propagate(s, disp, fl, fr)
                 else:  # bilinear; a no-op for a seed on this scale's grid
                     disp = upsample_disparity(disp, tuple(fl.shape[-2:]))

@@ -8,8 +8,8 @@ from frsnet.registry import register_model
 from .features import FeatureExtractor
 from .frsnet import FRSNet
 from .heads.aa import AAHead
-from .refinement import HourglassRefinement
 from .propagation import Propagation
+from .refinement import HourglassRefinement
 from .upsample import GuidedUpsample
 
 UPSAMPLE_MODES = ("bilinear", "guided")

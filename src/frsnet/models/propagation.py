@@ -81,21 +81,20 @@ def match_scores_at(left: Tensor, right: Tensor, cand: Tensor, box: int, active:
     lf = left.permute(0, 2, 3, 1).reshape(-1, c)
     rf = right.permute(0, 2, 3, 1).reshape(-1, c)
     lsel = lf[idx]
-    cflat = cand.permute(0, 2, 3, 1).reshape(-1, n)[idx]  # (M, n)
+    call = cand.permute(0, 2, 3, 1).reshape(-1, n)
+    cflat = call[idx]  # (M, n)
     act_idx = active.flatten().nonzero().squeeze(1)
+    xa = (act_idx % w).to(cand.dtype).unsqueeze(1) - call[act_idx]  # (A, n): where the matches land
+    valid = (xa >= 0) & (xa <= w - 1)
     out = torch.empty(act_idx.numel(), n, dtype=torch.float32, device=left.device)
     for k in range(n):
-        xr = xs - cflat[:, k]
-        corr = (lsel * _sample_rows(rf, rows, xr, w)).mean(1).float()
+        corr = (lsel * _sample_rows(rf, rows, xs - cflat[:, k], w)).mean(1).float()
         dense = torch.zeros(b * h * w, dtype=torch.float32, device=left.device)
         dense[idx] = corr
-        dense = dense.view(b, 1, h, w)
         if box > 1:
-            dense = F.avg_pool2d(dense, box, 1, box // 2, count_include_pad=False)
-        xa = (act_idx % w).to(cand.dtype) - cand.permute(0, 2, 3, 1).reshape(-1, n)[act_idx, k]
-        valid = (xa >= 0) & (xa <= w - 1)
-        out[:, k] = torch.where(valid, dense.flatten()[act_idx], torch.full_like(out[:, k], INVALID))
-    return out
+            dense = F.avg_pool2d(dense.view(b, 1, h, w), box, 1, box // 2, count_include_pad=False).flatten()
+        out[:, k] = dense[act_idx]
+    return torch.where(valid, out, torch.full_like(out, INVALID))
 
 
 CANDIDATES = ("window", "extremes")

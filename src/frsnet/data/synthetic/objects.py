@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .photos import PhotoFolder
+from .photos import PhotoFolder, cached_folder, folder_source
 from .textures import _resize
 
 OBJECTS_PER_PAIR = 4  # a photo pair pastes 0 ... this many objects (uniform), when objects are on
@@ -34,20 +34,7 @@ def object_source(spec: str | os.PathLike | None = "none") -> str:
     ``None``), ``"auto"`` (the cache when it holds objects, else ``"none"``) or a folder."""
     if spec is None or spec == "none":
         return "none"
-    from .photos import folder_files
-
-    if spec == "auto":
-        d = default_object_dir()
-        return str(d.resolve()) if d.is_dir() and folder_files(d) else "none"
-    d = Path(spec).expanduser()
-    if not d.is_dir():
-        raise FileNotFoundError(f"objects: {spec!r} is not none|auto or an existing folder")
-    if not folder_files(d):
-        raise ValueError(f"objects: folder {d} holds no images")
-    return str(d.resolve())
-
-
-_FOLDERS: dict[str, PhotoFolder] = {}
+    return folder_source(spec, default_object_dir(), "none", "objects", "none|auto")
 
 
 def objects_for(source: str) -> PhotoFolder | None:
@@ -55,9 +42,7 @@ def objects_for(source: str) -> PhotoFolder | None:
     (one per process and folder; at most 320 px a side) or ``None`` for ``"none"``."""
     if source == "none":
         return None
-    if source not in _FOLDERS:
-        _FOLDERS[source] = PhotoFolder(source, max_side=320, max_bytes=64 << 20, channels=4)
-    return _FOLDERS[source]
+    return cached_folder(source, max_side=320, max_bytes=64 << 20, channels=4)
 
 
 def _fit(cutout: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:

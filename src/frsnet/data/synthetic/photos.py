@@ -148,15 +148,29 @@ def photo_source(spec: str | os.PathLike | None = "skimage") -> str:
         return "skimage"
     if spec == "none":
         return "none"
+    return folder_source(spec, default_photo_dir(), "skimage", "photos", "skimage|auto|none")
+
+
+def folder_source(spec: str | os.PathLike, cache: Path, fallback: str, option: str, choices: str) -> str:
+    """A folder option resolved: ``"auto"`` → ``cache`` (absolute) when it holds images, else
+    ``fallback``; any other ``spec`` → that folder (absolute), ``FileNotFoundError`` / ``ValueError``
+    naming ``option`` if it is missing or empty (``choices``: the option's named values, for the message)."""
     if spec == "auto":
-        d = default_photo_dir()
-        return str(d.resolve()) if d.is_dir() and folder_files(d) else "skimage"
+        return str(cache.resolve()) if cache.is_dir() and folder_files(cache) else fallback
     d = Path(spec).expanduser()
     if not d.is_dir():
-        raise FileNotFoundError(f"photos: {spec!r} is not skimage|auto|none or an existing folder")
+        raise FileNotFoundError(f"{option}: {spec!r} is not {choices} or an existing folder")
     if not folder_files(d):
-        raise ValueError(f"photos: folder {d} holds no images")
+        raise ValueError(f"{option}: folder {d} holds no images")
     return str(d.resolve())
+
+
+def cached_folder(source: str, **kwargs) -> PhotoFolder:
+    """The process's :class:`PhotoFolder` of ``source`` built with ``kwargs`` (one per folder and settings)."""
+    key = (source, tuple(sorted(kwargs.items())))
+    if key not in _FOLDERS:
+        _FOLDERS[key] = PhotoFolder(source, **kwargs)
+    return _FOLDERS[key]
 
 
 def photos_for(source: str) -> list[np.ndarray] | PhotoFolder:
@@ -166,6 +180,4 @@ def photos_for(source: str) -> list[np.ndarray] | PhotoFolder:
         return natural_images()
     if source == "none":
         return []
-    if source not in _FOLDERS:
-        _FOLDERS[source] = PhotoFolder(source)
-    return _FOLDERS[source]
+    return cached_folder(source)

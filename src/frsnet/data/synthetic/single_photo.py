@@ -60,8 +60,8 @@ def merge_flat_borders(labels: np.ndarray, img: np.ndarray, threshold: float, st
     Two segments of ``labels`` ``(H, W)`` int that touch are merged when fewer than half of their
     border pixel pairs have a colour contrast (:func:`border_contrast`, ``img`` in [0, 1]) of at
     least ``threshold``: a depth edge is then only drawn where the photo shows an edge, as real
-    depth edges nearly always are (devval Middlebury: 4 % of depth-edge pixels have a contrast below
-    0.02, the unmerged photo pairs 18 %; docs/synthetic.md). Merging is transitive (union-find).
+    depth edges nearly always are (devval Middlebury: 2.8 % of depth-edge borders have a contrast
+    below 0.02, the unmerged photo pairs 7.0 %; docs/synthetic.md). Merging is transitive (union-find).
 
     Returns:
         ``(H, W)`` int labels ``0 … n-1``, the same partition coarsened.
