@@ -145,6 +145,8 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--override", action="append", default=[], metavar="KEY=JSON",
                     help="a model keyword for create_model, e.g. propagate=[6,3] (repeatable)")
+    ap.add_argument("--edges", action="store_true",
+                    help="finish with the edge propagation (frsnet/models/edge_propagation.py), as frsnet predict does")
     args = ap.parse_args()
     overrides = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.override)}
     torch.set_num_threads(1)
@@ -162,6 +164,10 @@ def main() -> None:
         label, path = spec.split("=", 1)
         net = frsnet.create_model(args.model, weights=path, **overrides).eval()
         fuse_batchnorm(net)
+        if args.edges:
+            from frsnet.models.edge_propagation import EdgePropagation
+
+            net.edge_propagation = EdgePropagation()
         for var in args.variants:
             if var == "p1":
                 predict = NetworkPredictor(net)

@@ -103,12 +103,15 @@ def check_memory(height: int, width: int, max_side: int | None, device: torch.de
 # ------------------------------------------------------------------------------------------ model
 def load_model(
     model: str | nn.Module | None = None, weights: str | None = "default", device: torch.device | str = "cpu",
-    propagate: tuple[int, ...] | None = None,
+    propagate: tuple[int, ...] | None = None, edges: bool = True,
 ) -> nn.Module:
     """A model in eval mode on ``device``: a registered name (built with ``weights``) or a module as is.
 
     ``propagate``: iCFR scales that use candidate propagation instead of bilinear up-sampling
     (``(6, 3)``; FRSNet-AA names only, frsnet/models/propagation.py); ``None`` keeps what the weights say.
+    ``edges`` (a registered FRSNet name only): finish every prediction with edge propagation on the
+    full-resolution images (:class:`~frsnet.models.edge_propagation.EdgePropagation`, no parameters;
+    devval better on every family, docs/model-card.md, session 15); ``False``: the network's own map.
     """
     from .registry import create_model
 
@@ -126,6 +129,10 @@ def load_model(
                 raise ValueError(f"{model} has no candidate propagation (FRSNet-AA models only): {exc}") from None
             raise
         fuse_batchnorm(model)  # ours, built for inference only: fold BN (same outputs, ~15 % faster on CPU)
+        if edges and hasattr(model, "edge_propagation"):
+            from .models.edge_propagation import EdgePropagation
+
+            model.edge_propagation = EdgePropagation()
     elif not isinstance(model, nn.Module):
         raise TypeError(f"model must be None, a registered name or an nn.Module, got {type(model).__name__}")
     return model.to(device).eval()

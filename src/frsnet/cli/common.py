@@ -104,14 +104,21 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--propagate", action="store_true",
                    help="candidate propagation instead of bilinear up-sampling at 1/6 and 1/3 (FRSNet-AA "
                         "models): sharper depth edges, about 1.15x the time (docs/foundation.md)")
+    g.add_argument("--no-edges", action="store_false", dest="edges",
+                   help="skip the final edge propagation on the full-resolution images (FRSNet models; on "
+                        "by default: sharper depth edges, docs/predict.md) and return the network's own map")
     g.add_argument("--seed-max-disp", type=float, default=192.0, metavar="PX",
                    help="SGBM search range for --seed sgbm and --hybrid sgbm (px at the prediction "
                         "resolution; default 192)")
 
 
 def propagate_scales(args) -> dict:
-    """``load_model`` keywords for ``--propagate``: ``{"propagate": (6, 3)}``, else none (the weights' own)."""
-    return {"propagate": (6, 3)} if getattr(args, "propagate", False) else {}
+    """``load_model`` keywords for ``--propagate`` (``{"propagate": (6, 3)}``, else the weights' own) and
+    ``--no-edges`` (``{"edges": False}``)."""
+    kw = {"propagate": (6, 3)} if getattr(args, "propagate", False) else {}
+    if not getattr(args, "edges", True):
+        kw["edges"] = False
+    return kw
 
 
 def check_pass_options(args) -> None:

@@ -74,6 +74,8 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
     # candidate propagation: the sparse path picks its pixels with data-dependent shapes, which a
     # trace would freeze; the dense path (the same result, tests/test_propagation.py) traces as is
     props = list((getattr(model, "propagation", None) or {}).values())
+    if getattr(model, "edge_propagation", None) is not None and hasattr(model.edge_propagation, "sparse"):
+        props.append(model.edge_propagation)  # the same for the final edge propagation
     sparse = [p.sparse for p in props]
     for p in props:
         p.sparse = False

@@ -76,6 +76,10 @@ class FRSNet(nn.Module):
             to ``(B,1,2h,2w)`` px (:class:`~frsnet.models.propagation.Propagation`, no parameters):
             candidate propagation instead of bilinear up-sampling at scale ``s``; the features are the
             head's first projection when it has one (``head.pyramid[0]``, the AA head's).
+        edge_propagation: a module ``(disp (B,1,H,W) px, left, right (B,3,H,W)) -> (B,1,H,W) px``
+            applied to the final full-resolution map in eval mode only
+            (:class:`~frsnet.models.edge_propagation.EdgePropagation`, no parameters; training
+            supervises the network's own map). Settable later: ``model.edge_propagation = ...``.
 
     ``max_disparity = Σ_s reach(D_s) · s`` px at full resolution, with ``reach = D/2`` for the
     symmetric volume (paper Eq. 2) and ``D − 1`` for the plain ``0 … D−1`` volume.
@@ -83,7 +87,8 @@ class FRSNet(nn.Module):
 
     def __init__(self, extractor: nn.Module, heads: dict[int, nn.Module], refinement: nn.Module | None = None,
                  config: dict | None = None, upsamplers: dict[int, nn.Module] | None = None,
-                 propagation: dict[int, nn.Module] | None = None) -> None:
+                 propagation: dict[int, nn.Module] | None = None,
+                 edge_propagation: nn.Module | None = None) -> None:
         super().__init__()
         if not heads:
             raise ValueError("FRSNet needs at least one prediction head")
@@ -105,6 +110,7 @@ class FRSNet(nn.Module):
             raise ValueError(f"scales {both} have both a guided up-sampler and propagation: choose one")
         self.propagation = nn.ModuleDict({str(s): m for s, m in sorted((propagation or {}).items())}) \
             if propagation else None
+        self.edge_propagation = edge_propagation
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         deepest = max(s * max(h.level_factors) for s, h in zip(self.scales, self.heads.values()))
@@ -280,6 +286,8 @@ class FRSNet(nn.Module):
             final = upsample_disparity(disp, tuple(lp.shape[-2:]))
             if self.training:
                 preds.append(Prediction(final, 1, "refine", "upsample@1"))
+        if self.edge_propagation is not None and not self.training:
+            final = self.edge_propagation(final, lp * self.std + self.mean, rp * self.std + self.mean)  # [0, 1]
         if self.training:
             return [p._replace(disp=p.disp[..., : -(-h // p.factor), : -(-w // p.factor)]) for p in preds]
         return final[..., :h, :w]

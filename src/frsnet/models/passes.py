@@ -13,6 +13,8 @@ most ``model.reach(init_scale)`` px.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -23,6 +25,21 @@ from frsnet.ops.resample import half_antialiased
 # px at the prediction resolution: the per-pair disparity range one pass is trained on (the campaign's
 # recipe since round 9, docs/model-card.md); beyond it a half-size pass must seed the full-size one
 ONE_PASS_MAX_DISP = 64.0
+
+
+@contextmanager
+def without_edge_propagation(model: nn.Module):
+    """``model`` with its final edge propagation (:class:`~frsnet.models.edge_propagation.EdgePropagation`,
+    if any) switched off inside the block: a seed pass does not need sharp full-resolution edges."""
+    edges = getattr(model, "edge_propagation", None)
+    if edges is None:
+        yield model
+        return
+    model.edge_propagation = None
+    try:
+        yield model
+    finally:
+        model.edge_propagation = edges
 
 
 def resolve_init_scale(model: nn.Module, init_scale: int | None, default_index: int) -> int:
@@ -129,14 +146,15 @@ class TwoPass(Seeded):
         h, w = left.shape[-2:]
         # one view at a time: a uint8 view's float copy (tiled prediction of huge images) is transient
         views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
-        if self.factor == 2.0:
-            m = int(getattr(self.model, "pad_multiple", 1))
-            d = self.model(*(half_view(x, m) for x in views)).float()
-            return upsample_half_seed(d, h, w)
-        hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
-        small = [F.interpolate(x, size=(hs, ws), mode="bilinear", align_corners=False,
-                               antialias=True).clamp_(0, 1) for x in views]
-        d = self.model(*small).float()
+        with without_edge_propagation(self.model):  # the seed is resized to a coarse grid anyway
+            if self.factor == 2.0:
+                m = int(getattr(self.model, "pad_multiple", 1))
+                d = self.model(*(half_view(x, m) for x in views)).float()
+                return upsample_half_seed(d, h, w)
+            hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
+            small = [F.interpolate(x, size=(hs, ws), mode="bilinear", align_corners=False,
+                                   antialias=True).clamp_(0, 1) for x in views]
+            d = self.model(*small).float()
         return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
 
 

@@ -29,6 +29,25 @@ INVALID = -1e9
 """Score of a candidate whose match falls outside the right image."""
 
 
+def box_mean(x: Tensor, box: int) -> Tensor:
+    """``x (B, C, H, W)`` → its mean over the ``box × box`` window around each pixel, pixels outside
+    the image not counted (``avg_pool2d(x, box, 1, box // 2, count_include_pad=False)``), as two
+    running sums: a cost that does not grow with ``box`` (7×7 pooling is ~4× slower on a CPU)."""
+    if box <= 1:
+        return x
+    r = box // 2
+    h, w = x.shape[-2:]
+    dtype = x.dtype
+    x = x.double() if dtype == torch.float64 else x.float()
+    s = F.pad(x, (r + 1, r)).cumsum(3)
+    s = s[..., box:] - s[..., :-box]  # row sums over x-r … x+r
+    s = F.pad(s, (0, 0, r + 1, r)).cumsum(2)
+    s = s[..., box:, :] - s[..., :-box, :]
+    ny = (torch.arange(h, device=x.device).clamp(max=h - 1 - r) + r - (torch.arange(h, device=x.device) - r).clamp(min=0) + 1)
+    nx = (torch.arange(w, device=x.device).clamp(max=w - 1 - r) + r - (torch.arange(w, device=x.device) - r).clamp(min=0) + 1)
+    return (s / (ny.view(-1, 1) * nx.view(1, -1)).to(s.dtype)).to(dtype)
+
+
 def window_candidates(disp: Tensor, size: tuple[int, int], k: int) -> Tensor:
     """``disp (B, 1, h, w)`` px → ``(B, 1 + k², H, W)`` px of the fine grid ``size``: the bilinear
     up-sampling, then the ``k × k`` coarse cells around each fine pixel's nearest coarse cell (row-major,
@@ -49,9 +68,7 @@ def match_scores(left: Tensor, right: Tensor, cand: Tensor, box: int) -> Tensor:
     out = []
     for n in range(cand.shape[1]):
         rw, valid = warp(right, cand[:, n:n + 1])
-        c = (left * rw).mean(1, keepdim=True).float()
-        if box > 1:
-            c = F.avg_pool2d(c, box, 1, box // 2, count_include_pad=False)
+        c = box_mean((left * rw).mean(1, keepdim=True).float(), box)
         out.append(torch.where(valid > 0, c, torch.full_like(c, INVALID)))
     return torch.cat(out, dim=1)
 
@@ -72,28 +89,37 @@ def match_scores_at(left: Tensor, right: Tensor, cand: Tensor, box: int, active:
     """:func:`match_scores` at the ``active`` pixels only (``(B, 1, H, W)`` bool), as ``(N, n_cand)`` for
     ``active.nonzero()``'s order: the correlations are computed on the active pixels and their
     ``box`` neighbourhood alone (a sparse warp), so the cost follows the number of edge pixels."""
-    b, c, h, w = left.shape
     n = cand.shape[1]
     need = F.max_pool2d(active.float(), box, 1, box // 2) > 0 if box > 1 else active
     idx = need.flatten().nonzero().squeeze(1)  # over B*H*W, row-major
+    act = active.flatten().nonzero().squeeze(1)
+    call = cand.permute(0, 2, 3, 1).reshape(-1, n)
+    return scores_at_indices(left, right, idx, call[idx], act, call[act], box)
+
+
+def scores_at_indices(left: Tensor, right: Tensor, idx: Tensor, cand_idx: Tensor, act: Tensor, cand_act: Tensor,
+                      box: int) -> Tensor:
+    """:func:`match_scores_at`'s work on flat pixel indices (over ``B*H*W``, row-major): ``idx (M,)`` the
+    pixels whose correlations are needed (the active ones and their ``box`` neighbourhood) with their
+    candidates ``cand_idx (M, n)`` px, ``act (A,)`` the active pixels with ``cand_act (A, n)`` →
+    ``(A, n)`` scores (for callers that gather candidates at those pixels without a dense map)."""
+    b, c, h, w = left.shape
+    n = cand_idx.shape[1]
     rows = idx - idx % w
-    xs = (idx % w).to(cand.dtype)
+    xs = (idx % w).to(cand_idx.dtype)
     lf = left.permute(0, 2, 3, 1).reshape(-1, c)
     rf = right.permute(0, 2, 3, 1).reshape(-1, c)
     lsel = lf[idx]
-    call = cand.permute(0, 2, 3, 1).reshape(-1, n)
-    cflat = call[idx]  # (M, n)
-    act_idx = active.flatten().nonzero().squeeze(1)
-    xa = (act_idx % w).to(cand.dtype).unsqueeze(1) - call[act_idx]  # (A, n): where the matches land
+    xa = (act % w).to(cand_act.dtype).unsqueeze(1) - cand_act  # (A, n): where the matches land
     valid = (xa >= 0) & (xa <= w - 1)
-    out = torch.empty(act_idx.numel(), n, dtype=torch.float32, device=left.device)
+    out = torch.empty(act.numel(), n, dtype=torch.float32, device=left.device)
     for k in range(n):
-        corr = (lsel * _sample_rows(rf, rows, xs - cflat[:, k], w)).mean(1).float()
+        corr = (lsel * _sample_rows(rf, rows, xs - cand_idx[:, k], w)).mean(1).float()
         dense = torch.zeros(b * h * w, dtype=torch.float32, device=left.device)
         dense[idx] = corr
         if box > 1:
-            dense = F.avg_pool2d(dense.view(b, 1, h, w), box, 1, box // 2, count_include_pad=False).flatten()
-        out[:, k] = dense[act_idx]
+            dense = box_mean(dense.view(b, 1, h, w), box).flatten()
+        out[:, k] = dense[act]
     return torch.where(valid, out, torch.full_like(out, INVALID))
 
 
