@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .propagation import match_scores, scores_at_indices
+from .propagation import box_mean, match_scores, scores_at_indices
 
 
 def local_zscore(img: Tensor, radius: int, eps: float) -> Tensor:
@@ -33,8 +33,8 @@ def local_zscore(img: Tensor, radius: int, eps: float) -> Tensor:
     around each pixel, divided by the window's standard deviation plus ``eps`` (pixels outside the
     image not counted)."""
     k = 2 * radius + 1
-    mu = F.avg_pool2d(img, k, 1, radius, count_include_pad=False)
-    var = (F.avg_pool2d(img * img, k, 1, radius, count_include_pad=False) - mu * mu).clamp_min(0)
+    mu = box_mean(img, k)
+    var = (box_mean(img * img, k) - mu * mu).clamp_min(0)
     return (img - mu) / (var.sqrt() + eps)
 
 
