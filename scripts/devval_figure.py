@@ -1,7 +1,8 @@
 """Picture for docs/model-card.md: devval pairs, ground truth, SGBM and FRSNet side by side.
 
 One row per scene (default: one Middlebury and one KITTI pair of ``../shared/devval``): left image,
-ground truth, OpenCV SGBM 3-way, and the network with each ``--passes`` setting; one colour scale per
+ground truth, OpenCV SGBM 3-way, and the network with each ``--passes`` setting, without and with the
+final edge propagation (``--edges``); one colour scale per
 row (0 … the GT maximum); each panel's title has its bad-3 (KITTI: D1) over the valid GT pixels.
 Validation data only: the picture is written to docs, the pairs are not copied anywhere.
 
@@ -16,13 +17,27 @@ import numpy as np
 import torch
 
 
+def _with_edges(predictor, net, edges: bool):
+    """``predictor`` run with ``net``'s final edge propagation on or off (frsnet/models/edge_propagation.py)."""
+    from frsnet.models.edge_propagation import EdgePropagation
+
+    def run(left, right):
+        net.edge_propagation = EdgePropagation() if edges else None
+        return predictor(left, right)
+
+    return run
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default="../shared/devval")
     ap.add_argument("--model", default="frsnet_aa_fast")
     ap.add_argument("--weights", default="default")
     ap.add_argument("--scenes", nargs="+", default=["Art", "kitti2015_000000_10"])
-    ap.add_argument("--passes", type=int, nargs="+", default=[1, 2], choices=[1, 2])
+    ap.add_argument("--passes", type=int, nargs="+", default=[2], choices=[1, 2])
+    ap.add_argument("--edges", default="both", choices=["on", "off", "both"],
+                    help="the network's own map (off), with the final edge propagation as frsnet predict "
+                         "runs it (on), or both side by side (default)")
     ap.add_argument("-o", "--output", type=Path, required=True)
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -47,8 +62,11 @@ def main() -> None:
     net = frsnet.create_model(args.model, weights=args.weights).eval()
     fuse_batchnorm(net)
     methods = [("SGBM 3-way", SGBMPredictor(max_disparity=gt_max_disparity))]
+    modes = {"on": [True], "off": [False], "both": [False, True]}[args.edges]
     for p in args.passes:
-        methods.append((f"FRSNet ({p} pass{'es' if p > 1 else ''})", NetworkPredictor(with_passes(net, p))))
+        for edges in modes:
+            name = f"FRSNet ({p} pass{'es' if p > 1 else ''}{', edges' if edges else ''})"
+            methods.append((name, NetworkPredictor(_with_edges(with_passes(net, p), net, edges))))
     cols = 2 + len(methods)
     fig, axes = plt.subplots(len(args.scenes), cols, figsize=(3.2 * cols, 2.6 * len(args.scenes) + 0.4),
                              squeeze=False)
