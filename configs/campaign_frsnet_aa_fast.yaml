@@ -93,6 +93,10 @@
 # no soup improved Middlebury and KITTI together; not bundled. Propagation at inference alone gives the
 # bundled file 21.2 / 8.5 / 3.2 % (frsnet predict --propagate). Next round: data.seed 43; the synthetic
 # pairs, not the optimisation, are what limits (docs/model-card.md, session 14); leg s (seed 42, supersample 1) too.
+# Round 19 (session 15, data.seed 43, runs/r19_a, 1,000 steps, plain) was scored with the new default edge
+# propagation at inference (frsnet/models/edge_propagation.py: the bundle 20.45 / 7.92 / 2.88 %): every soup
+# lowered KITTI D1 (7.5-7.7 %), ETH3D and bad-1, none Middlebury bad-3 (best 20.49 %): not bundled
+# (docs/model-card.md, session 15). Next round: data.seed 44, a longer leg or soups over two legs.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -102,7 +106,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 43             # a fresh seed per round: rounds 1-18 used 0-42 (round 18: 36-42)
+  seed: 44             # a fresh seed per round: rounds 1-19 used 0-43 (round 18: 36-42, round 19: 43)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -139,5 +143,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r19
+out_dir: runs/campaign_r20
 resume: auto

@@ -286,8 +286,10 @@ class FRSNet(nn.Module):
             final = upsample_disparity(disp, tuple(lp.shape[-2:]))
             if self.training:
                 preds.append(Prediction(final, 1, "refine", "upsample@1"))
-        if self.edge_propagation is not None and not self.training:
-            final = self.edge_propagation(final, lp * self.std + self.mean, rp * self.std + self.mean)  # [0, 1]
         if self.training:
             return [p._replace(disp=p.disp[..., : -(-h // p.factor), : -(-w // p.factor)]) for p in preds]
-        return final[..., :h, :w]
+        final = final[..., :h, :w]
+        if self.edge_propagation is not None:  # on the input's own pixels (not the replicated padding), [0, 1]
+            views = [x[..., :h, :w] * self.std + self.mean for x in (lp, rp)]
+            final = self.edge_propagation(final, *views)
+        return final
