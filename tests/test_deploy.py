@@ -90,7 +90,9 @@ def test_cli_export_and_predict_backend(exported, tmp_path, capsys):
 
     m, _, weights = exported
     onnx_path = tmp_path / "cli.onnx"
-    rc = main(["export", "--model", "frsnet_aa_fast_tiny", "--weights", str(weights), "-o", str(onnx_path)])
+    # --edges: the graph ends with the edge propagation that frsnet predict runs (off in export by default)
+    rc = main(["export", "--model", "frsnet_aa_fast_tiny", "--weights", str(weights), "-o", str(onnx_path),
+               "--edges"])
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert "checked with onnx.checker" in cap.out

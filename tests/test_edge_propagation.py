@@ -276,3 +276,22 @@ def test_onnx_module_equals_torch(tmp_path):
         got = sess.run(None, {"disp": disp.numpy(), "left": left.numpy(), "right": right.numpy()})[0]
         assert (want != disp).float().mean() > 0.2
         torch.testing.assert_close(torch.from_numpy(got), want, atol=1e-4, rtol=1e-4)
+
+
+def test_export_leaves_it_out_unless_asked(tmp_path, capsys, monkeypatch):
+    import frsnet.api
+    from frsnet.cli.main import main
+
+    seen = []
+    real = frsnet.api.load_model
+
+    def spy(model, weights, device, **kw):
+        seen.append(kw.get("edges", True))
+        return real("frsnet_aa_fast_tiny", None, device, **kw)
+
+    monkeypatch.setattr(frsnet.api, "load_model", spy)
+    for extra in ([], ["--edges"]):
+        rc = main(["export", "--model", "frsnet_aa_fast_tiny", "--weights", "none", "-o", str(tmp_path / "m.onnx"),
+                   "--passes", "1", *extra])
+        assert rc == 0, capsys.readouterr().err
+    assert seen == [False, True]

@@ -16,6 +16,9 @@ def add_parser(sub) -> None:
                    help="1, or 2 (a half-size pass seeds the full one; the predict default)")
     p.add_argument("--fixed", nargs=2, type=int, default=None, metavar=("H", "W"),
                    help="a graph fixed to H x W (multiples of the size multiple) instead of dynamic sizes")
+    p.add_argument("--edges", action="store_true",
+                   help="put the final edge propagation that frsnet predict runs into the graph (off by "
+                        "default: traced with every pixel scored, it costs ~3x the network, docs/deploy.md)")
     p.set_defaults(func=run)
 
 
