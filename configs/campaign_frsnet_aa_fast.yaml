@@ -96,7 +96,8 @@
 # Round 19 (session 15, data.seed 43, runs/r19_a, 1,000 steps, plain) was scored with the new default edge
 # propagation at inference (frsnet/models/edge_propagation.py: the bundle 20.45 / 7.92 / 2.88 %): every soup
 # lowered KITTI D1 (7.5-7.7 %), ETH3D and bad-1, none Middlebury bad-3 (best 20.49 %): not bundled
-# (docs/model-card.md, session 15). Next round: data.seed 44, a longer leg or soups over two legs.
+# (docs/model-card.md, session 15); a second leg (data.seed 44, runs/r19_b, 202 steps) and soups across both
+# legs did not either (20.6 / 7.7 %). Next round: data.seed 45, a longer leg.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -106,7 +107,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 44             # a fresh seed per round: rounds 1-19 used 0-43 (round 18: 36-42, round 19: 43)
+  seed: 45             # a fresh seed per round: rounds 1-19 used 0-44 (round 18: 36-42, round 19: 43-44)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
