@@ -1,11 +1,10 @@
 """Probe candidate propagation at full resolution, on the images, after the network (devval two passes).
 
 The network's final map blurs depth edges over several pixels (docs/model-card.md: the gap to SGBM sits
-within ~20 px of depth edges). This wraps two-pass inference with one more propagation step on the
-full-resolution map: where a dilated ``k × k`` window of the map spreads by more than ``tau`` px, a pixel
-takes the window value (or keeps its own) whose match of locally normalised colour (a zero-mean,
-unit-variance patch per channel, i.e. ZNCC over a ``box × box`` window) is best
-(``frsnet.models.propagation.match_scores_at``: the sparse scoring of the in-network propagation):
+within ~20 px of depth edges). This wraps two-pass inference with
+:func:`frsnet.models.edge_propagation.propagate_edges` on the full-resolution map with the settings given
+(where a dilated ``k × k`` window leaves its least-squares plane by more than ``tau`` px, a pixel takes the
+window value, or keeps its own, whose ZNCC-like match of the images is best), to compare settings:
 
     python scripts/fullres_propagation_probe.py --weights src/frsnet/weights/frsnet_aa_fast.safetensors \\
         --k 5 --dilation 3 --tau 1.5 --box 7 --json out.json

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 import frsnet
+from cli_helpers import spy_load_model, write_pair
 from frsnet.models.edge_propagation import (EdgePropagation, dilated_window, local_zscore, plane_residual,
                                             propagate_edges)
 from frsnet.models.propagation import INVALID
@@ -232,23 +233,11 @@ def test_load_model_turns_it_on_and_the_cli_off(tmp_path, capsys, monkeypatch):
 
     assert isinstance(frsnet.api.load_model("frsnet_aa_fast_tiny", None).edge_propagation, EdgePropagation)
     assert frsnet.api.load_model("frsnet_aa_fast_tiny", None, edges=False).edge_propagation is None
-    seen = {}
-    real = frsnet.api.load_model
-
-    def spy(model, weights, device, **kw):
-        seen.update(kw)
-        return real("frsnet_aa_fast_tiny", None, device, **kw)
-
-    monkeypatch.setattr(frsnet.api, "load_model", spy)
-    from PIL import Image
-
-    img = np.random.default_rng(0).integers(0, 256, (48, 64, 3), dtype=np.uint8)
-    Image.fromarray(img).save(tmp_path / "l.png")
-    Image.fromarray(np.roll(img, -2, axis=1)).save(tmp_path / "r.png")
-    rc = main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "out"),
-               "--no-edges", "--weights", "none"])
+    calls = spy_load_model(monkeypatch)
+    left, right = write_pair(tmp_path)
+    rc = main(["predict", left, right, "-o", str(tmp_path / "out"), "--no-edges", "--weights", "none"])
     assert rc == 0, capsys.readouterr().err
-    assert seen == {"edges": False}
+    assert calls == [{"edges": False}]
 
 
 def test_onnx_module_equals_torch(tmp_path):
@@ -279,19 +268,11 @@ def test_onnx_module_equals_torch(tmp_path):
 
 
 def test_export_leaves_it_out_unless_asked(tmp_path, capsys, monkeypatch):
-    import frsnet.api
     from frsnet.cli.main import main
 
-    seen = []
-    real = frsnet.api.load_model
-
-    def spy(model, weights, device, **kw):
-        seen.append(kw.get("edges", True))
-        return real("frsnet_aa_fast_tiny", None, device, **kw)
-
-    monkeypatch.setattr(frsnet.api, "load_model", spy)
+    calls = spy_load_model(monkeypatch)
     for extra in ([], ["--edges"]):
         rc = main(["export", "--model", "frsnet_aa_fast_tiny", "--weights", "none", "-o", str(tmp_path / "m.onnx"),
                    "--passes", "1", *extra])
         assert rc == 0, capsys.readouterr().err
-    assert seen == [False, True]
+    assert [c.get("edges", True) for c in calls] == [False, True]

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 import frsnet
+from cli_helpers import spy_load_model, write_pair
 from frsnet.models.propagation import (INVALID, Propagation, match_scores, match_scores_at, propagate,
                                        window_candidates)
 from frsnet.models.refinement import upsample_disparity
@@ -204,24 +205,12 @@ def test_cli_propagate_flag(tmp_path, capsys, monkeypatch):
     import frsnet.api
     from frsnet.cli.main import main
 
-    seen = {}
     real = frsnet.api.load_model
-
-    def spy(model, weights, device, **kw):
-        seen.update(kw)
-        return real("frsnet_aa_fast_tiny", None, device, **kw)
-
-    monkeypatch.setattr(frsnet.api, "load_model", spy)
-    import numpy as np
-    from PIL import Image
-
-    img = np.random.default_rng(0).integers(0, 256, (48, 64, 3), dtype=np.uint8)
-    Image.fromarray(img).save(tmp_path / "l.png")
-    Image.fromarray(np.roll(img, -2, axis=1)).save(tmp_path / "r.png")
-    rc = main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "out"),
-               "--propagate", "--weights", "none"])
+    calls = spy_load_model(monkeypatch)
+    left, right = write_pair(tmp_path)
+    rc = main(["predict", left, right, "-o", str(tmp_path / "out"), "--propagate", "--weights", "none"])
     assert rc == 0, capsys.readouterr().err
-    assert seen == {"propagate": (6, 3)}
+    assert calls == [{"propagate": (6, 3)}]
     with pytest.raises(ValueError, match="propagation"):
         real("frsnet_ga_tiny", None, "cpu", propagate=(6, 3))
 

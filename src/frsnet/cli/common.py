@@ -112,7 +112,7 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
                         "resolution; default 192)")
 
 
-def propagate_scales(args) -> dict:
+def load_options(args) -> dict:
     """``load_model`` keywords for ``--propagate`` (``{"propagate": (6, 3)}``, else the weights' own) and
     ``--no-edges`` (``{"edges": False}``)."""
     kw = {"propagate": (6, 3)} if getattr(args, "propagate", False) else {}

@@ -22,7 +22,7 @@ from .common import (
     add_resize_options,
     autocast_dtype,
     check_pass_options,
-    propagate_scales,
+    load_options,
     resolve_device,
     resolve_weights,
     wrap_passes,
@@ -224,7 +224,7 @@ def _build_predictor(args):
         raise CLIError(f"weights file {weights} does not exist")
     try:
         device = resolve_device(args.device)
-        model = load_model(args.model, weights, device, **propagate_scales(args))
+        model = load_model(args.model, weights, device, **load_options(args))
     except (OSError, ValueError, KeyError) as exc:
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
     from frsnet.api import default_passes

@@ -50,7 +50,7 @@ from .common import (
     add_resize_options,
     check_pass_options,
     graph_passes,
-    propagate_scales,
+    load_options,
     resolve_device,
     resolve_weights,
     wrap_passes,
@@ -225,7 +225,7 @@ def _load_model(args, device):
 
     weights = resolve_weights(args.weights)
     try:
-        model = load_model(args.model, weights, device, **propagate_scales(args))
+        model = load_model(args.model, weights, device, **load_options(args))
     except FileNotFoundError as exc:
         if weights == "default":
             raise CLIError(

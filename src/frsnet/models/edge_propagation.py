@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .propagation import box_mean, match_scores, scores_at_indices
+from .propagation import box_mean, box_neighbourhood, match_scores, scores_at_indices
 
 
 def local_zscore(img: Tensor, radius: int, eps: float) -> Tensor:
@@ -91,11 +91,10 @@ def _sparse_step(disp: Tensor, fl: Tensor, fr: Tensor, k: int, dilation: int, ta
     act = active.flatten().nonzero().squeeze(1)
     if act.numel() == 0:
         return None
-    need = F.max_pool2d(active.float(), box, 1, box // 2) > 0 if box > 1 else active
-    idx = need.flatten().nonzero().squeeze(1)
+    idx = box_neighbourhood(active, box).flatten().nonzero().squeeze(1)  # sorted, holds every active pixel
     flat = disp.flatten()
     cand_idx = torch.cat([flat[idx].unsqueeze(1), _window_at(flat, idx, k, dilation, h, w)], 1)
-    cand_act = torch.cat([flat[act].unsqueeze(1), _window_at(flat, act, k, dilation, h, w)], 1)
+    cand_act = cand_idx[torch.searchsorted(idx, act)]
     with torch.no_grad():
         best = scores_at_indices(fl, fr, idx, cand_idx.detach(), act, cand_act.detach(), box).argmax(1)
     out = flat.clone()

@@ -43,9 +43,17 @@ def box_mean(x: Tensor, box: int) -> Tensor:
     s = s[..., box:] - s[..., :-box]  # row sums over x-r … x+r
     s = F.pad(s, (0, 0, r + 1, r)).cumsum(2)
     s = s[..., box:, :] - s[..., :-box, :]
-    ny = (torch.arange(h, device=x.device).clamp(max=h - 1 - r) + r - (torch.arange(h, device=x.device) - r).clamp(min=0) + 1)
-    nx = (torch.arange(w, device=x.device).clamp(max=w - 1 - r) + r - (torch.arange(w, device=x.device) - r).clamp(min=0) + 1)
-    return (s / (ny.view(-1, 1) * nx.view(1, -1)).to(s.dtype)).to(dtype)
+    def inside(n: int) -> Tensor:  # how many of i-r … i+r lie in 0 … n-1
+        i = torch.arange(n, device=x.device)
+        return (i + r).clamp(max=n - 1) - (i - r).clamp(min=0) + 1
+
+    return (s / (inside(h).view(-1, 1) * inside(w).view(1, -1)).to(s.dtype)).to(dtype)
+
+
+def box_neighbourhood(active: Tensor, box: int) -> Tensor:
+    """``active (B, 1, H, W)`` bool → the pixels within the ``box × box`` window of an active one (bool):
+    where a sparse scoring needs correlations."""
+    return F.max_pool2d(active.float(), box, 1, box // 2) > 0 if box > 1 else active
 
 
 def window_candidates(disp: Tensor, size: tuple[int, int], k: int) -> Tensor:
@@ -90,8 +98,7 @@ def match_scores_at(left: Tensor, right: Tensor, cand: Tensor, box: int, active:
     ``active.nonzero()``'s order: the correlations are computed on the active pixels and their
     ``box`` neighbourhood alone (a sparse warp), so the cost follows the number of edge pixels."""
     n = cand.shape[1]
-    need = F.max_pool2d(active.float(), box, 1, box // 2) > 0 if box > 1 else active
-    idx = need.flatten().nonzero().squeeze(1)  # over B*H*W, row-major
+    idx = box_neighbourhood(active, box).flatten().nonzero().squeeze(1)  # over B*H*W, row-major
     act = active.flatten().nonzero().squeeze(1)
     call = cand.permute(0, 2, 3, 1).reshape(-1, n)
     return scores_at_indices(left, right, idx, call[idx], act, call[act], box)
