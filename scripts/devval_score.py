@@ -147,6 +147,8 @@ def main() -> None:
                     help="a model keyword for create_model, e.g. propagate=[6,3] (repeatable)")
     ap.add_argument("--edges", action="store_true",
                     help="finish with the edge propagation (frsnet/models/edge_propagation.py), as frsnet predict does")
+    ap.add_argument("--occlusions", action="store_true",
+                    help="then the occlusion fill (frsnet/models/occlusion_fill.py), as frsnet predict does")
     args = ap.parse_args()
     overrides = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.override)}
     torch.set_num_threads(1)
@@ -168,6 +170,10 @@ def main() -> None:
             from frsnet.models.edge_propagation import EdgePropagation
 
             net.edge_propagation = EdgePropagation()
+        if args.occlusions:
+            from frsnet.models.occlusion_fill import OcclusionFill
+
+            net.occlusion_fill = OcclusionFill()
         for var in args.variants:
             if var == "p1":
                 predict = NetworkPredictor(net)

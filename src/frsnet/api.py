@@ -103,7 +103,7 @@ def check_memory(height: int, width: int, max_side: int | None, device: torch.de
 # ------------------------------------------------------------------------------------------ model
 def load_model(
     model: str | nn.Module | None = None, weights: str | None = "default", device: torch.device | str = "cpu",
-    propagate: tuple[int, ...] | None = None, edges: bool = True,
+    propagate: tuple[int, ...] | None = None, edges: bool = True, occlusions: bool = True,
 ) -> nn.Module:
     """A model in eval mode on ``device``: a registered name (built with ``weights``) or a module as is.
 
@@ -112,6 +112,9 @@ def load_model(
     ``edges`` (a registered FRSNet name only): finish every prediction with edge propagation on the
     full-resolution images (:class:`~frsnet.models.edge_propagation.EdgePropagation`, no parameters;
     devval better on every family, docs/model-card.md, session 15); ``False``: the network's own map.
+    ``occlusions`` (likewise): then give the left border band and the pixels the map says are occluded
+    the background's disparity (:class:`~frsnet.models.occlusion_fill.OcclusionFill`, no parameters;
+    devval better on every family again, session 16); ``False``: leave them as predicted.
     """
     from .registry import create_model
 
@@ -133,6 +136,10 @@ def load_model(
             from .models.edge_propagation import EdgePropagation
 
             model.edge_propagation = EdgePropagation()
+        if occlusions and hasattr(model, "occlusion_fill"):
+            from .models.occlusion_fill import OcclusionFill
+
+            model.occlusion_fill = OcclusionFill()
     elif not isinstance(model, nn.Module):
         raise TypeError(f"model must be None, a registered name or an nn.Module, got {type(model).__name__}")
     return model.to(device).eval()

@@ -272,7 +272,13 @@ def _onnx_model(args, device):
                   "`frsnet export` and pass --onnx to skip this)", file=sys.stderr)
             export_onnx(base, path, passes=graph_passes(args.passes))
         try:
-            model = OnnxStereo(path, args.backend, threads=torch.get_num_threads(), precision=args.precision)
+            fill = None
+            if getattr(args, "occlusions", True):  # not in the graph (no ONNX form): in torch, as predict does
+                from frsnet.models.occlusion_fill import OcclusionFill
+
+                fill = OcclusionFill()
+            model = OnnxStereo(path, args.backend, threads=torch.get_num_threads(), precision=args.precision,
+                               occlusion_fill=fill)
         except BackendUnavailable as exc:
             raise CLIError(f"--backend {args.backend}: {exc}") from None
         except ValueError as exc:

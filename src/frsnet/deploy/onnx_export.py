@@ -79,6 +79,9 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
     sparse = [p.sparse for p in props]
     for p in props:
         p.sparse = False
+    # the occlusion fill's row scans (cummin / cummax) have no ONNX operator: it stays out of the graph,
+    # and OnnxStereo(occlusion_fill=...) runs it in torch on the runtime's output
+    fill, model.occlusion_fill = getattr(model, "occlusion_fill", None), None
     g = torch.Generator().manual_seed(0)
     example = (torch.rand(1, 3, h, w, generator=g), torch.rand(1, 3, h, w, generator=g))
     axes = {"left": {2: "height", 3: "width"}, "right": {2: "height", 3: "width"},
@@ -92,6 +95,7 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
     finally:  # the caller's model keeps its own setting, whether or not the export worked
         for p, sp in zip(props, sparse):
             p.sparse = sp
+        model.occlusion_fill = fill
     meta = {
         "frsnet.model": (model.config or {}).get("name", type(model).__name__),
         "frsnet.config": json.dumps(model.config or {}, sort_keys=True),

@@ -53,11 +53,15 @@ class OnnxStereo(nn.Module):
         backend: ``"onnxruntime"`` or ``"openvino"``.
         threads: intra-op threads (None: the runtime's default).
         precision: ``"fp32"``, or ``"bf16"`` (OpenVINO's inference precision on AMX/AVX-512 CPUs).
+        occlusion_fill: a module ``(disp (1,1,H,W) px) -> (1,1,H,W) px`` run in torch on the graph's output
+            (:class:`~frsnet.models.occlusion_fill.OcclusionFill`: it has no ONNX form, so
+            :func:`~frsnet.deploy.onnx_export.export_onnx` leaves it out of the graph); None: the graph's map.
     """
 
     def __init__(self, path: str | os.PathLike, backend: str = "onnxruntime", threads: int | None = None,
-                 precision: str = "fp32") -> None:
+                 precision: str = "fp32", occlusion_fill: nn.Module | None = None) -> None:
         super().__init__()
+        self.occlusion_fill = occlusion_fill
         from .onnx_export import read_onnx_metadata
 
         self.path, self.backend = os.fspath(path), backend
@@ -85,4 +89,5 @@ class OnnxStereo(nn.Module):
                 x = F.pad(x, (0, pw, 0, ph), mode="replicate")
             views.append(np.ascontiguousarray(x.cpu().numpy(), dtype=np.float32))
         out = np.asarray(self._run(*views))
-        return torch.from_numpy(np.ascontiguousarray(out[..., :h, :w], dtype=np.float32))
+        disp = torch.from_numpy(np.ascontiguousarray(out[..., :h, :w], dtype=np.float32))
+        return disp if self.occlusion_fill is None else self.occlusion_fill(disp)

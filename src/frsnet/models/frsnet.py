@@ -80,6 +80,9 @@ class FRSNet(nn.Module):
             applied to the final full-resolution map in eval mode only
             (:class:`~frsnet.models.edge_propagation.EdgePropagation`, no parameters; training
             supervises the network's own map). Settable later: ``model.edge_propagation = ...``.
+        occlusion_fill: a module ``(disp (B,1,H,W) px) -> (B,1,H,W) px`` applied after it, in eval mode
+            only (:class:`~frsnet.models.occlusion_fill.OcclusionFill`: the left border band and the
+            pixels the map itself says are occluded take the background's disparity). Settable later.
 
     ``max_disparity = Σ_s reach(D_s) · s`` px at full resolution, with ``reach = D/2`` for the
     symmetric volume (paper Eq. 2) and ``D − 1`` for the plain ``0 … D−1`` volume.
@@ -88,7 +91,7 @@ class FRSNet(nn.Module):
     def __init__(self, extractor: nn.Module, heads: dict[int, nn.Module], refinement: nn.Module | None = None,
                  config: dict | None = None, upsamplers: dict[int, nn.Module] | None = None,
                  propagation: dict[int, nn.Module] | None = None,
-                 edge_propagation: nn.Module | None = None) -> None:
+                 edge_propagation: nn.Module | None = None, occlusion_fill: nn.Module | None = None) -> None:
         super().__init__()
         if not heads:
             raise ValueError("FRSNet needs at least one prediction head")
@@ -111,6 +114,7 @@ class FRSNet(nn.Module):
         self.propagation = nn.ModuleDict({str(s): m for s, m in sorted((propagation or {}).items())}) \
             if propagation else None
         self.edge_propagation = edge_propagation
+        self.occlusion_fill = occlusion_fill
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         deepest = max(s * max(h.level_factors) for s, h in zip(self.scales, self.heads.values()))
@@ -292,4 +296,6 @@ class FRSNet(nn.Module):
         if self.edge_propagation is not None:  # on the input's own pixels (not the replicated padding), [0, 1]
             views = [x[..., :h, :w] * self.std + self.mean for x in (lp, rp)]
             final = self.edge_propagation(final, *views)
+        if self.occlusion_fill is not None:
+            final = self.occlusion_fill(final)
         return final

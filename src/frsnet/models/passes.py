@@ -27,19 +27,23 @@ from frsnet.ops.resample import half_antialiased
 ONE_PASS_MAX_DISP = 64.0
 
 
+POSTPROCESSING = ("edge_propagation", "occlusion_fill")  # FRSNet's eval-only steps on the final map
+
+
 @contextmanager
-def without_edge_propagation(model: nn.Module):
-    """``model`` with its final edge propagation (:class:`~frsnet.models.edge_propagation.EdgePropagation`,
-    if any) switched off inside the block: a seed pass does not need sharp full-resolution edges."""
-    edges = getattr(model, "edge_propagation", None)
-    if edges is None:
-        yield model
-        return
-    model.edge_propagation = None
+def without_postprocessing(model: nn.Module):
+    """``model`` with its final edge propagation and occlusion fill (:data:`POSTPROCESSING`, if any)
+    switched off inside the block: a seed pass does not need sharp full-resolution edges."""
+    saved = {name: getattr(model, name, None) for name in POSTPROCESSING}
+    for name, module in saved.items():
+        if module is not None:
+            setattr(model, name, None)
     try:
         yield model
     finally:
-        model.edge_propagation = edges
+        for name, module in saved.items():
+            if module is not None:
+                setattr(model, name, module)
 
 
 def resolve_init_scale(model: nn.Module, init_scale: int | None, default_index: int) -> int:
@@ -146,7 +150,7 @@ class TwoPass(Seeded):
         h, w = left.shape[-2:]
         # one view at a time: a uint8 view's float copy (tiled prediction of huge images) is transient
         views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
-        with without_edge_propagation(self.model):  # the seed is resized to a coarse grid anyway
+        with without_postprocessing(self.model):  # the seed is resized to a coarse grid anyway
             if self.factor == 2.0:
                 m = int(getattr(self.model, "pad_multiple", 1))
                 d = self.model(*(half_view(x, m) for x in views)).float()
