@@ -2,7 +2,7 @@
 
 One row per scene (default: one Middlebury and one KITTI pair of ``../shared/devval``): left image,
 ground truth, OpenCV SGBM 3-way, and the network with each ``--passes`` setting, without and with the
-final edge propagation (``--edges``); one colour scale per
+final steps that ``frsnet predict`` runs — edge propagation, occlusion fill, guided median (``--edges``); one colour scale per
 row (0 … the GT maximum); each panel's title has its bad-3 (KITTI: D1) over the valid GT pixels.
 Validation data only: the picture is written to docs, the pairs are not copied anywhere.
 
@@ -18,11 +18,16 @@ import torch
 
 
 def _with_edges(predictor, net, edges: bool):
-    """``predictor`` run with ``net``'s final edge propagation on or off (frsnet/models/edge_propagation.py)."""
+    """``predictor`` run with ``net``'s final edge propagation, occlusion fill and guided median on or off
+    (frsnet/models/edge_propagation.py, occlusion_fill.py, guided_median.py)."""
     from frsnet.models.edge_propagation import EdgePropagation
+    from frsnet.models.guided_median import GuidedMedian
+    from frsnet.models.occlusion_fill import OcclusionFill
 
     def run(left, right):
         net.edge_propagation = EdgePropagation() if edges else None
+        net.occlusion_fill = OcclusionFill() if edges else None
+        net.guided_median = GuidedMedian() if edges else None
         return predictor(left, right)
 
     return run
@@ -36,8 +41,8 @@ def main() -> None:
     ap.add_argument("--scenes", nargs="+", default=["Art", "kitti2015_000000_10"])
     ap.add_argument("--passes", type=int, nargs="+", default=[2], choices=[1, 2])
     ap.add_argument("--edges", default="both", choices=["on", "off", "both"],
-                    help="the network's own map (off), with the final edge propagation as frsnet predict "
-                         "runs it (on), or both side by side (default)")
+                    help="the network's own map (off), with the final steps (edge propagation, occlusion fill, "
+                         "guided median) as frsnet predict runs them (on), or both side by side (default)")
     ap.add_argument("-o", "--output", type=Path, required=True)
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -65,7 +70,7 @@ def main() -> None:
     modes = {"on": [True], "off": [False], "both": [False, True]}[args.edges]
     for p in args.passes:
         for edges in modes:
-            name = f"FRSNet ({p} pass{'es' if p > 1 else ''}{', edges' if edges else ''})"
+            name = f"FRSNet ({p} pass{'es' if p > 1 else ''}{', final steps' if edges else ''})"
             methods.append((name, NetworkPredictor(_with_edges(with_passes(net, p), net, edges))))
     cols = 2 + len(methods)
     fig, axes = plt.subplots(len(args.scenes), cols, figsize=(3.2 * cols, 2.6 * len(args.scenes) + 0.4),

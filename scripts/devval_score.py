@@ -149,6 +149,10 @@ def main() -> None:
                     help="finish with the edge propagation (frsnet/models/edge_propagation.py), as frsnet predict does")
     ap.add_argument("--occlusions", action="store_true",
                     help="then the occlusion fill (frsnet/models/occlusion_fill.py), as frsnet predict does")
+    ap.add_argument("--median", action="store_true",
+                    help="then the guided median (frsnet/models/guided_median.py), as frsnet predict does")
+    ap.add_argument("--median-option", action="append", default=[], metavar="KEY=JSON",
+                    help="a GuidedMedian keyword, e.g. radius=5 (repeatable)")
     args = ap.parse_args()
     overrides = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.override)}
     torch.set_num_threads(1)
@@ -174,6 +178,11 @@ def main() -> None:
             from frsnet.models.occlusion_fill import OcclusionFill
 
             net.occlusion_fill = OcclusionFill()
+        if args.median:
+            from frsnet.models.guided_median import GuidedMedian
+
+            net.guided_median = GuidedMedian(**{k: json.loads(v) for k, v in
+                                                (o.split("=", 1) for o in args.median_option)})
         for var in args.variants:
             if var == "p1":
                 predict = NetworkPredictor(net)

@@ -29,12 +29,23 @@ def main() -> None:
     ap.add_argument("--model", default="frsnet_aa_fast")
     ap.add_argument("--weights", default="default")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--edges", action="store_true",
+                    help="the network's map with the final edge propagation, as frsnet predict runs it")
+    ap.add_argument("--occlusions", action="store_true", help="and then the occlusion fill, likewise")
     args = ap.parse_args()
     torch.set_num_threads(1)
     import frsnet
 
     net = frsnet.create_model(args.model, weights=args.weights).eval()
     fuse_batchnorm(net)
+    if args.edges:
+        from frsnet.models.edge_propagation import EdgePropagation
+
+        net.edge_propagation = EdgePropagation()
+    if args.occlusions:
+        from frsnet.models.occlusion_fill import OcclusionFill
+
+        net.occlusion_fill = OcclusionFill()
     p2 = NetworkPredictor(with_passes(net, 2))
     sg = SGBMPredictor(max_disparity=gt_max_disparity, confidence=True)
     cache: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}

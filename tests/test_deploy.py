@@ -102,13 +102,19 @@ def test_cli_export_and_predict_backend(exported, tmp_path, capsys):
     Image.fromarray(np.roll(img, -3, axis=1)).save(tmp_path / "r.png")
     outs = {}
     for backend in ("torch", "onnxruntime"):
-        args = ["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / backend), "--npy",
-                "--model", "frsnet_aa_fast_tiny", "--weights", str(weights), "--passes", "2"]
-        if backend != "torch":  # the graph runs two passes, as the torch run is told to
-            args += ["--backend", backend, "--onnx", str(onnx_path)]
-        assert main(args) == 0, capsys.readouterr().err
-        outs[backend] = np.load(tmp_path / backend / "l_disp.npy")
-    np.testing.assert_allclose(outs["onnxruntime"], outs["torch"], atol=1e-3)
+        for extra in ([], ["--no-median"]):
+            out = tmp_path / (backend + "".join(extra))
+            args = ["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(out), "--npy",
+                    "--model", "frsnet_aa_fast_tiny", "--weights", str(weights), "--passes", "2", *extra]
+            if backend != "torch":  # the graph runs two passes, as the torch run is told to
+                args += ["--backend", backend, "--onnx", str(onnx_path)]
+            assert main(args) == 0, capsys.readouterr().err
+            outs[backend, bool(extra)] = np.load(out / "l_disp.npy")
+    # up to the occlusion fill (in torch after the graph) the two agree to the runtime's rounding
+    np.testing.assert_allclose(outs["onnxruntime", True], outs["torch", True], atol=1e-3)
+    # the guided median chooses among window values: rounding can pick a neighbour a hair away
+    np.testing.assert_allclose(outs["onnxruntime", False], outs["torch", False], atol=0.05)
+    assert np.mean(np.abs(outs["onnxruntime", False] - outs["torch", False]) > 1e-3) < 0.001
 
 
 def _one_line_error(capsys, args):

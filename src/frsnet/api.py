@@ -103,7 +103,7 @@ def check_memory(height: int, width: int, max_side: int | None, device: torch.de
 # ------------------------------------------------------------------------------------------ model
 def load_model(
     model: str | nn.Module | None = None, weights: str | None = "default", device: torch.device | str = "cpu",
-    propagate: tuple[int, ...] | None = None, edges: bool = True, occlusions: bool = True,
+    propagate: tuple[int, ...] | None = None, edges: bool = True, occlusions: bool = True, median: bool = True,
 ) -> nn.Module:
     """A model in eval mode on ``device``: a registered name (built with ``weights``) or a module as is.
 
@@ -115,6 +115,9 @@ def load_model(
     ``occlusions`` (likewise): then give the left border band and the pixels the map says are occluded
     the background's disparity (:class:`~frsnet.models.occlusion_fill.OcclusionFill`, no parameters;
     devval better on every family again, session 16); ``False``: leave them as predicted.
+    ``median`` (likewise): last, an image-weighted median filter of the map
+    (:class:`~frsnet.models.guided_median.GuidedMedian`, no parameters; devval better on every family,
+    session 16); ``False``: skip it (about 0.75x faster).
     """
     from .registry import create_model
 
@@ -140,6 +143,10 @@ def load_model(
             from .models.occlusion_fill import OcclusionFill
 
             model.occlusion_fill = OcclusionFill()
+        if median and hasattr(model, "guided_median"):
+            from .models.guided_median import GuidedMedian
+
+            model.guided_median = GuidedMedian()
     elif not isinstance(model, nn.Module):
         raise TypeError(f"model must be None, a registered name or an nn.Module, got {type(model).__name__}")
     return model.to(device).eval()

@@ -110,6 +110,9 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--no-occlusion-fill", action="store_false", dest="occlusions",
                    help="leave the left border band and the occluded pixels as the network predicts them "
                         "(FRSNet models; by default they take the background's disparity, docs/predict.md)")
+    g.add_argument("--no-median", action="store_false", dest="median",
+                   help="skip the final image-weighted median filter (FRSNet models; on by default: "
+                        "disparity edges follow colour edges, docs/predict.md; about 1.35x faster without)")
     g.add_argument("--seed-max-disp", type=float, default=192.0, metavar="PX",
                    help="SGBM search range for --seed sgbm and --hybrid sgbm (px at the prediction "
                         "resolution; default 192)")
@@ -117,12 +120,15 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
 
 def load_options(args) -> dict:
     """``load_model`` keywords for ``--propagate`` (``{"propagate": (6, 3)}``, else the weights' own) and
-    ``--no-edges`` (``{"edges": False}``) and ``--no-occlusion-fill`` (``{"occlusions": False}``)."""
+    ``--no-edges`` (``{"edges": False}``), ``--no-occlusion-fill`` (``{"occlusions": False}``) and
+    ``--no-median`` (``{"median": False}``)."""
     kw = {"propagate": (6, 3)} if getattr(args, "propagate", False) else {}
     if not getattr(args, "edges", True):
         kw["edges"] = False
     if not getattr(args, "occlusions", True):
         kw["occlusions"] = False
+    if not getattr(args, "median", True):
+        kw["median"] = False
     return kw
 
 

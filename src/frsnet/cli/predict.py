@@ -277,8 +277,13 @@ def _onnx_model(args, device):
                 from frsnet.models.occlusion_fill import OcclusionFill
 
                 fill = OcclusionFill()
+            median = None
+            if getattr(args, "median", True):
+                from frsnet.models.guided_median import GuidedMedian
+
+                median = GuidedMedian()
             model = OnnxStereo(path, args.backend, threads=torch.get_num_threads(), precision=args.precision,
-                               occlusion_fill=fill)
+                               occlusion_fill=fill, guided_median=median)
         except BackendUnavailable as exc:
             raise CLIError(f"--backend {args.backend}: {exc}") from None
         except ValueError as exc:

@@ -79,9 +79,11 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
     sparse = [p.sparse for p in props]
     for p in props:
         p.sparse = False
-    # the occlusion fill's row scans (cummin / cummax) have no ONNX operator: it stays out of the graph,
-    # and OnnxStereo(occlusion_fill=...) runs it in torch on the runtime's output
+    # the occlusion fill's row scans (cummin / cummax) have no ONNX operator and the guided median's
+    # strips and bisection steps depend on the size and the values: both stay out of the graph, and
+    # OnnxStereo(occlusion_fill=..., guided_median=...) runs them in torch on the runtime's output
     fill, model.occlusion_fill = getattr(model, "occlusion_fill", None), None
+    median, model.guided_median = getattr(model, "guided_median", None), None
     g = torch.Generator().manual_seed(0)
     example = (torch.rand(1, 3, h, w, generator=g), torch.rand(1, 3, h, w, generator=g))
     axes = {"left": {2: "height", 3: "width"}, "right": {2: "height", 3: "width"},
@@ -96,6 +98,7 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
         for p, sp in zip(props, sparse):
             p.sparse = sp
         model.occlusion_fill = fill
+        model.guided_median = median
     meta = {
         "frsnet.model": (model.config or {}).get("name", type(model).__name__),
         "frsnet.config": json.dumps(model.config or {}, sort_keys=True),

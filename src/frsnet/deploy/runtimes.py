@@ -56,12 +56,15 @@ class OnnxStereo(nn.Module):
         occlusion_fill: a module ``(disp (1,1,H,W) px) -> (1,1,H,W) px`` run in torch on the graph's output
             (:class:`~frsnet.models.occlusion_fill.OcclusionFill`: it has no ONNX form, so
             :func:`~frsnet.deploy.onnx_export.export_onnx` leaves it out of the graph); None: the graph's map.
+        guided_median: a module ``(disp (1,1,H,W) px, left (1,3,H,W) in [0, 1]) -> (1,1,H,W) px`` run after
+            it, likewise (:class:`~frsnet.models.guided_median.GuidedMedian`, not in the graph either).
     """
 
     def __init__(self, path: str | os.PathLike, backend: str = "onnxruntime", threads: int | None = None,
-                 precision: str = "fp32", occlusion_fill: nn.Module | None = None) -> None:
+                 precision: str = "fp32", occlusion_fill: nn.Module | None = None,
+                 guided_median: nn.Module | None = None) -> None:
         super().__init__()
-        self.occlusion_fill = occlusion_fill
+        self.occlusion_fill, self.guided_median = occlusion_fill, guided_median
         from .onnx_export import read_onnx_metadata
 
         self.path, self.backend = os.fspath(path), backend
@@ -90,4 +93,8 @@ class OnnxStereo(nn.Module):
             views.append(np.ascontiguousarray(x.cpu().numpy(), dtype=np.float32))
         out = np.asarray(self._run(*views))
         disp = torch.from_numpy(np.ascontiguousarray(out[..., :h, :w], dtype=np.float32))
-        return disp if self.occlusion_fill is None else self.occlusion_fill(disp)
+        if self.occlusion_fill is not None:
+            disp = self.occlusion_fill(disp)
+        if self.guided_median is not None:
+            disp = self.guided_median(disp, torch.from_numpy(views[0][..., :h, :w]))
+        return disp

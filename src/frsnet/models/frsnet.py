@@ -83,6 +83,9 @@ class FRSNet(nn.Module):
         occlusion_fill: a module ``(disp (B,1,H,W) px) -> (B,1,H,W) px`` applied after it, in eval mode
             only (:class:`~frsnet.models.occlusion_fill.OcclusionFill`: the left border band and the
             pixels the map itself says are occluded take the background's disparity). Settable later.
+        guided_median: a module ``(disp (B,1,H,W) px, left (B,3,H,W) in [0, 1]) -> (B,1,H,W) px`` applied
+            last, in eval mode only (:class:`~frsnet.models.guided_median.GuidedMedian`: an image-weighted
+            median filter). Settable later.
 
     ``max_disparity = Σ_s reach(D_s) · s`` px at full resolution, with ``reach = D/2`` for the
     symmetric volume (paper Eq. 2) and ``D − 1`` for the plain ``0 … D−1`` volume.
@@ -91,7 +94,8 @@ class FRSNet(nn.Module):
     def __init__(self, extractor: nn.Module, heads: dict[int, nn.Module], refinement: nn.Module | None = None,
                  config: dict | None = None, upsamplers: dict[int, nn.Module] | None = None,
                  propagation: dict[int, nn.Module] | None = None,
-                 edge_propagation: nn.Module | None = None, occlusion_fill: nn.Module | None = None) -> None:
+                 edge_propagation: nn.Module | None = None, occlusion_fill: nn.Module | None = None,
+                 guided_median: nn.Module | None = None) -> None:
         super().__init__()
         if not heads:
             raise ValueError("FRSNet needs at least one prediction head")
@@ -115,6 +119,7 @@ class FRSNet(nn.Module):
             if propagation else None
         self.edge_propagation = edge_propagation
         self.occlusion_fill = occlusion_fill
+        self.guided_median = guided_median
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         deepest = max(s * max(h.level_factors) for s, h in zip(self.scales, self.heads.values()))
@@ -293,9 +298,13 @@ class FRSNet(nn.Module):
         if self.training:
             return [p._replace(disp=p.disp[..., : -(-h // p.factor), : -(-w // p.factor)]) for p in preds]
         final = final[..., :h, :w]
-        if self.edge_propagation is not None:  # on the input's own pixels (not the replicated padding), [0, 1]
-            views = [x[..., :h, :w] * self.std + self.mean for x in (lp, rp)]
+        if self.edge_propagation is None and self.occlusion_fill is None and self.guided_median is None:
+            return final
+        views = [x[..., :h, :w] * self.std + self.mean for x in (lp, rp)]  # the input's own pixels, [0, 1]
+        if self.edge_propagation is not None:
             final = self.edge_propagation(final, *views)
         if self.occlusion_fill is not None:
             final = self.occlusion_fill(final)
+        if self.guided_median is not None:
+            final = self.guided_median(final, views[0])
         return final

@@ -27,12 +27,12 @@ from frsnet.ops.resample import half_antialiased
 ONE_PASS_MAX_DISP = 64.0
 
 
-POSTPROCESSING = ("edge_propagation", "occlusion_fill")  # FRSNet's eval-only steps on the final map
+POSTPROCESSING = ("edge_propagation", "occlusion_fill", "guided_median")  # FRSNet's eval-only steps on the final map
 
 
 @contextmanager
 def without_postprocessing(model: nn.Module):
-    """``model`` with its final edge propagation and occlusion fill (:data:`POSTPROCESSING`, if any)
+    """``model`` with its final edge propagation, occlusion fill and guided median (:data:`POSTPROCESSING`, if any)
     switched off inside the block: a seed pass does not need sharp full-resolution edges."""
     saved = {name: getattr(model, name, None) for name in POSTPROCESSING}
     for name, module in saved.items():
