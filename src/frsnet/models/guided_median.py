@@ -15,8 +15,8 @@ The median is found without sorting: bisection on the value (the cumulative weig
 is one compare-and-sum per step) until the bracket is narrower than ``precision`` px, then the smallest
 window value above the bracket's lower end — the exact weighted median whenever no two window values
 lie within ``precision`` of each other, and within ``precision`` of it otherwise. Rows are processed in
-strips, so the extra memory is about ``2 · (2·radius+1)² · 4`` bytes per pixel of a strip, not of the
-image. No parameters to learn; the value chosen carries the gradient, the choice does not.
+strips of about ``STRIP_PIXELS`` pixels, so the extra memory is a few ``(2·radius+1)² · 4``-byte arrays
+per pixel of a strip (tens of MiB), whatever the image size. No parameters to learn; the value chosen carries the gradient, the choice does not.
 """
 from __future__ import annotations
 
@@ -25,6 +25,8 @@ import math
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+STRIP_PIXELS = 65536  # pixels per strip when ``strip`` is None: 64 rows of a 1024-px-wide map
 
 
 def _offsets(radius: int, dilation: int) -> list[tuple[int, int]]:
@@ -72,17 +74,20 @@ def weighted_median(values: Tensor, weights: Tensor, precision: float) -> Tensor
 
 
 def guided_median(disp: Tensor, image: Tensor, radius: int = 3, dilation: int = 3, sigma_color: float = 0.1,
-                  sigma_space: float = 7.0, precision: float = 0.05, strip: int = 64) -> Tensor:
+                  sigma_space: float = 7.0, precision: float = 0.05, strip: int | None = None) -> Tensor:
     """``disp (B, 1, H, W)`` px, ``image (B, C, H, W)`` in [0, 1] → ``(B, 1, H, W)`` px (the module doc),
-    ``strip`` rows at a time (each with its window's rows above and below)."""
+    ``strip`` rows at a time (each with its window's rows above and below; None: about
+    :data:`STRIP_PIXELS` pixels per strip)."""
     if disp.dim() != 4 or disp.shape[1] != 1 or image.dim() != 4 or image.shape[-2:] != disp.shape[-2:] \
             or image.shape[0] != disp.shape[0]:
         raise ValueError(f"guided_median expects disp (B, 1, H, W) and image (B, C, H, W) of one size, got "
                          f"{tuple(disp.shape)} and {tuple(image.shape)}")
     dtype = torch.promote_types(disp.dtype, torch.float32)
     disp, image = disp.to(dtype), image.to(dtype)
-    h = disp.shape[-2]
+    h, w = disp.shape[-2:]
     p = radius * dilation
+    if strip is None:
+        strip = max(1, STRIP_PIXELS // (w * disp.shape[0]))
     out = []
     for y0 in range(0, h, strip):
         y1 = min(h, y0 + strip)
@@ -102,15 +107,15 @@ class GuidedMedian(nn.Module):
     → (B,1,H,W) px``. :class:`~frsnet.models.frsnet.FRSNet` applies it last, in eval mode."""
 
     def __init__(self, radius: int = 3, dilation: int = 3, sigma_color: float = 0.1, sigma_space: float = 7.0,
-                 precision: float = 0.05, strip: int = 64) -> None:
+                 precision: float = 0.05, strip: int | None = None) -> None:
         super().__init__()
-        if radius < 1 or dilation < 1 or strip < 1:
+        if radius < 1 or dilation < 1 or (strip is not None and strip < 1):
             raise ValueError(f"guided median needs radius, dilation and strip >= 1, got radius={radius}, "
                              f"dilation={dilation}, strip={strip}")
         if not sigma_color > 0 or not sigma_space > 0 or not precision > 0:
             raise ValueError(f"guided median needs sigma_color, sigma_space and precision > 0, got "
                              f"{sigma_color}, {sigma_space}, {precision}")
-        self.radius, self.dilation, self.strip = int(radius), int(dilation), int(strip)
+        self.radius, self.dilation, self.strip = int(radius), int(dilation), None if strip is None else int(strip)
         self.sigma_color, self.sigma_space, self.precision = float(sigma_color), float(sigma_space), float(precision)
 
     def forward(self, disp: Tensor, left: Tensor) -> Tensor:
