@@ -98,6 +98,10 @@
 # lowered KITTI D1 (7.5-7.7 %), ETH3D and bad-1, none Middlebury bad-3 (best 20.49 %): not bundled
 # (docs/model-card.md, session 15); a second leg (data.seed 44, runs/r19_b, 202 steps) and soups across both
 # legs did not either (20.6 / 7.7 %). Next round: data.seed 45, a longer leg.
+# Round 20 (session 16, data.seed 45, runs/r20_a, 1,105 steps, plain) was scored with the default final
+# steps (edge propagation, occlusion fill, guided median: the round-16 soup 17.48 / 7.49 / 2.46 %): step
+# 1100 gave 17.00 / 6.67 / 2.15 % (KITTI D1 below SGBM's 7.02) and is bundled; steps 700 / 900 and three
+# soups were worse on Middlebury (docs/model-card.md, session 16). Next round: data.seed 46, from it, as long.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -107,7 +111,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 45             # a fresh seed per round: rounds 1-19 used 0-44 (round 18: 36-42, round 19: 43-44)
+  seed: 46             # a fresh seed per round: rounds 1-20 used 0-45 (round 19: 43-44, round 20: 45)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -144,5 +148,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r20
+out_dir: runs/campaign_r21
 resume: auto
