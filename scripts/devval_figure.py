@@ -20,14 +20,10 @@ import torch
 def _with_edges(predictor, net, edges: bool):
     """``predictor`` run with ``net``'s final edge propagation, occlusion fill and guided median on or off
     (frsnet/models/edge_propagation.py, occlusion_fill.py, guided_median.py)."""
-    from frsnet.models.edge_propagation import EdgePropagation
-    from frsnet.models.guided_median import GuidedMedian
-    from frsnet.models.occlusion_fill import OcclusionFill
+    from frsnet.api import set_final_steps
 
     def run(left, right):
-        net.edge_propagation = EdgePropagation() if edges else None
-        net.occlusion_fill = OcclusionFill() if edges else None
-        net.guided_median = GuidedMedian() if edges else None
+        set_final_steps(net, edges, edges, edges)
         return predictor(left, right)
 
     return run

@@ -157,7 +157,7 @@ def main() -> None:
     overrides = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.override)}
     torch.set_num_threads(1)
     import frsnet
-    from frsnet.api import with_passes
+    from frsnet.api import set_final_steps, with_passes
     from frsnet.models.fuse import fuse_batchnorm
 
     ds = IndexDataset(args.root)
@@ -170,19 +170,8 @@ def main() -> None:
         label, path = spec.split("=", 1)
         net = frsnet.create_model(args.model, weights=path, **overrides).eval()
         fuse_batchnorm(net)
-        if args.edges:
-            from frsnet.models.edge_propagation import EdgePropagation
-
-            net.edge_propagation = EdgePropagation()
-        if args.occlusions:
-            from frsnet.models.occlusion_fill import OcclusionFill
-
-            net.occlusion_fill = OcclusionFill()
-        if args.median:
-            from frsnet.models.guided_median import GuidedMedian
-
-            net.guided_median = GuidedMedian(**{k: json.loads(v) for k, v in
-                                                (o.split("=", 1) for o in args.median_option)})
+        set_final_steps(net, args.edges, args.occlusions, args.median,
+                        {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.median_option)})
         for var in args.variants:
             if var == "p1":
                 predict = NetworkPredictor(net)

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from devval_score import score
-from frsnet.api import with_passes
+from frsnet.api import set_final_steps, with_passes
 from frsnet.data.index import IndexDataset
 from frsnet.eval.evaluate import NetworkPredictor, SGBMPredictor, gt_max_disparity
 from frsnet.models.fuse import fuse_batchnorm
@@ -38,14 +38,7 @@ def main() -> None:
 
     net = frsnet.create_model(args.model, weights=args.weights).eval()
     fuse_batchnorm(net)
-    if args.edges:
-        from frsnet.models.edge_propagation import EdgePropagation
-
-        net.edge_propagation = EdgePropagation()
-    if args.occlusions:
-        from frsnet.models.occlusion_fill import OcclusionFill
-
-        net.occlusion_fill = OcclusionFill()
+    set_final_steps(net, args.edges, args.occlusions, median=False)
     p2 = NetworkPredictor(with_passes(net, 2))
     sg = SGBMPredictor(max_disparity=gt_max_disparity, confidence=True)
     cache: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}

@@ -41,11 +41,12 @@ def main() -> None:
     from frsnet.models.edge_propagation import propagate_edges
     from frsnet.models.guided_median import guided_median
     from frsnet.models.occlusion_fill import fill_occlusions
+    from frsnet.models.passes import POSTPROCESSING
 
     left, right, _ = stereo_motorcycle()
     lt, rt = (torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1)[None].float() / 255 for x in (left, right))
     model = load_model()
-    steps = {name: getattr(model, name) for name in ("edge_propagation", "occlusion_fill", "guided_median")}
+    steps = {name: getattr(model, name) for name in POSTPROCESSING}  # in the order FRSNet runs them
     run = with_passes(model, 2)
 
     def upto(n: int):

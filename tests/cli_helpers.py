@@ -1,4 +1,5 @@
-"""Run ``frsnet`` subcommands in this process (no interpreter start-up per call).
+"""Run ``frsnet`` subcommands in this process (no interpreter start-up per call), and the helpers the
+tests of FRSNet's final steps share.
 
 A subprocess costs a few seconds of ``import torch`` per call; the tests that check many error
 cases of one subcommand call :func:`frsnet.cli.main.main` directly and read what it printed. Each
@@ -46,3 +47,35 @@ def write_pair(folder) -> tuple[str, str]:
     Image.fromarray(img).save(folder / "l.png")
     Image.fromarray(np.roll(img, -2, axis=1)).save(folder / "r.png")
     return str(folder / "l.png"), str(folder / "r.png")
+
+
+def varied_tiny_net(bias: float):
+    """``frsnet_aa_fast_tiny`` in eval mode, random weights, whose map varies (the heads start at a zero
+    residual: their last convolutions get large weights) around ``bias`` px (the refinement's output)."""
+    import torch
+
+    import frsnet
+
+    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    with torch.no_grad():
+        net.refinement.stages[-1].final.bias.add_(bias)
+        for head in net.heads.values():
+            for conv in head.final:
+                conv.weight.normal_(0, 50.0)
+    return net
+
+
+def check_load_model_on_and_cli_off(tmp_path, capsys, monkeypatch, attr: str, cls: type, keyword: str,
+                                    flag: str) -> None:
+    """``load_model`` gives the tiny FRSNet a ``cls`` as ``attr`` and ``keyword=False`` none; ``frsnet
+    predict FLAG`` asks ``load_model`` for ``{keyword: False}`` and nothing else."""
+    import frsnet.api
+    from frsnet.cli.main import main
+
+    assert isinstance(getattr(frsnet.api.load_model("frsnet_aa_fast_tiny", None), attr), cls)
+    assert getattr(frsnet.api.load_model("frsnet_aa_fast_tiny", None, **{keyword: False}), attr) is None
+    calls = spy_load_model(monkeypatch)
+    left, right = write_pair(tmp_path)
+    rc = main(["predict", left, right, "-o", str(tmp_path / "out"), flag, "--weights", "none"])
+    assert rc == 0, capsys.readouterr().err
+    assert calls == [{keyword: False}]

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import frsnet
-from cli_helpers import spy_load_model, write_pair
+from cli_helpers import check_load_model_on_and_cli_off, spy_load_model, varied_tiny_net
 from frsnet.models.edge_propagation import (EdgePropagation, dilated_window, local_zscore, plane_residual,
                                             propagate_edges)
 from frsnet.models.propagation import INVALID
@@ -200,12 +200,8 @@ def test_frsnet_applies_it_in_eval_only_and_not_to_the_seed_pass():
 
     torch.manual_seed(0)
     left, right = torch.rand(1, 3, 96, 96), torch.rand(1, 3, 96, 96)
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    net = varied_tiny_net(5.0)
     with torch.no_grad():
-        net.refinement.stages[-1].final.bias.add_(5.0)
-        for head in net.heads.values():  # the heads start at a zero residual: make the map vary
-            for conv in head.final:
-                conv.weight.normal_(0, 50.0)
         plain = net(left, right)
         calls = []
         edges = EdgePropagation(tau=0.0)
@@ -228,16 +224,7 @@ def test_frsnet_applies_it_in_eval_only_and_not_to_the_seed_pass():
 
 
 def test_load_model_turns_it_on_and_the_cli_off(tmp_path, capsys, monkeypatch):
-    import frsnet.api
-    from frsnet.cli.main import main
-
-    assert isinstance(frsnet.api.load_model("frsnet_aa_fast_tiny", None).edge_propagation, EdgePropagation)
-    assert frsnet.api.load_model("frsnet_aa_fast_tiny", None, edges=False).edge_propagation is None
-    calls = spy_load_model(monkeypatch)
-    left, right = write_pair(tmp_path)
-    rc = main(["predict", left, right, "-o", str(tmp_path / "out"), "--no-edges", "--weights", "none"])
-    assert rc == 0, capsys.readouterr().err
-    assert calls == [{"edges": False}]
+    check_load_model_on_and_cli_off(tmp_path, capsys, monkeypatch, "edge_propagation", EdgePropagation, "edges", "--no-edges")
 
 
 def test_onnx_module_equals_torch(tmp_path):

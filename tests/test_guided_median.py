@@ -7,7 +7,7 @@ import pytest
 import torch
 
 import frsnet
-from cli_helpers import spy_load_model, write_pair
+from cli_helpers import check_load_model_on_and_cli_off, varied_tiny_net
 from frsnet.models.guided_median import GuidedMedian, guided_median, weighted_median, window_weights
 
 
@@ -120,12 +120,8 @@ def test_frsnet_applies_it_last_in_eval_and_not_to_the_seed_pass():
 
     torch.manual_seed(0)
     left, right = torch.rand(1, 3, 96, 96), torch.rand(1, 3, 96, 96)
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    net = varied_tiny_net(5.0)
     with torch.no_grad():
-        net.refinement.stages[-1].final.bias.add_(5.0)
-        for head in net.heads.values():
-            for conv in head.final:
-                conv.weight.normal_(0, 50.0)
         plain = net(left, right)
         calls = []
         med = GuidedMedian()
@@ -144,16 +140,7 @@ def test_frsnet_applies_it_last_in_eval_and_not_to_the_seed_pass():
 
 
 def test_load_model_turns_it_on_and_the_cli_off(tmp_path, capsys, monkeypatch):
-    import frsnet.api
-    from frsnet.cli.main import main
-
-    assert isinstance(frsnet.api.load_model("frsnet_aa_fast_tiny", None).guided_median, GuidedMedian)
-    assert frsnet.api.load_model("frsnet_aa_fast_tiny", None, median=False).guided_median is None
-    calls = spy_load_model(monkeypatch)
-    left, right = write_pair(tmp_path)
-    rc = main(["predict", left, right, "-o", str(tmp_path / "out"), "--no-median", "--weights", "none"])
-    assert rc == 0, capsys.readouterr().err
-    assert calls == [{"median": False}]
+    check_load_model_on_and_cli_off(tmp_path, capsys, monkeypatch, "guided_median", GuidedMedian, "median", "--no-median")
 
 
 def test_onnx_export_leaves_it_to_torch(tmp_path):

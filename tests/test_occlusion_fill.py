@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import frsnet
-from cli_helpers import spy_load_model, write_pair
+from cli_helpers import check_load_model_on_and_cli_off, varied_tiny_net
 from frsnet.models.occlusion_fill import (OcclusionFill, dilate_rows, fill_background, fill_left_border,
                                           fill_occlusions, occlusion_mask)
 
@@ -151,12 +151,8 @@ def test_frsnet_applies_it_in_eval_after_the_edges_and_not_to_the_seed_pass():
 
     torch.manual_seed(0)
     left, right = torch.rand(1, 3, 96, 96), torch.rand(1, 3, 96, 96)
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    net = varied_tiny_net(20.0)  # a map reaching past the left border
     with torch.no_grad():
-        net.refinement.stages[-1].final.bias.add_(20.0)  # a map reaching past the left border
-        for head in net.heads.values():
-            for conv in head.final:
-                conv.weight.normal_(0, 50.0)
         plain = net(left, right)
         calls = []
         fill = OcclusionFill()
@@ -174,16 +170,7 @@ def test_frsnet_applies_it_in_eval_after_the_edges_and_not_to_the_seed_pass():
 
 
 def test_load_model_turns_it_on_and_the_cli_off(tmp_path, capsys, monkeypatch):
-    import frsnet.api
-    from frsnet.cli.main import main
-
-    assert isinstance(frsnet.api.load_model("frsnet_aa_fast_tiny", None).occlusion_fill, OcclusionFill)
-    assert frsnet.api.load_model("frsnet_aa_fast_tiny", None, occlusions=False).occlusion_fill is None
-    calls = spy_load_model(monkeypatch)
-    left, right = write_pair(tmp_path)
-    rc = main(["predict", left, right, "-o", str(tmp_path / "out"), "--no-occlusion-fill", "--weights", "none"])
-    assert rc == 0, capsys.readouterr().err
-    assert calls == [{"occlusions": False}]
+    check_load_model_on_and_cli_off(tmp_path, capsys, monkeypatch, "occlusion_fill", OcclusionFill, "occlusions", "--no-occlusion-fill")
 
 
 def test_onnx_export_leaves_it_to_torch(tmp_path):

@@ -135,21 +135,27 @@ def load_model(
                 raise ValueError(f"{model} has no candidate propagation (FRSNet-AA models only): {exc}") from None
             raise
         fuse_batchnorm(model)  # ours, built for inference only: fold BN (same outputs, ~15 % faster on CPU)
-        if edges and hasattr(model, "edge_propagation"):
-            from .models.edge_propagation import EdgePropagation
-
-            model.edge_propagation = EdgePropagation()
-        if occlusions and hasattr(model, "occlusion_fill"):
-            from .models.occlusion_fill import OcclusionFill
-
-            model.occlusion_fill = OcclusionFill()
-        if median and hasattr(model, "guided_median"):
-            from .models.guided_median import GuidedMedian
-
-            model.guided_median = GuidedMedian()
+        if hasattr(model, "edge_propagation"):  # FRSNet: its eval-only final steps
+            set_final_steps(model, edges, occlusions, median)
     elif not isinstance(model, nn.Module):
         raise TypeError(f"model must be None, a registered name or an nn.Module, got {type(model).__name__}")
     return model.to(device).eval()
+
+
+def set_final_steps(model: nn.Module, edges: bool = True, occlusions: bool = True, median: bool = True,
+                    median_options: dict | None = None) -> nn.Module:
+    """Switch an FRSNet's eval-only final steps on or off, in order (what :func:`load_model` does):
+    edge propagation (:class:`~frsnet.models.edge_propagation.EdgePropagation`), occlusion fill
+    (:class:`~frsnet.models.occlusion_fill.OcclusionFill`) and guided median
+    (:class:`~frsnet.models.guided_median.GuidedMedian`, built with ``median_options``). Returns ``model``."""
+    from .models.edge_propagation import EdgePropagation
+    from .models.guided_median import GuidedMedian
+    from .models.occlusion_fill import OcclusionFill
+
+    model.edge_propagation = EdgePropagation() if edges else None
+    model.occlusion_fill = OcclusionFill() if occlusions else None
+    model.guided_median = GuidedMedian(**(median_options or {})) if median else None
+    return model
 
 
 def passes_for_max_disp(model: nn.Module, max_disp: float | None) -> int:

@@ -26,34 +26,23 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from .edge_propagation import dilated_window, window_offsets
+
 STRIP_PIXELS = 65536  # pixels per strip when ``strip`` is None: 64 rows of a 1024-px-wide map
-
-
-def _offsets(radius: int, dilation: int) -> list[tuple[int, int]]:
-    r = range(-radius, radius + 1)
-    return [(dy * dilation, dx * dilation) for dy in r for dx in r]
 
 
 def window_weights(image: Tensor, radius: int, dilation: int, sigma_color: float, sigma_space: float) -> Tensor:
     """``image (B, C, H, W)`` → ``(K, B, 1, H, W)`` weights of the ``K = (2·radius+1)²`` window
     neighbours (row-major offsets, edges replicated), as in the module doc."""
-    b, c, h, w = image.shape
+    h, w = image.shape[-2:]
     p = radius * dilation
     padded = F.pad(image, [p] * 4, mode="replicate")
     out = []
-    for dy, dx in _offsets(radius, dilation):
+    for dy, dx in zip(*(o.long().tolist() for o in window_offsets(2 * radius + 1, dilation, image))):
         q = padded[..., p + dy:p + dy + h, p + dx:p + dx + w]
         colour = ((q - image) ** 2).sum(1, keepdim=True)
         out.append(torch.exp(-colour / (2 * sigma_color ** 2) - (dy * dy + dx * dx) / (2 * sigma_space ** 2)))
     return torch.stack(out)
-
-
-def window_values(disp: Tensor, radius: int, dilation: int) -> Tensor:
-    """``disp (B, 1, H, W)`` → ``(K, B, 1, H, W)``: the window neighbours' values (edges replicated)."""
-    h, w = disp.shape[-2:]
-    p = radius * dilation
-    padded = F.pad(disp, [p] * 4, mode="replicate")
-    return torch.stack([padded[..., p + dy:p + dy + h, p + dx:p + dx + w] for dy, dx in _offsets(radius, dilation)])
 
 
 def weighted_median(values: Tensor, weights: Tensor, precision: float) -> Tensor:
@@ -92,7 +81,9 @@ def guided_median(disp: Tensor, image: Tensor, radius: int = 3, dilation: int = 
     for y0 in range(0, h, strip):
         y1 = min(h, y0 + strip)
         a, b = max(0, y0 - p), min(h, y1 + p)  # the strip with its window's context rows
-        vals = window_values(disp[..., a:b, :], radius, dilation)[..., y0 - a:y1 - a, :]
+        # (K, B, 1, rows, W): the window's values in the weights' layout
+        vals = dilated_window(disp[..., a:b, :], 2 * radius + 1, dilation).transpose(0, 1).unsqueeze(2)
+        vals = vals[..., y0 - a:y1 - a, :]
         with torch.no_grad():
             wts = window_weights(image[..., a:b, :], radius, dilation, sigma_color, sigma_space)[..., y0 - a:y1 - a, :]
             med = weighted_median(vals.detach(), wts, precision)
