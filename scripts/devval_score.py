@@ -151,6 +151,8 @@ def main() -> None:
                     help="then the occlusion fill (frsnet/models/occlusion_fill.py), as frsnet predict does")
     ap.add_argument("--median", action="store_true",
                     help="then the guided median (frsnet/models/guided_median.py), as frsnet predict does")
+    ap.add_argument("--lr-check", action="store_true",
+                    help="the left-right check around each variant (frsnet/models/left_right.py), as frsnet predict --lr-check")
     ap.add_argument("--median-option", action="append", default=[], metavar="KEY=JSON",
                     help="a GuidedMedian keyword, e.g. radius=5 (repeatable)")
     args = ap.parse_args()
@@ -191,7 +193,13 @@ def main() -> None:
                 predict = _sgbm_seeded(net, sgbm, int(var[4:]))
             else:
                 raise SystemExit(f"unknown variant {var!r}")
-            res = score(predict, ds, f"{label} ({var})")
+            if args.lr_check:
+                from frsnet.models.left_right import LeftRightCheck
+
+                if not isinstance(predict, NetworkPredictor):
+                    raise SystemExit(f"--lr-check wraps a network variant, not {var!r}")
+                predict.net = LeftRightCheck(predict.net)
+            res = score(predict, ds, f"{label} ({var}{', lr' if args.lr_check else ''})")
             res["weights"] = path
             results.append(res)
             print(f"{res['label']} done ({res['seconds']:.0f} s)", flush=True)

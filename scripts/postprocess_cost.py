@@ -1,6 +1,6 @@
 """What the final steps cost: frsnet predict's default (two passes) on Motorcycle with the post-processing
-steps added one at a time — none, + edge propagation, + occlusion fill, + guided median (the default) —
-run in turn so that the machine's drifts hit all of them, and each step alone on a large map.
+steps added one at a time — none, + edge propagation, + occlusion fill, + guided median (the default),
+and the default with the left-right check (``--lr-check``, frsnet/models/left_right.py) — run in turn so that the machine's drifts hit all of them, and each step alone on a large map.
 
     python scripts/postprocess_cost.py [--threads 2] [--repeats 5]
 
@@ -49,16 +49,28 @@ def main() -> None:
     steps = {name: getattr(model, name) for name in POSTPROCESSING}  # in the order FRSNet runs them
     run = with_passes(model, 2)
 
+    def set_upto(n: int) -> None:
+        for i, (name, module) in enumerate(steps.items()):
+            setattr(model, name, module if i < n else None)
+
     def upto(n: int):
         def fn():
-            for i, (name, module) in enumerate(steps.items()):
-                setattr(model, name, module if i < n else None)
+            set_upto(n)
             return run(lt, rt)
         return fn
 
-    labels = ["network alone", "+ edge propagation", "+ occlusion fill", "+ guided median (default)"]
+    from frsnet.models.left_right import LeftRightCheck
+
+    checked = LeftRightCheck(run)
+
+    def lr():
+        set_upto(len(steps))  # every step on (the default)
+        return checked(lt, rt)
+
+    labels = ["network alone", "+ edge propagation", "+ occlusion fill", "+ guided median (default)",
+              "default + left-right check"]
     with torch.no_grad():
-        times = interleaved([upto(n) for n in range(4)], args.repeats)
+        times = interleaved([upto(n) for n in range(4)] + [lr], args.repeats)
         g = torch.Generator().manual_seed(0)
         big = torch.rand(1, 1, 960, 1920, generator=g) * 100
         img = torch.rand(1, 3, 960, 1920, generator=g)
@@ -69,7 +81,7 @@ def main() -> None:
     for label, t in zip(labels, times):
         print(f"  {label:28s} {t:.3f} s  {t / times[0]:.2f}x")
     print("each step alone on a random 1920x960 map (every pixel active: the worst case):")
-    for label, t in zip(labels[1:], alone):
+    for label, t in zip(labels[1:4], alone):
         print(f"  {label[2:]:26s} {t:.3f} s")
 
 

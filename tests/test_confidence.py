@@ -210,5 +210,7 @@ def test_api_returns_disparity_and_confidence():
     assert conf[:, :2].max() < 0.05  # matches that leave the right image fail the left-right check
     only = frsnet.predict(img, right, model=Shift())
     assert isinstance(only, np.ndarray) and np.allclose(only, disp)
-    with pytest.raises(ValueError, match="lr_check needs return_confidence"):
-        frsnet.predict(img, right, model=Shift(), lr_check=True)
+    checked = frsnet.predict(img, right, model=Shift(), lr_check=True)  # the check alone, no confidence
+    assert np.allclose(checked, disp)  # a model without final steps: its own map
+    with pytest.raises(ValueError, match="hybrid excludes"):
+        frsnet.predict(img, right, model=Shift(), lr_check=True, hybrid="sgbm")

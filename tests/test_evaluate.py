@@ -357,4 +357,4 @@ def test_cli_confidence_sparsification(tmp_path):
     s = json.loads((tmp_path / "n" / "summary.json").read_text())
     assert s["confidence"] == "cues + left-right check" and s["confidence_sparsification"]["all"]["pairs"] == 1
     r = _cli("--dataset", "kitti2015", "--data-root", root, "--method", "sgbm", "--lr-check", "-o", tmp_path / "x")
-    assert r.returncode == 2 and "--lr-check needs --confidence" in r.stderr
+    assert r.returncode == 2 and "--lr-check checks a network's map" in r.stderr

@@ -17,9 +17,9 @@ def _inputs(seed, h=9, w=13, c=3):
             torch.rand(1, c, h, w, generator=g, dtype=torch.float64))
 
 
-def _loops(disp, image, radius, dilation, sc, ss):
-    """Per pixel: the window (edges replicated), its weights, an explicit sort, the first value whose
-    cumulative weight reaches half the total."""
+def _loops(disp, image, radius, dilation, sc, ss, nw=None):
+    """Per pixel: the window (edges replicated), its weights (times ``nw`` at the neighbour, if given),
+    an explicit sort, the first value whose cumulative weight reaches half the total."""
     _, _, h, w = disp.shape
     out = torch.zeros_like(disp)
     for y in range(h):
@@ -32,6 +32,8 @@ def _loops(disp, image, radius, dilation, sc, ss):
                     colour = float(((image[0, :, yy, xx] - image[0, :, y, x]) ** 2).sum())
                     space = (dy * dilation) ** 2 + (dx * dilation) ** 2
                     wt = math.exp(-colour / (2 * sc * sc) - space / (2 * ss * ss))
+                    if nw is not None:
+                        wt *= float(nw[0, 0, yy, xx])
                     pairs.append((float(disp[0, 0, yy, xx]), wt))
             pairs.sort()
             total, acc = sum(p[1] for p in pairs), 0.0
@@ -49,6 +51,17 @@ def test_matches_loops(radius, dilation):
         disp, image = _inputs(seed)
         got = guided_median(disp, image, radius, dilation, 0.3, 4.0, precision=1e-9, strip=4)
         torch.testing.assert_close(got, _loops(disp, image, radius, dilation, 0.3, 4.0))
+
+
+def test_neighbour_weights_match_loops():
+    for seed in range(2):
+        disp, image = _inputs(seed + 10)
+        nw = torch.rand(disp.shape, generator=torch.Generator().manual_seed(seed), dtype=torch.float64) + 0.01
+        got = guided_median(disp, image, 2, 1, 0.3, 4.0, precision=1e-9, strip=3, neighbour_weight=nw)
+        torch.testing.assert_close(got, _loops(disp, image, 2, 1, 0.3, 4.0, nw))
+        assert not torch.equal(got, guided_median(disp, image, 2, 1, 0.3, 4.0, precision=1e-9))
+    with pytest.raises(ValueError, match="neighbour_weight"):
+        guided_median(disp, image, neighbour_weight=nw[..., :-1])
 
 
 def test_weights_match_loops():

@@ -206,7 +206,7 @@ def _bad_cases(tmp_path):
         "min_conf_high": ([lp, rp, "--min-confidence", 1.5], "--min-confidence must be a finite number >= 0"),
         "min_conf_neg": ([lp, rp, "--min-confidence", -0.1], "--min-confidence must be"),
         "min_conf_nan": ([lp, rp, "--min-confidence", "nan"], "--min-confidence must be"),
-        "lr_check_alone": ([lp, rp, "--lr-check"], "--lr-check needs --confidence"),
+        "lr_check_hybrid": ([lp, rp, "--lr-check", "--hybrid", "sgbm"], "--hybrid sgbm runs with"),
         "hybrid_and_seed": ([lp, rp, "--hybrid", "sgbm", "--seed", "sgbm"], "exclude each other"),
         "hybrid_confidence": ([lp, rp, "--hybrid", "sgbm", "--confidence"], "--hybrid sgbm runs with"),
     }
@@ -214,7 +214,7 @@ def _bad_cases(tmp_path):
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
          "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan",
-         "seed_and_auto", "auto_onnx", "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_alone", "hybrid_and_seed", "hybrid_confidence"]
+         "seed_and_auto", "auto_onnx", "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_hybrid", "hybrid_and_seed", "hybrid_confidence"]
 
 
 @pytest.mark.parametrize("case", CASES)

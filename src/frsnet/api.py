@@ -375,8 +375,11 @@ def predict(
             (:func:`with_seed`; one network pass).
         return_confidence: also return a per-pixel confidence in [0, 1]
             (:class:`~frsnet.models.confidence.WithConfidence`, docs/confidence.md).
-        lr_check: with ``return_confidence``, add the left-right consistency check (a second
-            prediction on the mirrored pair: about twice the time, the strongest cue).
+        lr_check: the left-right consistency check (:class:`~frsnet.models.left_right.LeftRightCheck`: a
+            second prediction on the mirrored pair, about twice the time): pixels whose views disagree
+            are refilled and the final median trusts agreeing neighbours more (more accurate on real
+            pairs, docs/predict.md); with ``return_confidence`` it is also the confidence's strongest cue.
+            Not with ``hybrid``.
         max_memory: bytes (or a size such as ``"8G"``) the prediction may use on the device (the host's
             RAM on a CPU, images included; default: what is free). A pair whose estimate exceeds it is
             predicted in tiles (:class:`~frsnet.models.tiling.Budgeted`; a
@@ -393,10 +396,8 @@ def predict(
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
         the pair ``(disparity, confidence)``, both float32 ``(H, W)``.
     """
-    if lr_check and not return_confidence:
-        raise ValueError("lr_check needs return_confidence=True")
-    if hybrid is not None and (seed is not None or return_confidence):
-        raise ValueError("hybrid excludes seed and return_confidence")
+    if hybrid is not None and (seed is not None or return_confidence or lr_check):
+        raise ValueError("hybrid excludes seed, return_confidence and lr_check")
     left_f = as_float_rgb(left, "left", compact=True)  # uint8 stays uint8 until the network needs floats
     right_f = as_float_rgb(right, "right", compact=True)
     if left_f.shape != right_f.shape:
@@ -424,6 +425,10 @@ def predict(
             wrapped = with_hybrid(wrapped, hybrid, hybrid_max_disparity)
         if return_confidence:
             wrapped = WithConfidence(wrapped, lr_check=lr_check)
+        elif lr_check:
+            from .models.left_right import LeftRightCheck
+
+            wrapped = LeftRightCheck(wrapped)
         return predict_arrays(wrapped, left_f, right_f, dev, precision, max_side)
     finally:
         if was_training:

@@ -114,7 +114,8 @@ def add_parser(sub) -> None:
                          "and random order, bad-3 of the 50 %% most confident); for --method sgbm its own "
                          "validity mask (uniqueness, left-right check) is the confidence")
     cf.add_argument("--lr-check", action="store_true",
-                    help="network: add the left-right consistency check to the confidence (twice the time)")
+                    help="network: the left-right consistency check (a second prediction on the mirrored pair, "
+                         "twice the time) for the disparity and, with --confidence, the confidence")
     o = p.add_argument_group("output")
     o.add_argument("-o", "--out", required=True, metavar="OUT_DIR", help="output directory")
     o.add_argument("--limit", type=int, default=None, metavar="N", help="score only the first N pairs")
@@ -231,8 +232,8 @@ def _build_predictor(args):
 
     net = wrap_passes(model, args)
     if args.hybrid != "none":
-        if args.confidence:
-            raise CLIError("--hybrid sgbm has no confidence yet: drop --confidence")
+        if args.confidence or args.lr_check:
+            raise CLIError("--hybrid sgbm has no confidence or left-right check yet: drop --confidence / --lr-check")
         from frsnet.api import with_hybrid
 
         try:
@@ -244,6 +245,10 @@ def _build_predictor(args):
             from frsnet.models.confidence import WithConfidence
 
             n = WithConfidence(n, lr_check=args.lr_check)
+        elif args.lr_check:
+            from frsnet.models.left_right import LeftRightCheck
+
+            n = LeftRightCheck(n)
         return NetworkPredictor(n, device, autocast_dtype(args.precision), args.max_side)
 
     passes = 1 if args.seed_method != "none" else (args.passes or default_passes(model))
@@ -260,6 +265,7 @@ def _build_predictor(args):
         pred = predictor(net)
     return pred, {
         "confidence": ("cues + left-right check" if args.lr_check else "cues") if args.confidence else None,
+        "lr_check": bool(args.lr_check),
         "method": args.model,
         "passes": passes,
         "seed": args.seed_method,
@@ -312,8 +318,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     for opt in ("uniqueness", "speckle_window", "speckle_range"):
         check_number(f"--{opt.replace('_', '-')}", getattr(args, opt), low=0, integer=True)
     check_pass_options(args)
-    if args.lr_check and not args.confidence:
-        raise CLIError("--lr-check needs --confidence")
+    if args.lr_check and (args.method != "network" or args.predictions is not None):
+        raise CLIError("--lr-check checks a network's map (SGBM runs its own left-right check)")
     if args.confidence and args.predictions is not None:
         raise CLIError("--confidence scores a network or --method sgbm, not --predictions files")
     out = Path(args.out)

@@ -83,8 +83,9 @@ def add_parser(sub) -> None:
     c.add_argument("--confidence", action="store_true",
                    help="also write NAME_conf.png (16-bit) and NAME_conf.pfm: per-pixel confidence in [0, 1]")
     c.add_argument("--lr-check", action="store_true",
-                   help="add a left-right consistency check to the confidence (a second prediction on the "
-                        "mirrored pair: about twice the time)")
+                   help="left-right consistency check: a second prediction on the mirrored pair (about twice "
+                        "the time); pixels whose views disagree are refilled, the final median trusts agreeing "
+                        "neighbours more, and the confidence uses it (docs/predict.md)")
     c.add_argument("--min-confidence", type=float, default=None, metavar="T",
                    help="mark pixels with confidence below T (in [0, 1]) invalid (0) in every output")
     p.add_argument("--keep-going", action="store_true",
@@ -343,11 +344,9 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     info = env_info()
     if args.min_confidence is not None:
         check_number("--min-confidence", args.min_confidence, low=0, high=1)
-    if args.lr_check and not (args.confidence or args.min_confidence is not None):
-        raise CLIError("--lr-check needs --confidence or --min-confidence")
     if args.hybrid != "none" and (args.sequence or args.confidence or args.min_confidence is not None
-                                  or args.backend != "torch"):
-        raise CLIError("--hybrid sgbm runs with --backend torch, without --sequence and without a confidence "
+                                  or args.backend != "torch" or args.lr_check):
+        raise CLIError("--hybrid sgbm runs with --backend torch, without --sequence, --lr-check and a confidence "
                        "(--confidence / --min-confidence)")
     if args.sequence and (args.seed_method != "none" or args.lr_check):
         raise CLIError("--sequence seeds every frame from the previous one: it excludes --seed and --lr-check")
@@ -426,6 +425,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             from frsnet.models.confidence import WithConfidence
 
             model = WithConfidence(model, lr_check=args.lr_check)
+        elif model is not None and args.lr_check:
+            from frsnet.models.left_right import LeftRightCheck
+
+            model = LeftRightCheck(model)
         bar = tqdm(todo, desc="predict" if not info.enabled else f"predict (rank {info.rank})", unit="pair",
                    file=sys.stderr, disable=True if not batch or not info.is_main else None)
         for lp, rp, name in bar:

@@ -178,7 +178,9 @@ class WithConfidence(nn.Module):
         model: any ``(B,3,H,W) x2 -> (B,1,H,W)`` px network; a :class:`~frsnet.models.passes.Seeded`
             model (two passes, an SGBM seed) adds the agreement of the result with its seed.
         lr_check: also predict the right view on the mirrored pair and use left-right consistency
-            (about twice the time; the strongest cue where the network is wrong in one view).
+            (about twice the time; the strongest cue where the network is wrong in one view). The
+            model is then wrapped in :class:`~frsnet.models.left_right.LeftRightCheck` (unless it is
+            one already, which implies ``lr_check``), so the disparity uses the check too.
 
     Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(disp (B, 1, H, W) px, conf (B, 1, H, W))``;
     with ``cues=True`` a third item, ``{name: (B, 1, H, W)}`` of each term in [0, 1].
@@ -186,13 +188,20 @@ class WithConfidence(nn.Module):
 
     def __init__(self, model: nn.Module, lr_check: bool = False) -> None:
         super().__init__()
-        self.model, self.lr_check = model, bool(lr_check)
+        from .left_right import LeftRightCheck
+
+        if lr_check and not isinstance(model, LeftRightCheck):
+            model = LeftRightCheck(model)
+        self.model, self.lr_check = model, isinstance(model, LeftRightCheck)
         self.train(False)
 
     def forward(self, left: Tensor, right: Tensor, cues: bool = False):
         if left.dtype == torch.uint8:
             left, right = left.float() / 255.0, right.float() / 255.0
-        if hasattr(self.model, "forward_with_seed"):
+        disp_right = None
+        if self.lr_check:
+            disp, seed, disp_right = self.model.forward_all(left, right)
+        elif hasattr(self.model, "forward_with_seed"):
             disp, seed = self.model.forward_with_seed(left, right)
         else:
             disp, seed = self.model(left, right), None
@@ -203,8 +212,8 @@ class WithConfidence(nn.Module):
         }
         if seed is not None:
             terms["two_pass"] = torch.exp(-(disp - seed.float()).abs() / DISP_SCALE_PX)
-        if self.lr_check:
-            diff, _ = lr_difference(disp, right_disparity(self.model, left, right).float())
+        if disp_right is not None:
+            diff, _ = lr_difference(disp, disp_right.float())
             terms["left_right"] = torch.exp(-diff / DISP_SCALE_PX)  # 0 where the match leaves the image
         # geometric mean: the ranking of the product, on a scale that does not shrink with the number of cues
         log = sum(torch.log(t.clamp(min=1e-12)) for t in terms.values()) / len(terms)

@@ -63,14 +63,20 @@ def weighted_median(values: Tensor, weights: Tensor, precision: float) -> Tensor
 
 
 def guided_median(disp: Tensor, image: Tensor, radius: int = 3, dilation: int = 3, sigma_color: float = 0.1,
-                  sigma_space: float = 7.0, precision: float = 0.05, strip: int | None = None) -> Tensor:
+                  sigma_space: float = 7.0, precision: float = 0.05, strip: int | None = None,
+                  neighbour_weight: Tensor | None = None) -> Tensor:
     """``disp (B, 1, H, W)`` px, ``image (B, C, H, W)`` in [0, 1] → ``(B, 1, H, W)`` px (the module doc),
     ``strip`` rows at a time (each with its window's rows above and below; None: about
-    :data:`STRIP_PIXELS` pixels per strip)."""
+    :data:`STRIP_PIXELS` pixels per strip). ``neighbour_weight (B, 1, H, W)`` > 0, optional: each
+    neighbour's weight is also multiplied by its value there (e.g. a confidence: trusted neighbours
+    count more)."""
     if disp.dim() != 4 or disp.shape[1] != 1 or image.dim() != 4 or image.shape[-2:] != disp.shape[-2:] \
             or image.shape[0] != disp.shape[0]:
         raise ValueError(f"guided_median expects disp (B, 1, H, W) and image (B, C, H, W) of one size, got "
                          f"{tuple(disp.shape)} and {tuple(image.shape)}")
+    if neighbour_weight is not None and neighbour_weight.shape != disp.shape:
+        raise ValueError(f"guided_median's neighbour_weight must have disp's shape {tuple(disp.shape)}, got "
+                         f"{tuple(neighbour_weight.shape)}")
     dtype = torch.promote_types(disp.dtype, torch.float32)
     disp, image = disp.to(dtype), image.to(dtype)
     h, w = disp.shape[-2:]
@@ -86,6 +92,9 @@ def guided_median(disp: Tensor, image: Tensor, radius: int = 3, dilation: int = 
         vals = vals[..., y0 - a:y1 - a, :]
         with torch.no_grad():
             wts = window_weights(image[..., a:b, :], radius, dilation, sigma_color, sigma_space)[..., y0 - a:y1 - a, :]
+            if neighbour_weight is not None:
+                nw = dilated_window(neighbour_weight[..., a:b, :].to(dtype), 2 * radius + 1, dilation)
+                wts = wts * nw.transpose(0, 1).unsqueeze(2)[..., y0 - a:y1 - a, :].clamp(min=1e-6)
             med = weighted_median(vals.detach(), wts, precision)
         # the chosen value keeps its gradient: pick the window value equal to the median
         pick = (vals.detach() == med.unsqueeze(0)).float().argmax(0, keepdim=True)
@@ -94,8 +103,8 @@ def guided_median(disp: Tensor, image: Tensor, radius: int = 3, dilation: int = 
 
 
 class GuidedMedian(nn.Module):
-    """:func:`guided_median` as a module (no parameters): ``(disp (B,1,H,W) px, left (B,C,H,W) in [0, 1])
-    → (B,1,H,W) px``. :class:`~frsnet.models.frsnet.FRSNet` applies it last, in eval mode."""
+    """:func:`guided_median` as a module (no parameters): ``(disp (B,1,H,W) px, left (B,C,H,W) in [0, 1]
+    [, neighbour_weight (B,1,H,W)]) → (B,1,H,W) px``. :class:`~frsnet.models.frsnet.FRSNet` applies it last, in eval mode."""
 
     def __init__(self, radius: int = 3, dilation: int = 3, sigma_color: float = 0.1, sigma_space: float = 7.0,
                  precision: float = 0.05, strip: int | None = None) -> None:
@@ -109,9 +118,9 @@ class GuidedMedian(nn.Module):
         self.radius, self.dilation, self.strip = int(radius), int(dilation), None if strip is None else int(strip)
         self.sigma_color, self.sigma_space, self.precision = float(sigma_color), float(sigma_space), float(precision)
 
-    def forward(self, disp: Tensor, left: Tensor) -> Tensor:
+    def forward(self, disp: Tensor, left: Tensor, neighbour_weight: Tensor | None = None) -> Tensor:
         return guided_median(disp, left, self.radius, self.dilation, self.sigma_color, self.sigma_space,
-                             self.precision, self.strip)
+                             self.precision, self.strip, neighbour_weight)
 
     def extra_repr(self) -> str:
         return (f"radius={self.radius}, dilation={self.dilation}, sigma_color={self.sigma_color}, "
