@@ -33,29 +33,42 @@ STRIP_PIXELS = 65536  # pixels per strip when ``strip`` is None: 64 rows of a 10
 
 def window_weights(image: Tensor, radius: int, dilation: int, sigma_color: float, sigma_space: float) -> Tensor:
     """``image (B, C, H, W)`` → ``(K, B, 1, H, W)`` weights of the ``K = (2·radius+1)²`` window
-    neighbours (row-major offsets, edges replicated), as in the module doc."""
+    neighbours (row-major offsets, edges replicated), as in the module doc. The exponents are written
+    into the output plane by plane through one reused difference buffer, then exponentiated in place."""
     h, w = image.shape[-2:]
     p = radius * dilation
     padded = F.pad(image, [p] * 4, mode="replicate")
-    out = []
-    for dy, dx in zip(*(o.long().tolist() for o in window_offsets(2 * radius + 1, dilation, image))):
-        q = padded[..., p + dy:p + dy + h, p + dx:p + dx + w]
-        colour = ((q - image) ** 2).sum(1, keepdim=True)
-        out.append(torch.exp(-colour / (2 * sigma_color ** 2) - (dy * dy + dx * dx) / (2 * sigma_space ** 2)))
-    return torch.stack(out)
+    offsets = list(zip(*(o.long().tolist() for o in window_offsets(2 * radius + 1, dilation, image))))
+    out = torch.empty((len(offsets), image.shape[0], 1, h, w), dtype=image.dtype, device=image.device)
+    diff = torch.empty_like(image)
+    for k, (dy, dx) in enumerate(offsets):
+        torch.sub(padded[..., p + dy:p + dy + h, p + dx:p + dx + w], image, out=diff)
+        diff.square_()
+        torch.sum(diff, 1, keepdim=True, out=out[k])
+        out[k].mul_(-1.0 / (2 * sigma_color ** 2)).sub_((dy * dy + dx * dx) / (2 * sigma_space ** 2))
+    return out.exp_()
 
 
 def weighted_median(values: Tensor, weights: Tensor, precision: float) -> Tensor:
     """The weighted median over dim 0 of ``values`` / ``weights (K, ...)`` (weights > 0) → ``(...)``:
-    bisection on the value down to ``precision``, then the smallest value above the bracket."""
+    bisection on the value down to ``precision``, then the smallest value above the bracket.
+
+    Each step writes into buffers made once (compare into a float buffer, multiply by the weights in
+    place, sum into a second buffer): fresh ``K``-plane temporaries per step cost about 5× as much on a
+    CPU (each one a new large allocation, page-faulted in)."""
     lo = values.amin(0) - precision  # F(lo) = 0 < half
     hi = values.amax(0)  # F(hi) = total >= half
     half = weights.sum(0) / 2
     steps = max(0, math.ceil(math.log2(max(float((hi - lo).max()), precision) / precision)))
+    buf = torch.empty_like(weights)
+    below, mid = torch.empty_like(half), torch.empty_like(half)
+    reached = torch.empty(half.shape, dtype=torch.bool, device=half.device)
     for _ in range(steps):
-        mid = (lo + hi) / 2
-        below = torch.where(values <= mid, weights, 0.0).sum(0)
-        reached = below >= half
+        torch.add(lo, hi, out=mid).mul_(0.5)
+        torch.le(values, mid, out=buf)  # 1.0 where the value is at most mid
+        buf.mul_(weights)
+        torch.sum(buf, 0, out=below)
+        torch.ge(below, half, out=reached)
         hi = torch.where(reached, mid, hi)
         lo = torch.where(reached, lo, mid)
     above = torch.where(values > lo, values, torch.full_like(values, float("inf")))
