@@ -119,8 +119,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--channels-last", action="store_true")
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--data", action="store_true", help="also the generator's pairs/s at the crop")
+    ap.add_argument("--tune-malloc", action="store_true",
+                    help="glibc malloc kept from returning freed memory (frsnet/allocator.py; frsnet train's default)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    if args.tune_malloc:
+        from frsnet.allocator import tune_malloc
+
+        print(f"malloc tuned: {tune_malloc()}", flush=True)
     h, w = (int(x) for x in args.crop.lower().split("x"))
     results = []
     for prec in args.precision:  # side by side in one process

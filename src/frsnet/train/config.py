@@ -71,6 +71,7 @@ DEFAULTS: dict = {
         "grad_clip": 10.0,         # max global grad norm; 0/None disables
         "max_nonfinite": 20,       # stop after this many consecutive non-finite losses
         "num_threads": None,       # torch.set_num_threads
+        "tune_malloc": True,       # glibc malloc keeps freed memory (frsnet/allocator.py): ~1.25x pairs/s on a CPU
         "num_workers": 0,
         "seed": 0,
         "device": "auto",          # auto | cpu | cuda

@@ -118,6 +118,10 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     ck_dir = out / "checkpoints"
     if t.get("num_threads"):
         torch.set_num_threads(int(t["num_threads"]))
+    if t.get("tune_malloc", True):
+        from frsnet.allocator import tune_malloc
+
+        tune_malloc()  # freed activations stay in the process: no page faults per step (allocator.py)
     amp_dtype = resolve_precision(t["precision"], device)
     seed = int(t["seed"])
 
