@@ -81,15 +81,20 @@ def match_scores(left: Tensor, right: Tensor, cand: Tensor, box: int) -> Tensor:
     return torch.cat(out, dim=1)
 
 
-def _sample_rows(flat: Tensor, rows: Tensor, x: Tensor, w: int) -> Tensor:
-    """Linear samples ``(N, C)`` of ``flat`` (``(B*H*W, C)``, a feature map's pixels) at ``x`` (N,) px
-    along the rows whose first pixel is ``rows`` (N,), zero where ``x`` is outside ``[0, W-1]`` — what
-    :func:`~frsnet.ops.warp.warp` gives on an integer row."""
-    x0 = torch.floor(x).clamp(0, w - 1)
-    t = (x - x0).clamp(0, 1).unsqueeze(1).to(flat.dtype)
-    x0 = x0.long()
-    out = flat[rows + x0] * (1 - t) + flat[rows + (x0 + 1).clamp(max=w - 1)] * t
-    inside = ((x >= 0) & (x <= w - 1)).unsqueeze(1).to(flat.dtype)
+def _sample_rows(right: Tensor, idx: Tensor, x: Tensor) -> Tensor:
+    """Linear samples ``(N, C)`` of ``right (B, C, H, W)`` at ``x (N,)`` px along the rows of the flat
+    pixel indices ``idx (N,)`` (over ``B*H*W``), zero where ``x`` is outside ``[0, W-1]`` — what
+    :func:`~frsnet.ops.warp.warp` gives on that row, computed the same way: one ``grid_sample`` on the
+    ``B`` images stacked into one of ``B*H`` rows, with warp's normalisation (a row's integer ``y``
+    makes the vertical blend exact), so for ``B = 1`` the values are warp's own."""
+    b, c, h, w = right.shape
+    stacked = right.transpose(0, 1).reshape(1, c, b * h, w)
+    y = (idx // w).to(x.dtype)
+    gx = 2.0 * x / max(w - 1, 1) - 1.0
+    gy = 2.0 * y / max(b * h - 1, 1) - 1.0
+    grid = torch.stack([gx, gy], dim=-1).view(1, 1, -1, 2).to(right.dtype)
+    out = F.grid_sample(stacked, grid, mode="bilinear", padding_mode="zeros", align_corners=True)[0, :, 0].t()
+    inside = ((x >= 0) & (x <= w - 1)).unsqueeze(1).to(out.dtype)
     return out * inside
 
 
@@ -112,16 +117,13 @@ def scores_at_indices(left: Tensor, right: Tensor, idx: Tensor, cand_idx: Tensor
     ``(A, n)`` scores (for callers that gather candidates at those pixels without a dense map)."""
     b, c, h, w = left.shape
     n = cand_idx.shape[1]
-    rows = idx - idx % w
     xs = (idx % w).to(cand_idx.dtype)
-    lf = left.permute(0, 2, 3, 1).reshape(-1, c)
-    rf = right.permute(0, 2, 3, 1).reshape(-1, c)
-    lsel = lf[idx]
+    lsel = left.permute(0, 2, 3, 1).reshape(-1, c)[idx]
     xa = (act % w).to(cand_act.dtype).unsqueeze(1) - cand_act  # (A, n): where the matches land
     valid = (xa >= 0) & (xa <= w - 1)
     out = torch.empty(act.numel(), n, dtype=torch.float32, device=left.device)
     for k in range(n):
-        corr = (lsel * _sample_rows(rf, rows, xs - cand_idx[:, k], w)).mean(1).float()
+        corr = (lsel * _sample_rows(right, idx, xs - cand_idx[:, k])).mean(1).float()
         dense = torch.zeros(b * h * w, dtype=torch.float32, device=left.device)
         dense[idx] = corr
         if box > 1:

@@ -1,13 +1,20 @@
-"""The guided median's speed before and after session 17's buffer reuse, side by side in one run.
+"""Session 17's speed-ups of the final steps, each side by side with the code it replaced, in one run.
 
-``before`` is the session-16 implementation, kept here verbatim for the comparison: each bisection step
+**Guided median.** ``before`` is the session-16 implementation, kept here verbatim for the comparison: each bisection step
 made fresh ``K``-plane temporaries (``torch.where(values <= mid, weights, 0).sum(0)``) and the window
 weights one exponential per neighbour; ``after`` is :func:`frsnet.models.guided_median.guided_median`
 (compare into a float buffer made once, multiply in place, sum into a buffer; the weights' exponents
 written into the output and exponentiated once). Both run in turn on the same maps, and their outputs
 are compared (they must be equal).
 
-    python scripts/median_speed.py [--threads 2] [--repeats 5]
+**Edge propagation.** Its sparse scoring samples the right image at each candidate's match for the
+active pixels' neighbourhoods; session 16 gathered the two neighbouring pixels of every sample with
+index look-ups (``_sample_rows_before``, kept here), session 17 uses one ``grid_sample`` with
+:func:`~frsnet.ops.warp.warp`'s normalisation (:func:`frsnet.models.propagation._sample_rows`). Timed
+on Motorcycle's edge propagation of the bundled network's map (the two sampling functions swapped in
+turn), outputs compared.
+
+    python scripts/final_steps_speed.py [--threads 2] [--repeats 5]
 """
 from __future__ import annotations
 
@@ -69,6 +76,51 @@ def before(disp, image, radius=3, dilation=3, sigma_color=0.1, sigma_space=7.0, 
     return torch.cat(out, -2)
 
 
+def _sample_rows_before(flat, rows, x, w):
+    """Session 16's sampler: ``flat (B*H*W, C)``, row starts ``rows (N,)``, ``x (N,)`` px → ``(N, C)``."""
+    x0 = torch.floor(x).clamp(0, w - 1)
+    t = (x - x0).clamp(0, 1).unsqueeze(1).to(flat.dtype)
+    x0 = x0.long()
+    out = flat[rows + x0] * (1 - t) + flat[rows + (x0 + 1).clamp(max=w - 1)] * t
+    inside = ((x >= 0) & (x <= w - 1)).unsqueeze(1).to(flat.dtype)
+    return out * inside
+
+
+def _edge_cases(repeats: int) -> None:
+    import frsnet.models.propagation as P
+    from frsnet.api import load_model
+    from frsnet.models.edge_propagation import propagate_edges
+    from skimage.data import stereo_motorcycle
+
+    after = P._sample_rows
+
+    def before_adapter(right, idx, x):  # the old call on the new signature
+        b, c, h, w = right.shape
+        return _sample_rows_before(right.permute(0, 2, 3, 1).reshape(-1, c), idx - idx % w, x, w)
+
+    left, right, _ = stereo_motorcycle()
+    lt, rt = (torch.from_numpy(np.ascontiguousarray(v)).permute(2, 0, 1)[None].float() / 255 for v in (left, right))
+    net = load_model()
+    net.edge_propagation = net.occlusion_fill = net.guided_median = None
+    disp = net(lt, rt)
+
+    def run(fn):
+        def go():
+            P._sample_rows = fn
+            try:
+                return propagate_edges(disp, lt, rt)
+            finally:
+                P._sample_rows = after
+        return go
+
+    a, b = run(before_adapter)(), run(after)()
+    diff = (a - b).abs()
+    t_before, t_after = interleaved([run(before_adapter), run(after)], repeats)
+    print(f"  edge propagation, Motorcycle 741x500 (the network's own map): before {t_before:.3f} s, after "
+          f"{t_after:.3f} s, {t_before / t_after:.2f}x faster; outputs differ at {float((diff > 0).float().mean()) * 100:.3f} % "
+          f"of the pixels (max {float(diff.max()):.3f} px: near-ties of the correlation)")
+
+
 def interleaved(fns, repeats):
     for fn in fns:
         fn()
@@ -97,12 +149,14 @@ def main() -> None:
              "random 1920x960 map (every window spread: the worst case)":
                  (torch.rand(1, 1, 960, 1920, generator=g) * 100, torch.rand(1, 3, 960, 1920, generator=g))}
     print(f"{args.threads} threads, medians of {args.repeats}, run in turn:")
+    print("  guided median:")
     with torch.no_grad():
         for label, (d, im) in cases.items():
             assert torch.equal(before(d, im), guided_median(d, im)), "the two implementations disagree"
             t_before, t_after = interleaved([lambda: before(d, im), lambda: guided_median(d, im)], args.repeats)
             print(f"  {label}: before {t_before:.3f} s, after {t_after:.3f} s, {t_before / t_after:.2f}x faster "
                   "(outputs equal)")
+        _edge_cases(args.repeats)
 
 
 if __name__ == "__main__":
