@@ -111,7 +111,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 46             # a fresh seed per round: rounds 1-20 used 0-45 (round 19: 43-44, round 20: 45)
+  seed: 47             # a fresh seed per round: rounds 1-21 used 0-46 (round 20: 45, round 21: 46)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -148,5 +148,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r21
+out_dir: runs/campaign_r22
 resume: auto

@@ -3,7 +3,7 @@ metadata record: the trainer's record (recipe, steps, data, validation metrics) 
 history, data sources and the model card's measured figures.
 
     PYTHONPATH=src python scripts/bundle_weights.py --model frsnet_aa --weights runs/X/best.safetensors \
-        --card docs/img/model_card.json --history "run1: ..." [--history "run2: ..."]
+        --card docs/img/model_card.json --history "run1: ..." [--history "run2: ..."] [--history-file FILE]
 """
 from __future__ import annotations
 
@@ -44,7 +44,9 @@ def main() -> None:
     ap.add_argument("--model", required=True)
     ap.add_argument("--weights", required=True, type=Path)
     ap.add_argument("--card", type=Path, default=None, help="model_card.json from scripts/model_card.py")
-    ap.add_argument("--history", action="append", default=[], help="one line per training run")
+    ap.add_argument("--history", action="append", default=[], help="one line per training run (repeatable)")
+    ap.add_argument("--history-file", type=Path, default=None,
+                    help="a text file with one line per training run (after any --history lines)")
     ap.add_argument("--total-steps", type=int, default=None, help="optimiser steps over all runs of the history")
     ap.add_argument("--pairs-seen", type=int, default=None, help="training pairs over all runs of the history")
     ap.add_argument("--devval", type=Path, default=None,
@@ -56,7 +58,10 @@ def main() -> None:
     if meta.get("model") != args.model:
         raise SystemExit(f"{args.weights} holds {meta.get('model')!r}, not {args.model!r}")
     model = frsnet.create_model(args.model, weights=str(args.weights))
-    meta["training_history"] = args.history
+    history = list(args.history)
+    if args.history_file is not None:
+        history += [ln for ln in args.history_file.read_text().splitlines() if ln.strip()]
+    meta["training_history"] = history
     if args.total_steps is not None:
         meta["steps_total"] = args.total_steps
     meta["hardware"] = args.hardware

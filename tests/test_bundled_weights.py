@@ -26,6 +26,16 @@ def test_metadata_matches_the_weights_model(name):
 
 
 @pytest.mark.parametrize("name", BUNDLED)
+def test_training_history_is_lines_of_prose(name):
+    """Each history entry describes a run in words (session 16 once stored the path of the history
+    file instead of its lines)."""
+    history = weights_io.read_metadata(weights_io.bundled_weights_path(name)).get("training_history", [])
+    assert isinstance(history, list)
+    for line in history:
+        assert isinstance(line, str) and len(line) >= 30 and " " in line, f"not a history line: {line!r}"
+
+
+@pytest.mark.parametrize("name", BUNDLED)
 def test_prediction_on_a_real_crop_is_finite_and_in_range(name):
     skdata = pytest.importorskip("skimage.data", reason="scikit-image ships the Motorcycle pair")
     left, right, _ = skdata.stereo_motorcycle()
