@@ -20,15 +20,18 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from frsnet.models.edge_propagation import dilated_window, window_offsets
-from frsnet.models.guided_median import STRIP_PIXELS, guided_median
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from postprocess_cost import interleaved  # noqa: E402
+
+from frsnet.models.edge_propagation import dilated_window, window_offsets  # noqa: E402
+from frsnet.models.guided_median import STRIP_PIXELS, guided_median  # noqa: E402
 
 
 def _weights_before(image, radius, dilation, sigma_color, sigma_space):
@@ -119,18 +122,6 @@ def _edge_cases(repeats: int) -> None:
     print(f"  edge propagation, Motorcycle 741x500 (the network's own map): before {t_before:.3f} s, after "
           f"{t_after:.3f} s, {t_before / t_after:.2f}x faster; outputs differ at {float((diff > 0).float().mean()) * 100:.3f} % "
           f"of the pixels (max {float(diff.max()):.3f} px: near-ties of the correlation)")
-
-
-def interleaved(fns, repeats):
-    for fn in fns:
-        fn()
-    times = [[] for _ in fns]
-    for _ in range(repeats):
-        for t, fn in zip(times, fns):
-            t0 = time.perf_counter()
-            fn()
-            t.append(time.perf_counter() - t0)
-    return [statistics.median(t) for t in times]
 
 
 def main() -> None:

@@ -79,3 +79,23 @@ def check_load_model_on_and_cli_off(tmp_path, capsys, monkeypatch, attr: str, cl
     rc = main(["predict", left, right, "-o", str(tmp_path / "out"), flag, "--weights", "none"])
     assert rc == 0, capsys.readouterr().err
     assert calls == [{keyword: False}]
+
+
+def check_full_size_pass_only(net, attr: str, left, right) -> None:
+    """``net.<attr>`` (a final step, set already) runs once in two passes, on the full-size map only (not
+    the half-size seed pass), is restored after the seed pass, and training returns the network's own
+    list of predictions."""
+    import torch
+
+    from frsnet.api import with_passes
+
+    step = getattr(net, attr)
+    calls = []
+    handle = step.register_forward_hook(lambda m, i, o: calls.append(tuple(o.shape)))
+    with torch.no_grad():
+        with_passes(net, 2)(left, right)
+    handle.remove()
+    assert calls == [(1, 1, *left.shape[-2:])]  # the full-size pass only, not the half-size seed
+    assert getattr(net, attr) is step  # restored after the seed pass
+    net.train()
+    assert isinstance(net(left.repeat(2, 1, 1, 1), right.repeat(2, 1, 1, 1)), list)  # training: no final step

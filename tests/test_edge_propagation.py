@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import frsnet
-from cli_helpers import check_load_model_on_and_cli_off, spy_load_model, varied_tiny_net
+from cli_helpers import check_full_size_pass_only, check_load_model_on_and_cli_off, spy_load_model, varied_tiny_net
 from frsnet.models.edge_propagation import (EdgePropagation, dilated_window, local_zscore, plane_residual,
                                             propagate_edges)
 from frsnet.models.propagation import INVALID
@@ -196,30 +196,19 @@ def test_module_checks_its_arguments():
 
 
 def test_frsnet_applies_it_in_eval_only_and_not_to_the_seed_pass():
-    from frsnet.api import with_passes
-
     torch.manual_seed(0)
     left, right = torch.rand(1, 3, 96, 96), torch.rand(1, 3, 96, 96)
     net = varied_tiny_net(5.0)
     with torch.no_grad():
         plain = net(left, right)
-        calls = []
-        edges = EdgePropagation(tau=0.0)
-        edges.register_forward_hook(lambda m, i, o: calls.append(tuple(o.shape)))
-        net.edge_propagation = edges
+        edges = net.edge_propagation = EdgePropagation(tau=0.0)
         got = net(left, right)
         # the network hands the propagation its [0, 1] views back from its normalised ones
         back = [(x - net.mean) / net.std * net.std + net.mean for x in (left, right)]
         want = propagate_edges(plain, *back, tau=0.0)
         torch.testing.assert_close(got, want)
         assert (got != plain).any()
-        calls.clear()
-        with_passes(net, 2)(left, right)
-    assert calls == [(1, 1, 96, 96)]  # the full-size pass only, not the half-size seed
-    assert net.edge_propagation is edges  # restored after the seed pass
-    net.train()
-    preds = net(left.repeat(2, 1, 1, 1), right.repeat(2, 1, 1, 1))
-    assert isinstance(preds, list)  # training: the network's own predictions, no propagation
+    check_full_size_pass_only(net, "edge_propagation", left, right)
     assert not any(p.requires_grad for p in edges.parameters())
 
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 import frsnet
-from cli_helpers import check_load_model_on_and_cli_off, varied_tiny_net
+from cli_helpers import check_full_size_pass_only, check_load_model_on_and_cli_off, varied_tiny_net
 from frsnet.models.guided_median import GuidedMedian, guided_median, weighted_median, window_weights
 
 
@@ -128,7 +128,6 @@ def test_rejects_bad_input():
 
 
 def test_frsnet_applies_it_last_in_eval_and_not_to_the_seed_pass():
-    from frsnet.api import with_passes
     from frsnet.models.occlusion_fill import OcclusionFill, fill_occlusions
 
     torch.manual_seed(0)
@@ -136,20 +135,12 @@ def test_frsnet_applies_it_last_in_eval_and_not_to_the_seed_pass():
     net = varied_tiny_net(5.0)
     with torch.no_grad():
         plain = net(left, right)
-        calls = []
-        med = GuidedMedian()
-        med.register_forward_hook(lambda m, i, o: calls.append(tuple(o.shape)))
-        net.occlusion_fill, net.guided_median = OcclusionFill(), med
+        net.occlusion_fill, net.guided_median = OcclusionFill(), GuidedMedian()
         got = net(left, right)
         back = (left - net.mean) / net.std * net.std + net.mean  # the network's [0, 1] view of the input
         torch.testing.assert_close(got, guided_median(fill_occlusions(plain), back))
         assert (got != fill_occlusions(plain)).any()
-        calls.clear()
-        with_passes(net, 2)(left, right)
-    assert calls == [(1, 1, 96, 96)]  # the full-size pass only
-    assert net.guided_median is med
-    net.train()
-    assert isinstance(net(left.repeat(2, 1, 1, 1), right.repeat(2, 1, 1, 1)), list)
+    check_full_size_pass_only(net, "guided_median", left, right)
 
 
 def test_load_model_turns_it_on_and_the_cli_off(tmp_path, capsys, monkeypatch):

@@ -10,7 +10,8 @@ import torch
 import frsnet
 from cli_helpers import run_inprocess, spy_load_model, varied_tiny_net, write_pair
 from frsnet.models.confidence import WithConfidence, lr_difference, right_disparity
-from frsnet.models.left_right import MAX_DIFF_PX, LeftRightCheck, find_frsnet, lr_fill, lr_weight, steps_off
+from frsnet.models.left_right import MAX_DIFF_PX, LeftRightCheck, find_frsnet, lr_fill, lr_weight
+from frsnet.models.passes import without_postprocessing
 
 
 def _net(bias):
@@ -71,12 +72,12 @@ def test_weight_is_the_capped_exponential():
     assert float(w.max()) <= 1 and float(w.min()) > 0
 
 
-def test_steps_off_restores_even_on_error():
+def test_steps_switched_off_come_back_even_on_error():
     net = _net(3.0)
     fill, median = net.occlusion_fill, net.guided_median
     assert fill is not None and median is not None
     with pytest.raises(RuntimeError):
-        with steps_off(net, ("occlusion_fill", "guided_median")):
+        with without_postprocessing(net, ("occlusion_fill", "guided_median")):
             assert net.occlusion_fill is None and net.guided_median is None
             raise RuntimeError
     assert net.occlusion_fill is fill and net.guided_median is median

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import frsnet
-from cli_helpers import check_load_model_on_and_cli_off, varied_tiny_net
+from cli_helpers import check_full_size_pass_only, check_load_model_on_and_cli_off, varied_tiny_net
 from frsnet.models.occlusion_fill import (OcclusionFill, dilate_rows, fill_background, fill_left_border,
                                           fill_occlusions, occlusion_mask)
 
@@ -147,26 +147,16 @@ def test_rejects_bad_settings():
 
 
 def test_frsnet_applies_it_in_eval_after_the_edges_and_not_to_the_seed_pass():
-    from frsnet.api import with_passes
-
     torch.manual_seed(0)
     left, right = torch.rand(1, 3, 96, 96), torch.rand(1, 3, 96, 96)
     net = varied_tiny_net(20.0)  # a map reaching past the left border
     with torch.no_grad():
         plain = net(left, right)
-        calls = []
-        fill = OcclusionFill()
-        fill.register_forward_hook(lambda m, i, o: calls.append(tuple(o.shape)))
-        net.occlusion_fill = fill
+        net.occlusion_fill = OcclusionFill()
         got = net(left, right)
         torch.testing.assert_close(got, fill_occlusions(plain))
         assert (got != plain).any()
-        calls.clear()
-        with_passes(net, 2)(left, right)
-    assert calls == [(1, 1, 96, 96)]  # the full-size pass only
-    assert net.occlusion_fill is fill
-    net.train()
-    assert isinstance(net(left.repeat(2, 1, 1, 1), right.repeat(2, 1, 1, 1)), list)
+    check_full_size_pass_only(net, "occlusion_fill", left, right)
 
 
 def test_load_model_turns_it_on_and_the_cli_off(tmp_path, capsys, monkeypatch):

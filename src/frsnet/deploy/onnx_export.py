@@ -64,11 +64,11 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
     h, w = size or (m, 2 * m)
     if h % m or w % m or h < 1 or w < 1:
         raise ValueError(f"the traced size {h}x{w} must be multiples of {m}")
+    from frsnet.models.passes import TwoPass, without_postprocessing
+
     model = model.eval()
     net = model
     if passes == 2:
-        from frsnet.models.passes import TwoPass
-
         net = TwoPass(model, factor=2.0)
     graph = _Graph(net).eval()
     # candidate propagation: the sparse path picks its pixels with data-dependent shapes, which a
@@ -82,14 +82,13 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
     # the occlusion fill's row scans (cummin / cummax) have no ONNX operator and the guided median's
     # strips and bisection steps depend on the size and the values: both stay out of the graph, and
     # OnnxStereo(occlusion_fill=..., guided_median=...) runs them in torch on the runtime's output
-    fill, model.occlusion_fill = getattr(model, "occlusion_fill", None), None
-    median, model.guided_median = getattr(model, "guided_median", None), None
     g = torch.Generator().manual_seed(0)
     example = (torch.rand(1, 3, h, w, generator=g), torch.rand(1, 3, h, w, generator=g))
     axes = {"left": {2: "height", 3: "width"}, "right": {2: "height", 3: "width"},
             "disparity": {2: "height", 3: "width"}} if dynamic else None
     try:
-        with torch.no_grad(), warnings.catch_warnings():
+        with torch.no_grad(), warnings.catch_warnings(), \
+                without_postprocessing(model, ("occlusion_fill", "guided_median")):
             warnings.simplefilter("ignore")  # tracer warnings about Python-side shape arithmetic
             torch.onnx.export(graph, example, os.fspath(path), dynamo=False, opset_version=OPSET,
                               input_names=["left", "right"], output_names=["disparity"], dynamic_axes=axes,
@@ -97,8 +96,6 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, passes: int = 2, size
     finally:  # the caller's model keeps its own setting, whether or not the export worked
         for p, sp in zip(props, sparse):
             p.sparse = sp
-        model.occlusion_fill = fill
-        model.guided_median = median
     meta = {
         "frsnet.model": (model.config or {}).get("name", type(model).__name__),
         "frsnet.config": json.dumps(model.config or {}, sort_keys=True),

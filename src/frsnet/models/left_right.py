@@ -20,13 +20,12 @@ in place of the left map's own visibility. About twice the time of the model alo
 """
 from __future__ import annotations
 
-from contextlib import contextmanager
-
 import torch
 from torch import Tensor, nn
 
 from .confidence import lr_difference, right_disparity
 from .occlusion_fill import dilate_rows, fill_background, fill_left_border
+from .passes import without_postprocessing
 
 LR_TOLERANCE_PX = 3.0
 """Left-right difference (px) above which a pixel is refilled from its row's trusted neighbours."""
@@ -45,22 +44,6 @@ def find_frsnet(model) -> nn.Module | None:
         if hasattr(m, "guided_median") and hasattr(m, "occlusion_fill"):
             return m
     return None
-
-
-@contextmanager
-def steps_off(net: nn.Module | None, names: tuple[str, ...]):
-    """Set the attributes ``names`` of ``net`` to ``None`` for the block, then restore them."""
-    if net is None:
-        yield
-        return
-    saved = {n: getattr(net, n) for n in names}
-    try:
-        for n in names:
-            setattr(net, n, None)
-        yield
-    finally:
-        for n, v in saved.items():
-            setattr(net, n, v)
 
 
 def lr_fill(disp: Tensor, disp_right: Tensor, margin: float = 10.0, tol: float = LR_TOLERANCE_PX,
@@ -109,7 +92,7 @@ class LeftRightCheck(nn.Module):
         net = find_frsnet(self.model)
         fill = getattr(net, "occlusion_fill", None)
         median = getattr(net, "guided_median", None)
-        with steps_off(net, ("occlusion_fill", "guided_median")):
+        with without_postprocessing(net, ("occlusion_fill", "guided_median")):
             if hasattr(self.model, "forward_with_seed"):
                 disp, seed = self.model.forward_with_seed(left, right)
             else:

@@ -31,10 +31,11 @@ POSTPROCESSING = ("edge_propagation", "occlusion_fill", "guided_median")  # FRSN
 
 
 @contextmanager
-def without_postprocessing(model: nn.Module):
-    """``model`` with its final edge propagation, occlusion fill and guided median (:data:`POSTPROCESSING`, if any)
-    switched off inside the block: a seed pass does not need sharp full-resolution edges."""
-    saved = {name: getattr(model, name, None) for name in POSTPROCESSING}
+def without_postprocessing(model: nn.Module | None, names: tuple[str, ...] = POSTPROCESSING):
+    """``model`` with its final edge propagation, occlusion fill and guided median (:data:`POSTPROCESSING`,
+    or the steps ``names``, if any) switched off inside the block and restored after it, error or not: a
+    seed pass does not need sharp full-resolution edges. ``None`` or a model without them: nothing to do."""
+    saved = {name: getattr(model, name, None) for name in names}
     for name, module in saved.items():
         if module is not None:
             setattr(model, name, None)
