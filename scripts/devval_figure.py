@@ -18,12 +18,12 @@ import torch
 
 
 def _with_edges(predictor, net, edges: bool):
-    """``predictor`` run with ``net``'s final edge propagation, occlusion fill and guided median on or off
-    (frsnet/models/edge_propagation.py, occlusion_fill.py, guided_median.py)."""
+    """``predictor`` run with ``net``'s final edge propagation, local search, occlusion fill and guided median
+    on or off (frsnet/models/edge_propagation.py, local_search.py, occlusion_fill.py, guided_median.py)."""
     from frsnet.api import set_final_steps
 
     def run(left, right):
-        set_final_steps(net, edges, edges, edges)
+        set_final_steps(net, edges, edges, edges, search=edges)
         return predictor(left, right)
 
     return run

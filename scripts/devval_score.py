@@ -147,6 +147,8 @@ def main() -> None:
                     help="a model keyword for create_model, e.g. propagate=[6,3] (repeatable)")
     ap.add_argument("--edges", action="store_true",
                     help="finish with the edge propagation (frsnet/models/edge_propagation.py), as frsnet predict does")
+    ap.add_argument("--search", action="store_true",
+                    help="then the local search (frsnet/models/local_search.py), as frsnet predict does")
     ap.add_argument("--occlusions", action="store_true",
                     help="then the occlusion fill (frsnet/models/occlusion_fill.py), as frsnet predict does")
     ap.add_argument("--median", action="store_true",
@@ -173,7 +175,7 @@ def main() -> None:
         net = frsnet.create_model(args.model, weights=path, **overrides).eval()
         fuse_batchnorm(net)
         set_final_steps(net, args.edges, args.occlusions, args.median,
-                        {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.median_option)})
+                        {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.median_option)}, search=args.search)
         for var in args.variants:
             if var == "p1":
                 predict = NetworkPredictor(net)

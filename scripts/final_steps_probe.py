@@ -9,7 +9,7 @@ re-runs only the cheap final steps on the cache and is scored as ``scripts/devva
     OMP_NUM_THREADS=1 python scripts/final_steps_probe.py --weights src/frsnet/weights/frsnet_aa_fast.safetensors \\
         --cache runs/probe_cache/bundled --right --variants default conf1 lr1 --json out.json
 
-Variants (fill, then median, on the cached map):
+Variants (the shipped local search unless ``--no-search``, then fill and median, on the cached map):
 
 * ``default`` — the shipped steps (:func:`fill_occlusions`, :func:`guided_median`);
 * ``confA`` — the median's neighbour weights times ``c(q)^A``, ``c`` the confidence of
@@ -43,7 +43,7 @@ def cache_maps(weights: str, model: str, ds: IndexDataset, cache: Path, right: b
 
     net = frsnet.create_model(model, weights=weights).eval()
     fuse_batchnorm(net)
-    set_final_steps(net, edges=True, occlusions=False, median=False)
+    set_final_steps(net, edges=True, occlusions=False, median=False, search=False)
     two = with_passes(net, 2, 2.0).eval()
     cache.mkdir(parents=True, exist_ok=True)
     for i in range(len(ds)):
@@ -67,10 +67,11 @@ def cache_maps(weights: str, model: str, ds: IndexDataset, cache: Path, right: b
         print(f"cached {item['name']}", flush=True)
 
 
-def variant(name: str, right_key: str = "right"):
+def variant(name: str, right_key: str = "right", search: bool = True):
     """``name`` → ``(cached maps, item) -> (H, W) px`` (the module doc)."""
     from frsnet.models.confidence import DISP_SCALE_PX, PHOTO_SCALE, ZNCC_FLOOR, lr_difference, photometric_error, zncc
     from frsnet.models.guided_median import guided_median
+    from frsnet.models.local_search import local_search
     from frsnet.models.occlusion_fill import dilate_rows, fill_background, fill_left_border, fill_occlusions, occlusion_mask
 
     def t(a: np.ndarray) -> torch.Tensor:
@@ -83,6 +84,8 @@ def variant(name: str, right_key: str = "right"):
     def run(maps: dict, item: dict) -> np.ndarray:
         left, right = item["left"][None].float(), item["right"][None].float()
         disp = t(maps["disp"])
+        if search:
+            disp = local_search(disp, left, right)
         extra = None
         if mask_part is not None:
             tau = float(mask_part[4:] if mask_part.startswith("lror") else mask_part[2:])
@@ -120,6 +123,8 @@ def main() -> None:
     ap.add_argument("--right-key", default="right", choices=["right", "right_half"],
                     help="which cached right-view map the lr variants use")
     ap.add_argument("--variants", nargs="+", default=["default"])
+    ap.add_argument("--no-search", action="store_false", dest="search",
+                    help="leave out the local search (the default pipeline before session 18)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -127,7 +132,7 @@ def main() -> None:
     cache_maps(args.weights, args.model, ds, args.cache, args.right, args.right_half)
     results = []
     for name in args.variants:
-        run = variant(name, args.right_key)
+        run = variant(name, args.right_key, args.search)
 
         def predict(item, run=run):
             return run(dict(np.load(args.cache / f"{item['name'].replace('/', '_')}.npz")), item)

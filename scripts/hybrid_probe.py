@@ -38,7 +38,7 @@ def main() -> None:
 
     net = frsnet.create_model(args.model, weights=args.weights).eval()
     fuse_batchnorm(net)
-    set_final_steps(net, args.edges, args.occlusions, median=False)
+    set_final_steps(net, args.edges, args.occlusions, median=False, search=False)
     p2 = NetworkPredictor(with_passes(net, 2))
     sg = SGBMPredictor(max_disparity=gt_max_disparity, confidence=True)
     cache: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}

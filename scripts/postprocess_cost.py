@@ -1,5 +1,5 @@
 """What the final steps cost: frsnet predict's default (two passes) on Motorcycle with the post-processing
-steps added one at a time — none, + edge propagation, + occlusion fill, + guided median (the default),
+steps added one at a time — none, + edge propagation, + local search, + occlusion fill, + guided median (the default),
 and the default with the left-right check (``--lr-check``, frsnet/models/left_right.py) — run in turn so that the machine's drifts hit all of them, and each step alone on a large map.
 
     python scripts/postprocess_cost.py [--threads 2] [--repeats 5]
@@ -40,6 +40,7 @@ def main() -> None:
     from frsnet.api import load_model, with_passes
     from frsnet.models.edge_propagation import propagate_edges
     from frsnet.models.guided_median import guided_median
+    from frsnet.models.local_search import local_search
     from frsnet.models.occlusion_fill import fill_occlusions
     from frsnet.models.passes import POSTPROCESSING
 
@@ -67,21 +68,21 @@ def main() -> None:
         set_upto(len(steps))  # every step on (the default)
         return checked(lt, rt)
 
-    labels = ["network alone", "+ edge propagation", "+ occlusion fill", "+ guided median (default)",
+    labels = ["network alone", "+ edge propagation", "+ local search", "+ occlusion fill", "+ guided median (default)",
               "default + left-right check"]
     with torch.no_grad():
-        times = interleaved([upto(n) for n in range(4)] + [lr], args.repeats)
+        times = interleaved([upto(n) for n in range(len(steps) + 1)] + [lr], args.repeats)
         g = torch.Generator().manual_seed(0)
         big = torch.rand(1, 1, 960, 1920, generator=g) * 100
         img = torch.rand(1, 3, 960, 1920, generator=g)
-        alone = interleaved([lambda: propagate_edges(big, img, img), lambda: fill_occlusions(big),
-                             lambda: guided_median(big, img)], max(1, args.repeats // 2))
+        alone = interleaved([lambda: propagate_edges(big, img, img), lambda: local_search(big, img, img),
+                             lambda: fill_occlusions(big), lambda: guided_median(big, img)], max(1, args.repeats // 2))
     h, w = lt.shape[-2:]
     print(f"Motorcycle {w}x{h}, two passes, {args.threads} threads, medians of {args.repeats} (run in turn):")
     for label, t in zip(labels, times):
         print(f"  {label:28s} {t:.3f} s  {t / times[0]:.2f}x")
     print("each step alone on a random 1920x960 map (every pixel active: the worst case):")
-    for label, t in zip(labels[1:4], alone):
+    for label, t in zip(labels[1:5], alone):
         print(f"  {label[2:]:26s} {t:.3f} s")
 
 

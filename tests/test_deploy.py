@@ -110,10 +110,13 @@ def test_cli_export_and_predict_backend(exported, tmp_path, capsys):
                 args += ["--backend", backend, "--onnx", str(onnx_path)]
             assert main(args) == 0, capsys.readouterr().err
             outs[backend, bool(extra)] = np.load(out / "l_disp.npy")
-    # up to the occlusion fill (in torch after the graph) the two agree to the runtime's rounding
-    np.testing.assert_allclose(outs["onnxruntime", True], outs["torch", True], atol=1e-3)
-    # the guided median chooses among window values: rounding can pick a neighbour a hair away
-    np.testing.assert_allclose(outs["onnxruntime", False], outs["torch", False], atol=0.05)
+    # up to the occlusion fill (in torch after the graph) the two agree to the runtime's rounding, but for
+    # the local search's choices (in the graph): a near-tie of two offsets' scores can go either way
+    assert np.mean(np.abs(outs["onnxruntime", True] - outs["torch", True]) > 1e-3) < 0.001
+    assert np.mean(np.abs(outs["onnxruntime", True] - outs["torch", True])) < 1e-3
+    # the guided median chooses among window values: rounding can pick a neighbour a hair away (and it
+    # keeps the search's few flipped pixels)
+    assert np.mean(np.abs(outs["onnxruntime", False] - outs["torch", False]) > 0.05) < 0.001
     assert np.mean(np.abs(outs["onnxruntime", False] - outs["torch", False]) > 1e-3) < 0.001
 
 

@@ -104,6 +104,7 @@ def check_memory(height: int, width: int, max_side: int | None, device: torch.de
 def load_model(
     model: str | nn.Module | None = None, weights: str | None = "default", device: torch.device | str = "cpu",
     propagate: tuple[int, ...] | None = None, edges: bool = True, occlusions: bool = True, median: bool = True,
+    search: bool = True,
 ) -> nn.Module:
     """A model in eval mode on ``device``: a registered name (built with ``weights``) or a module as is.
 
@@ -112,6 +113,9 @@ def load_model(
     ``edges`` (a registered FRSNet name only): finish every prediction with edge propagation on the
     full-resolution images (:class:`~frsnet.models.edge_propagation.EdgePropagation`, no parameters;
     devval better on every family, docs/model-card.md, session 15); ``False``: the network's own map.
+    ``search`` (likewise): then move each pixel by up to ±3 px where full-resolution patches match
+    better (:class:`~frsnet.models.local_search.LocalSearch`, no parameters; devval better on every
+    family, session 18); ``False``: skip it.
     ``occlusions`` (likewise): then give the left border band and the pixels the map says are occluded
     the background's disparity (:class:`~frsnet.models.occlusion_fill.OcclusionFill`, no parameters;
     devval better on every family again, session 16); ``False``: leave them as predicted.
@@ -136,23 +140,26 @@ def load_model(
             raise
         fuse_batchnorm(model)  # ours, built for inference only: fold BN (same outputs, ~15 % faster on CPU)
         if hasattr(model, "edge_propagation"):  # FRSNet: its eval-only final steps
-            set_final_steps(model, edges, occlusions, median)
+            set_final_steps(model, edges, occlusions, median, search=search)
     elif not isinstance(model, nn.Module):
         raise TypeError(f"model must be None, a registered name or an nn.Module, got {type(model).__name__}")
     return model.to(device).eval()
 
 
 def set_final_steps(model: nn.Module, edges: bool = True, occlusions: bool = True, median: bool = True,
-                    median_options: dict | None = None) -> nn.Module:
+                    median_options: dict | None = None, search: bool = True) -> nn.Module:
     """Switch an FRSNet's eval-only final steps on or off, in order (what :func:`load_model` does):
-    edge propagation (:class:`~frsnet.models.edge_propagation.EdgePropagation`), occlusion fill
+    edge propagation (:class:`~frsnet.models.edge_propagation.EdgePropagation`), local search
+    (:class:`~frsnet.models.local_search.LocalSearch`), occlusion fill
     (:class:`~frsnet.models.occlusion_fill.OcclusionFill`) and guided median
     (:class:`~frsnet.models.guided_median.GuidedMedian`, built with ``median_options``). Returns ``model``."""
     from .models.edge_propagation import EdgePropagation
     from .models.guided_median import GuidedMedian
+    from .models.local_search import LocalSearch
     from .models.occlusion_fill import OcclusionFill
 
     model.edge_propagation = EdgePropagation() if edges else None
+    model.local_search = LocalSearch() if search else None
     model.occlusion_fill = OcclusionFill() if occlusions else None
     model.guided_median = GuidedMedian(**(median_options or {})) if median else None
     return model

@@ -107,6 +107,9 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--no-edges", action="store_false", dest="edges",
                    help="skip the final edge propagation on the full-resolution images (FRSNet models; on "
                         "by default: sharper depth edges, docs/predict.md) and return the network's own map")
+    g.add_argument("--no-search", action="store_false", dest="search",
+                   help="skip the final local search (FRSNet models; on by default: each pixel moves by up to "
+                        "3 px where full-resolution patches match better, docs/predict.md)")
     g.add_argument("--no-occlusion-fill", action="store_false", dest="occlusions",
                    help="leave the left border band and the occluded pixels as the network predicts them "
                         "(FRSNet models; by default they take the background's disparity, docs/predict.md)")
@@ -120,11 +123,14 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
 
 def load_options(args) -> dict:
     """``load_model`` keywords for ``--propagate`` (``{"propagate": (6, 3)}``, else the weights' own) and
-    ``--no-edges`` (``{"edges": False}``), ``--no-occlusion-fill`` (``{"occlusions": False}``) and
+    ``--no-edges`` (``{"edges": False}``), ``--no-search`` (``{"search": False}``),
+    ``--no-occlusion-fill`` (``{"occlusions": False}``) and
     ``--no-median`` (``{"median": False}``)."""
     kw = {"propagate": (6, 3)} if getattr(args, "propagate", False) else {}
     if not getattr(args, "edges", True):
         kw["edges"] = False
+    if not getattr(args, "search", True):
+        kw["search"] = False
     if not getattr(args, "occlusions", True):
         kw["occlusions"] = False
     if not getattr(args, "median", True):

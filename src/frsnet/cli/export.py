@@ -19,6 +19,9 @@ def add_parser(sub) -> None:
     p.add_argument("--edges", action="store_true",
                    help="put the final edge propagation that frsnet predict runs into the graph (off by "
                         "default: traced with every pixel scored, it costs ~3x the network, docs/deploy.md)")
+    p.add_argument("--no-search", action="store_false", dest="search",
+                   help="leave the final local search out of the graph (in by default, as frsnet predict runs "
+                        "it: 13 warps and box filters at full resolution, docs/deploy.md)")
     p.set_defaults(func=run)
 
 

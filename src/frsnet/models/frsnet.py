@@ -80,6 +80,9 @@ class FRSNet(nn.Module):
             applied to the final full-resolution map in eval mode only
             (:class:`~frsnet.models.edge_propagation.EdgePropagation`, no parameters; training
             supervises the network's own map). Settable later: ``model.edge_propagation = ...``.
+        local_search: a module ``(disp (B,1,H,W) px, left, right (B,3,H,W) in [0, 1]) -> (B,1,H,W) px``
+            applied after it, in eval mode only (:class:`~frsnet.models.local_search.LocalSearch`: up to
+            ±3 px towards the best-matching full-resolution patches). Settable later.
         occlusion_fill: a module ``(disp (B,1,H,W) px) -> (B,1,H,W) px`` applied after it, in eval mode
             only (:class:`~frsnet.models.occlusion_fill.OcclusionFill`: the left border band and the
             pixels the map itself says are occluded take the background's disparity). Settable later.
@@ -95,7 +98,7 @@ class FRSNet(nn.Module):
                  config: dict | None = None, upsamplers: dict[int, nn.Module] | None = None,
                  propagation: dict[int, nn.Module] | None = None,
                  edge_propagation: nn.Module | None = None, occlusion_fill: nn.Module | None = None,
-                 guided_median: nn.Module | None = None) -> None:
+                 guided_median: nn.Module | None = None, local_search: nn.Module | None = None) -> None:
         super().__init__()
         if not heads:
             raise ValueError("FRSNet needs at least one prediction head")
@@ -118,6 +121,7 @@ class FRSNet(nn.Module):
         self.propagation = nn.ModuleDict({str(s): m for s, m in sorted((propagation or {}).items())}) \
             if propagation else None
         self.edge_propagation = edge_propagation
+        self.local_search = local_search
         self.occlusion_fill = occlusion_fill
         self.guided_median = guided_median
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
@@ -298,11 +302,14 @@ class FRSNet(nn.Module):
         if self.training:
             return [p._replace(disp=p.disp[..., : -(-h // p.factor), : -(-w // p.factor)]) for p in preds]
         final = final[..., :h, :w]
-        if self.edge_propagation is None and self.occlusion_fill is None and self.guided_median is None:
+        if self.edge_propagation is None and self.local_search is None and self.occlusion_fill is None \
+                and self.guided_median is None:
             return final
         views = [x[..., :h, :w] * self.std + self.mean for x in (lp, rp)]  # the input's own pixels, [0, 1]
         if self.edge_propagation is not None:
             final = self.edge_propagation(final, *views)
+        if self.local_search is not None:
+            final = self.local_search(final, *views)
         if self.occlusion_fill is not None:
             final = self.occlusion_fill(final)
         if self.guided_median is not None:

@@ -27,12 +27,12 @@ from frsnet.ops.resample import half_antialiased
 ONE_PASS_MAX_DISP = 64.0
 
 
-POSTPROCESSING = ("edge_propagation", "occlusion_fill", "guided_median")  # FRSNet's eval-only steps on the final map
+POSTPROCESSING = ("edge_propagation", "local_search", "occlusion_fill", "guided_median")  # FRSNet's eval-only steps on the final map
 
 
 @contextmanager
 def without_postprocessing(model: nn.Module | None, names: tuple[str, ...] = POSTPROCESSING):
-    """``model`` with its final edge propagation, occlusion fill and guided median (:data:`POSTPROCESSING`,
+    """``model`` with its final edge propagation, local search, occlusion fill and guided median (:data:`POSTPROCESSING`,
     or the steps ``names``, if any) switched off inside the block and restored after it, error or not: a
     seed pass does not need sharp full-resolution edges. ``None`` or a model without them: nothing to do."""
     saved = {name: getattr(model, name, None) for name in names}
