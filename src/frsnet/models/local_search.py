@@ -41,9 +41,11 @@ SEARCH_MARGIN = 0.05
 
 
 def box_mean(x: Tensor, window: int) -> Tensor:
-    """Mean of ``x (B, C, H, W)`` over ``window × window`` neighbourhoods (edges replicated), same shape."""
+    """Mean of ``x (B, C, H, W)`` over ``window × window`` neighbourhoods (edges replicated), same shape;
+    separable (a row mean, then a column mean)."""
     r = window // 2
-    return F.avg_pool2d(F.pad(x, (r, r, r, r), mode="replicate"), window, stride=1)
+    x = F.avg_pool2d(F.pad(x, (r, r, 0, 0), mode="replicate"), (1, window), stride=1)
+    return F.avg_pool2d(F.pad(x, (0, 0, r, r), mode="replicate"), (window, 1), stride=1)
 
 
 def local_search(disp: Tensor, left: Tensor, right: Tensor, radius: float = SEARCH_RADIUS_PX,
@@ -81,9 +83,9 @@ def local_search(disp: Tensor, left: Tensor, right: Tensor, radius: float = SEAR
     centre = neg
     for i in range(2 * n + 1):
         bw, _ = warp(b, d + (i - n) * step)
-        mb = box_mean(bw, window)
-        vb = (box_mean(bw * bw, window) - mb * mb).clamp(min=0)
-        z = ((box_mean(a * bw, window) - ma * mb) / (va * vb).clamp(min=eps * eps).sqrt()).clamp(-1.0, 1.0)  # no ∞ gradient at 0
+        mb, mbb, mab = box_mean(torch.cat([bw, bw * bw, a * bw], dim=1), window).split(1, dim=1)  # one filter pass
+        vb = (mbb - mb * mb).clamp(min=0)
+        z = ((mab - ma * mb) / (va * vb).clamp(min=eps * eps).sqrt()).clamp(-1.0, 1.0)  # no ∞ gradient at 0
         hi = torch.where(idx == i - 1, z, hi)  # the best so far was the previous offset: z is its right neighbour
         better = z > best
         best, lo = torch.where(better, z, best), torch.where(better, prev, lo)
