@@ -10,7 +10,7 @@ everything, per pair included. Validation only: nothing here trains or tunes per
         --weights r2=runs/campaign_r2b/frsnet_aa_fast.safetensors --variants p1 p2 sgbm6 --json out.json
 
 Variants: ``p1`` one pass; ``p2`` two passes (half-resolution seed at the second-coarsest scale),
-``p3`` three (two passes at half size seed the full-size pass), ``pauto`` two passes or one, as
+``p3`` three (two passes at half size seed the full-size pass: :class:`frsnet.models.passes.ThreePass`), ``pauto`` two passes or one, as
 the half-size pass decides (:class:`frsnet.models.passes.AutoPasses`),
 ``p2s6`` the same seeded at scale 6; ``p2xF`` two passes on inputs up-sampled by F (e.g. ``p2x1.5``:
 does sub-pixel precision scale with resolution?), the map brought back by :func:`resize_disparity`; ``pfitT`` two passes, then again on inputs up-sampled
@@ -78,26 +78,6 @@ def _sgbm_seeded(net, sgbm, init_scale: int):
         return out[0, 0].numpy()
 
     return predict
-
-
-def _three_passes(net):
-    """A pass at 1/4 seeds one at 1/2 (that is, two passes at half size), which seeds the full size."""
-    import torch.nn.functional as F
-
-    from frsnet.models.passes import TwoPass
-    from frsnet.ops.resample import half_antialiased
-
-    class ThreePass(TwoPass):
-        def seed(self, left, right):
-            h, w = left.shape[-2:]
-            m = 4 * int(self.model.pad_multiple)
-            ph, pw = (-h) % m, (-w) % m
-            small = [half_antialiased(F.pad(x, (0, pw, 0, ph), mode="replicate") if ph or pw else x).clamp_(0, 1)
-                     for x in (left, right)]
-            d = TwoPass(self.model).eval()(*small).float()
-            return F.interpolate(d, scale_factor=2.0, mode="bilinear", align_corners=False)[..., :h, :w].mul_(2.0)
-
-    return ThreePass(net).eval()
 
 
 def _upscaled(net, factor: float):
@@ -182,7 +162,7 @@ def main() -> None:
             elif var == "pauto":
                 predict = NetworkPredictor(with_passes(net, "auto"))
             elif var == "p3":
-                predict = NetworkPredictor(_three_passes(net))
+                predict = NetworkPredictor(with_passes(net, 3))
             elif var.startswith("pfit"):
                 predict = NetworkPredictor(_fit_range(with_passes(net, 2, 2.0), float(var[4:])))
             elif var == "p2v":

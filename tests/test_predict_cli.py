@@ -201,6 +201,9 @@ def _bad_cases(tmp_path):
         "init_scale_one_pass": ([lp, rp, "--passes", 1, "--init-scale", 12], "--init-scale needs --passes 2"),
         "seed_and_passes": ([lp, rp, "--seed", "sgbm", "--passes", 2], "exclude each other"),
         "seed_and_auto": ([lp, rp, "--seed", "sgbm", "--passes", "auto"], "exclude each other"),
+        "seed_and_three": ([lp, rp, "--seed", "sgbm", "--passes", 3], "exclude each other"),
+        "three_pass_factor": ([lp, rp, "--passes", 3, "--pass-factor", 3], "--passes 3 halves the pair twice"),
+        "three_onnx": ([lp, rp, "--passes", 3, "--backend", "onnxruntime"], "--passes 3 needs --backend torch"),
         "auto_onnx": ([lp, rp, "--passes", "auto", "--backend", "onnxruntime"], "--passes auto decides per pair"),
         "seed_range_nan": ([lp, rp, "--seed", "sgbm", "--seed-max-disp", "nan"], "--seed-max-disp must be"),
         "min_conf_high": ([lp, rp, "--min-confidence", 1.5], "--min-confidence must be a finite number >= 0"),
@@ -323,10 +326,32 @@ def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
     assert rc == 2 and se.count("\n") == 1 and "seeded iCFR" in se
 
 
-def test_passes_value_outside_1_2_auto_is_a_usage_error(tmp_path, capsys):
+def test_three_passes_run_two_at_half_size_then_the_full_one(tmp_path, capsys, monkeypatch):
+    """``--passes 3``: quarter-size pass, the half-size pass seeded by it, the full-size pass seeded."""
+    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    calls = []
+    orig = net.forward
+
+    def forward(left, right, init_disp=None, init_scale=None):
+        calls.append((tuple(left.shape[-2:]), init_scale))
+        return orig(left, right, init_disp=init_disp, init_scale=init_scale)
+
+    net.forward = forward
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
     lp, rp = make_pair(tmp_path / "in", "p")
-    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", 3], capsys)
-    assert rc == 2 and se.count("\n") == 1 and "choose 1, 2 or auto" in se
+    out = tmp_path / "out"
+    rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 3, "--init-scale", 6], capsys)
+    assert rc == 0, se
+    m4 = 4 * net.pad_multiple  # 40x60 -> 384x384 -> 192x192 (two passes there: 96x96, then 192x192)
+    half = (-(-40 // m4) * m4 // 2, -(-60 // m4) * m4 // 2)
+    assert calls == [((half[0] // 2, half[1] // 2), None), (half, 6), ((40, 60), 6)]
+    assert np.isfinite(read_pfm(out / "p_l_disp.pfm")).all()
+
+
+def test_passes_value_outside_1_2_3_auto_is_a_usage_error(tmp_path, capsys):
+    lp, rp = make_pair(tmp_path / "in", "p")
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", 4], capsys)
+    assert rc == 2 and se.count("\n") == 1 and "choose 1, 2, 3 or auto" in se
     assert nothing_written(tmp_path / "out")
 
 

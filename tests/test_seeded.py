@@ -123,6 +123,34 @@ def test_two_pass_is_the_two_calls():
         TwoPass(model, init_scale=7)
 
 
+def test_three_passes_are_two_passes_at_half_size_seeding_the_full_one():
+    from frsnet.models.passes import ThreePass
+
+    torch.manual_seed(0)
+    model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    with torch.no_grad():
+        model.refinement.stages[-1].final.bias.add_(5.0)
+    left, right = torch.rand(1, 3, 70, 130), torch.rand(1, 3, 70, 130)
+    tp = ThreePass(model, init_scale=12)
+    with torch.no_grad():
+        out = tp(left, right)
+        # the definition: pad to multiples of four times the pad multiple, halve, two passes there,
+        # up-sample exactly 2x (values x2), crop; then the seeded full-resolution pass
+        m4 = 4 * model.pad_multiple
+        ph, pw = (-70) % m4, (-130) % m4
+        small = [F.interpolate(F.pad(x, (0, pw, 0, ph), mode="replicate"), size=((70 + ph) // 2, (130 + pw) // 2),
+                               mode="bilinear", align_corners=False, antialias=True).clamp(0, 1) for x in (left, right)]
+        d = TwoPass(model, factor=2, init_scale=12)(*small)
+        seed = 2 * F.interpolate(d, size=(70 + ph, 130 + pw), mode="bilinear", align_corners=False)[..., :70, :130]
+        ref = model(left, right, init_disp=seed, init_scale=12)
+    assert float(ref.abs().mean()) > 1.0
+    torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-5)
+    assert tp.max_disparity == 4 * model.max_disparity
+    assert isinstance(frsnet.api.with_passes(model, 3), ThreePass)
+    with pytest.raises(ValueError, match="factor 2"):
+        frsnet.api.with_passes(model, 3, factor=3.0)
+
+
 class _Ramp(torch.nn.Module):
     """Stand-in first pass: disparity = its own column index (px of the size it sees)."""
 
@@ -222,7 +250,7 @@ def test_auto_passes_runs_one_pass_where_the_half_pass_stays_within_range(c, pas
         model.calls.clear()
         torch.testing.assert_close(TwoPass(model)(left, right), out)  # what two passes give
     with pytest.raises(ValueError, match="passes"):
-        with_passes(model, 3)
+        with_passes(model, 4)
     with pytest.raises(ValueError, match="one_pass_max"):
         AutoPasses(model, one_pass_max=0.0)
     with pytest.raises(RuntimeError):

@@ -187,19 +187,23 @@ def default_passes(model: nn.Module) -> int | str:
 
 def with_passes(model: nn.Module, passes: int | str = 1, factor: float = 2.0,
                 init_scale: int | None = None) -> nn.Module:
-    """``model`` for ``passes == 1``; for 2, a :class:`~frsnet.models.passes.TwoPass` around it; for
-    ``"auto"``, a :class:`~frsnet.models.passes.AutoPasses` (two passes, or one where the half-size
+    """``model`` for ``passes == 1``; for 2, a :class:`~frsnet.models.passes.TwoPass` around it; for 3, a
+    :class:`~frsnet.models.passes.ThreePass` (``factor`` must be 2); for ``"auto"``, a :class:`~frsnet.models.passes.AutoPasses` (two passes, or one where the half-size
     pass finds no disparity beyond :data:`ONE_PASS_MAX_DISP`)."""
     if passes == 1:
         return model
-    if passes not in (2, "auto"):
-        raise ValueError(f"passes must be 1, 2 or 'auto', got {passes!r}")
+    if passes not in (2, 3, "auto"):
+        raise ValueError(f"passes must be 1, 2, 3 or 'auto', got {passes!r}")
     if not hasattr(model, "reach"):
         raise ValueError(f"two passes need an FRSNet (seeded iCFR); {type(model).__name__} is not one")
-    from .models.passes import AutoPasses, TwoPass
+    from .models.passes import AutoPasses, ThreePass, TwoPass
 
     if passes == "auto":
         return AutoPasses(model, factor=factor, init_scale=init_scale)
+    if passes == 3:
+        if factor != 2.0:
+            raise ValueError(f"three passes halve the pair twice (factor 2), got factor {factor}")
+        return ThreePass(model, init_scale=init_scale)
     return TwoPass(model, factor=factor, init_scale=init_scale)
 
 
@@ -373,7 +377,8 @@ def predict(
         max_side: downscale so the longer side is at most this, predict, scale the disparity back.
         passes: 1, or 2 for a half-resolution pass that seeds the full-resolution one
             (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass;
-            ``"auto"``: the half-resolution pass decides — one full-resolution pass from zero where
+            3: two passes at half resolution seed the full one (:class:`~frsnet.models.passes.ThreePass`,
+            for disparities beyond about 128 px); ``"auto"``: the half-resolution pass decides — one full-resolution pass from zero where
             it finds nothing beyond 64 px, else the seeded one (:class:`~frsnet.models.passes.AutoPasses`;
             pairs predicted in tiles always run two).
             ``None``: :data:`frsnet.registry.DEFAULT_PASSES` for an FRSNet, 1 for other networks,

@@ -163,6 +163,36 @@ class TwoPass(Seeded):
         return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
 
 
+class ThreePass(TwoPass):
+    """Three passes: two passes (:class:`TwoPass`) on the pair at half size seed the full-size pass.
+
+    For scenes beyond what the half-size pass of two was trained to follow (the campaign trains the
+    half-size pass up to 64 px, i.e. 128 px at full resolution): the quarter-size pass sees a quarter
+    of the disparities. The views are padded (bottom/right, replicated) to multiples of four times the
+    pad multiple, so every halving is exact. About 1.1× the time of two passes (the extra pass runs
+    on a sixteenth of the pixels). Same arguments as :class:`TwoPass` at factor 2.
+
+    Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(B, 1, H, W)`` px (eval mode only).
+    """
+
+    def __init__(self, model: nn.Module, init_scale: int | None = None) -> None:
+        super().__init__(model, factor=2.0, init_scale=init_scale)
+
+    @property
+    def max_disparity(self) -> float:
+        return float(self.model.max_disparity) * 4.0
+
+    def seed(self, left: Tensor, right: Tensor) -> Tensor:
+        """``(B, 1, H, W)`` px at full resolution from two passes at half resolution."""
+        h, w = left.shape[-2:]
+        m = int(getattr(self.model, "pad_multiple", 1))
+        views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
+        half = TwoPass(self.model, 2.0, self.init_scale).eval()
+        with without_postprocessing(self.model):  # the seed is resized to a coarse grid anyway
+            d = half(*(half_view(x, 2 * m) for x in views)).float()
+        return upsample_half_seed(d, h, w)
+
+
 class AutoPasses(TwoPass):
     """Two passes, or one where the first says the scene does not need the second.
 
