@@ -365,7 +365,7 @@ def test_max_disp_hint_picks_one_pass_up_to_the_trained_range():
 
     net = create_model("frsnet_aa_tiny")
     assert passes_for_max_disp(net, ONE_PASS_MAX_DISP) == 1 and passes_for_max_disp(net, 10.0) == 1
-    assert passes_for_max_disp(net, ONE_PASS_MAX_DISP + 0.5) == 2
+    assert passes_for_max_disp(net, ONE_PASS_MAX_DISP + 0.5) == DEFAULT_PASSES
     assert passes_for_max_disp(net, None) == DEFAULT_PASSES
     assert passes_for_max_disp(torch.nn.Conv2d(3, 1, 1), 500.0) == 1  # cannot be seeded: always one
     for bad in (0.0, -3.0, float("nan"), float("inf")):
@@ -376,14 +376,14 @@ def test_max_disp_hint_picks_one_pass_up_to_the_trained_range():
 def test_hinted_passes_routes_each_pair_by_its_expected_range(index_root):
     from frsnet.api import passes_for_max_disp
     from frsnet.eval.evaluate import HintedPasses, NetworkPredictor
-    from frsnet.models.passes import TwoPass
+    from frsnet.models.passes import ThreePass
     from frsnet.registry import create_model
 
     root, _ = index_root
     torch.manual_seed(0)
     model = create_model("frsnet_aa_tiny").eval()
-    one, two = NetworkPredictor(model, "cpu", max_side=32), NetworkPredictor(TwoPass(model), "cpu", max_side=32)
-    # full-resolution hint 100 px: 80 px at the prediction size (32 of 40 columns) -> two passes;
+    one, two = NetworkPredictor(model, "cpu", max_side=32), NetworkPredictor(ThreePass(model), "cpu", max_side=32)
+    # full-resolution hint 100 px: 80 px at the prediction size (32 of 40 columns) -> the default three;
     # 70 px -> 56 px -> one pass (the hint is scaled with the image, like SGBM's range)
     hint = {"KITTI": 100.0, "ETH3D": 70.0}
     pred = HintedPasses(one, two, lambda item: hint.get(item["group"], 10.0),
@@ -391,13 +391,15 @@ def test_hinted_passes_routes_each_pair_by_its_expected_range(index_root):
     ds = IndexDataset(root)
     for i in range(len(ds)):
         item = ds[i]
-        want = 2 if item["group"] == "KITTI" else 1
+        want = 3 if item["group"] == "KITTI" else 1
         out = pred(item)
         assert pred.last_passes == want, item["name"]
-        np.testing.assert_array_equal(out, (two if want == 2 else one)(item))
+        np.testing.assert_array_equal(out, (two if want == 3 else one)(item))
 
 
 def test_cli_max_disp_picks_passes_per_pair(index_root, tmp_path):
+    from frsnet.registry import DEFAULT_PASSES
+
     root, _ = index_root
     common = ("--dataset", "index", "--data-root", root, "--model", "frsnet_aa_tiny", "--weights", "none",
               "--device", "cpu", "--max-side", "32")
@@ -409,7 +411,10 @@ def test_cli_max_disp_picks_passes_per_pair(index_root, tmp_path):
     assert str(s["passes"]).startswith("per pair")
     r = _cli(*common, "--max-disp", "200", "-o", tmp_path / "far")
     assert r.returncode == 0, r.stderr
-    assert {row["passes"] for row in csv.DictReader(open(tmp_path / "far" / "per_image.csv"))} == {"2"}
+    assert {row["passes"] for row in csv.DictReader(open(tmp_path / "far" / "per_image.csv"))} == {str(DEFAULT_PASSES)}
+    r = _cli(*common, "--max-disp", "200", "--pass-factor", "3", "-o", tmp_path / "far3")  # three halve by 2 only
+    assert r.returncode == 0, r.stderr
+    assert {row["passes"] for row in csv.DictReader(open(tmp_path / "far3" / "per_image.csv"))} == {"2"}
     r = _cli(*common, "--max-disp", "200", "--passes", "1", "-o", tmp_path / "fixed")  # --passes wins
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "fixed" / "summary.json").read_text())["passes"] == 1

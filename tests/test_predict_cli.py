@@ -536,7 +536,8 @@ def test_max_memory_tiles_a_pair_that_does_not_fit_and_says_so(tmp_path, capsys,
     assert rc == 2 and "--max-memory" in se and len(se.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("hint, extra, calls_expected", [("30", [], 1), ("120", [], 2), ("120", ["--passes", "1"], 1)])
+@pytest.mark.parametrize("hint, extra, calls_expected", [("30", [], 1), ("120", [], 3), ("120", ["--passes", "1"], 1),
+                                                         ("120", ["--passes", "2"], 2)])
 def test_max_disp_hint_picks_the_passes(tmp_path, capsys, monkeypatch, hint, extra, calls_expected):
     net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
     calls = []
@@ -551,7 +552,7 @@ def test_max_disp_hint_picks_the_passes(tmp_path, capsys, monkeypatch, hint, ext
     lp, rp = make_pair(tmp_path / "in", "p")
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--max-disp", hint, *extra], capsys)
     assert rc == 0, se
-    assert len(calls) == calls_expected  # one network call per pass
+    assert len(calls) == calls_expected  # one network call per pass (above 64 px: the default three)
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "bad", "--max-disp", "-4"], capsys)
     assert rc == 2 and "--max-disp" in se and se.count("\n") == 1
 

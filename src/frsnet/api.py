@@ -170,14 +170,14 @@ def passes_for_max_disp(model: nn.Module, max_disp: float | None) -> int:
 
     One pass where ``max_disp <= ONE_PASS_MAX_DISP`` (within what one pass was trained to follow; on
     such scenes it is also the more accurate: devval ETH3D bad-3 2.2 % vs 3.2 % with two passes,
-    docs/predict.md), two above it; :func:`default_passes` when ``max_disp`` is None or the model
-    cannot be seeded.
+    docs/predict.md), :func:`default_passes` above it (three since session 18), and when ``max_disp``
+    is None or the model cannot be seeded.
     """
     if max_disp is None or not hasattr(model, "reach"):
         return default_passes(model)
     if not (math.isfinite(max_disp) and max_disp > 0):
         raise ValueError(f"max_disp must be a positive number of px, got {max_disp}")
-    return 1 if max_disp <= ONE_PASS_MAX_DISP else 2
+    return 1 if max_disp <= ONE_PASS_MAX_DISP else default_passes(model)
 
 
 def default_passes(model: nn.Module) -> int | str:
@@ -242,10 +242,20 @@ def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 1
 def with_options(model: nn.Module, passes: int | None = None, seed: str | None = None, factor: float = 2.0,
                  init_scale: int | None = None, seed_max_disparity: float = 192.0) -> nn.Module:
     """``model`` with the inference options of ``frsnet.predict`` / ``frsnet predict`` applied: a
-    ``seed`` (:func:`with_seed`), else ``passes`` (``None``: :func:`default_passes`; :func:`with_passes`)."""
+    ``seed`` (:func:`with_seed`), else ``passes`` (``None``: :func:`default_passes`, two where ``factor``
+    is not 2; :func:`with_passes`)."""
     if seed:
         return with_seed(model, seed, seed_max_disparity, init_scale)
-    return with_passes(model, default_passes(model) if passes is None else passes, factor, init_scale)
+    return with_passes(model, resolve_passes(model, passes, factor), factor, init_scale)
+
+
+def resolve_passes(model: nn.Module, passes: int | str | None, factor: float = 2.0) -> int | str:
+    """``passes``, or for ``None`` :func:`default_passes` — two where it would be three and the first-pass
+    ``factor`` is not 2 (three passes halve by 2)."""
+    if passes is not None:
+        return passes
+    passes = default_passes(model)
+    return 2 if passes == 3 and factor != 2.0 else passes
 
 
 def resolve_device(device: torch.device | str) -> torch.device:
@@ -402,7 +412,7 @@ def predict(
             ``hybrid_max_disparity`` px. Not with ``seed`` or ``return_confidence``.
         max_disp: the largest disparity you expect, px at the prediction resolution (after
             ``max_side``): with ``passes=None`` it picks the passes (:func:`passes_for_max_disp`: one
-            up to 64 px, else two).
+            up to 64 px, else the default three).
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``

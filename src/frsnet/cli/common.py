@@ -78,8 +78,8 @@ def graph_passes(passes: int | str | None) -> int:
                        "runs a fixed 1 or 2")
     if passes == 3:
         raise CLIError("--passes 3 needs --backend torch; an exported graph runs a fixed 1 or 2")
-    if passes is None:
-        return 2 if DEFAULT_PASSES == "auto" else int(DEFAULT_PASSES)
+    if passes is None:  # a graph runs at most two: a default of 3 or auto becomes 2
+        return 2 if DEFAULT_PASSES in ("auto", 3) else int(DEFAULT_PASSES)
     return int(passes)
 
 

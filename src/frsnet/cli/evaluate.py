@@ -228,7 +228,7 @@ def _build_predictor(args):
         model = load_model(args.model, weights, device, **load_options(args))
     except (OSError, ValueError, KeyError) as exc:
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
-    from frsnet.api import default_passes
+    from frsnet.api import default_passes, resolve_passes
 
     net = wrap_passes(model, args)
     if args.hybrid != "none":
@@ -251,16 +251,17 @@ def _build_predictor(args):
             n = LeftRightCheck(n)
         return NetworkPredictor(n, device, autocast_dtype(args.precision), args.max_side)
 
-    passes = 1 if args.seed_method != "none" else (args.passes or default_passes(model))
+    passes = 1 if args.seed_method != "none" else resolve_passes(model, args.passes, args.pass_factor)
     hinted = (args.max_disp is not None and args.passes is None and args.seed_method == "none"
               and args.hybrid == "none" and hasattr(model, "reach"))
-    if hinted:  # --max-disp picks one pass or two per pair (frsnet.api.passes_for_max_disp)
+    if hinted:  # --max-disp picks one pass or the default passes per pair (frsnet.api.passes_for_max_disp)
         from frsnet.api import passes_for_max_disp, with_passes
         from frsnet.eval.evaluate import HintedPasses
 
-        pred = HintedPasses(predictor(model), predictor(with_passes(model, 2, args.pass_factor, args.init_scale)),
-                            _max_disp_for(args), lambda px: passes_for_max_disp(model, px))
-        passes = "per pair from --max-disp (1 up to 64 px, else 2)"
+        many = default_passes(model) if args.pass_factor == 2.0 else 2  # three passes halve by 2 only
+        pred = HintedPasses(predictor(model), predictor(with_passes(model, many, args.pass_factor, args.init_scale)),
+                            _max_disp_for(args), lambda px: min(passes_for_max_disp(model, px), many))
+        passes = f"per pair from --max-disp (1 up to 64 px, else {many})"
     else:
         pred = predictor(net)
     return pred, {

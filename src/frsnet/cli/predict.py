@@ -266,7 +266,7 @@ def _onnx_model(args, device):
             base = _load_model(args, "cpu")
             if not hasattr(base, "pad_multiple"):
                 raise CLIError(f"--backend {args.backend}: only FRSNet models can be exported")
-            _apply_max_disp_hint(args, base)
+            _apply_max_disp_hint(args, base, most=2)
             tmp = tempfile.TemporaryDirectory(prefix="frsnet_onnx_")
             path = str(Path(tmp.name) / "model.onnx")
             print(f"frsnet: note: exporting {args.model} to ONNX for --backend {args.backend} (save it with "
@@ -300,12 +300,15 @@ def _onnx_model(args, device):
             tmp.cleanup()  # the runtime holds the graph in memory
 
 
-def _apply_max_disp_hint(args, model) -> None:
-    """``--max-disp`` without ``--passes`` (and no ``--seed``): set ``args.passes`` from it."""
+def _apply_max_disp_hint(args, model, most: int | None = None) -> None:
+    """``--max-disp`` without ``--passes`` (and no ``--seed``): set ``args.passes`` from it, at most
+    ``most`` (an exported graph runs two)."""
     if args.max_disp is not None and args.passes is None and args.seed_method == "none":
         from frsnet.api import passes_for_max_disp
 
         args.passes = passes_for_max_disp(model, args.max_disp)
+        if most is not None and isinstance(args.passes, int):
+            args.passes = min(args.passes, most)
 
 
 def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main

@@ -119,13 +119,14 @@ class NetworkPredictor:
 
 
 class HintedPasses:
-    """One pass or two per pair, from the disparity range it is expected to have (``--max-disp``).
+    """One pass or several per pair, from the disparity range it is expected to have (``--max-disp``).
 
     Args:
-        one, two: :class:`NetworkPredictor` of the model alone and of its two passes.
+        one, two: :class:`NetworkPredictor` of the model alone and of its seeded passes (two or three).
         max_disp_for: ``item -> px`` at the pair's full resolution (a fixed hint or the GT maximum,
             the range SGBM is given too).
-        pick: ``px at the prediction resolution -> 1 | 2`` (:func:`frsnet.api.passes_for_max_disp`).
+        pick: ``px at the prediction resolution -> passes`` (:func:`frsnet.api.passes_for_max_disp`):
+            1 runs ``one``, more runs ``two`` (its own number of passes, which ``pick`` should return).
 
     ``last_passes``: the passes used for the last pair (a per-pair report column).
     """
