@@ -103,7 +103,7 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
                         "correct it; implies one network pass")
     g.add_argument("--hybrid", default="none", choices=["none", "sgbm"],
                    help="sgbm: keep OpenCV SGBM's disparity where SGBM passes its own uniqueness and "
-                        "left-right checks, the network's (two passes) everywhere else (docs/predict.md)")
+                        "left-right checks, the network's (the default passes) everywhere else (docs/predict.md)")
     g.add_argument("--propagate", action="store_true",
                    help="candidate propagation instead of bilinear up-sampling at 1/6 and 1/3 (FRSNet-AA "
                         "models): sharper depth edges, about 1.15x the time (docs/foundation.md)")

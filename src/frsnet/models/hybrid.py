@@ -3,7 +3,7 @@
 OpenCV's SGBM in 3-way mode rejects pixels that fail its uniqueness test, its left-right check or
 its speckle filter (about a quarter of devval's pixels: occlusions, textureless and repetitive
 regions); a benchmark fills them row-wise from the background. :class:`SGBMHybrid` keeps SGBM's
-value where it did not reject the pixel and takes the network's (two passes by default) where it did::
+value where it did not reject the pixel and takes the network's (three passes by default) where it did::
 
     out = where(sgbm_rejected, network(left, right), sgbm(left, right))
 

@@ -2,13 +2,13 @@
 
 ::
 
-    d_0 = model(frame 0)                                    # the default inference (two passes)
+    d_0 = model(frame 0)                                    # the default inference (three passes)
     d_t = model(frame t, init_disp=d_{t-1}, init_scale=s)   # the first pass replaced by the last frame
 
 A scene change (a cut, a jump) makes the previous disparity a bad seed, so a frame is seeded only
 when its left image still looks like the previous one: the zero-mean normalised correlation of the two
 grey left images, area-shrunk by 8 (so a pan of a few pixels moves them by less than one), must reach
-``min_similarity``; otherwise the frame is predicted unseeded (``fallback``, by default two passes).
+``min_similarity``; otherwise the frame is predicted unseeded (``fallback``, by default the default passes: three).
 Checking the seed itself (how well the previous disparity matches the new pair) does not work: on
 another scene with disparities of the same range it matches about as well (measured on synthetic
 cuts: 0.50 against 0.52 mean ZNCC).
