@@ -35,7 +35,7 @@ def main() -> None:
     ap.add_argument("--model", default="frsnet_aa_fast")
     ap.add_argument("--weights", default="default")
     ap.add_argument("--scenes", nargs="+", default=["Art", "kitti2015_000000_10"])
-    ap.add_argument("--passes", type=int, nargs="+", default=[2], choices=[1, 2])
+    ap.add_argument("--passes", type=int, nargs="+", default=[3], choices=[1, 2, 3])
     ap.add_argument("--edges", default="both", choices=["on", "off", "both"],
                     help="the network's own map (off), with the final steps (edge propagation, occlusion fill, "
                          "guided median) as frsnet predict runs them (on), or both side by side (default)")
