@@ -102,6 +102,10 @@
 # steps (edge propagation, occlusion fill, guided median: the round-16 soup 17.48 / 7.49 / 2.46 %): step
 # 1100 gave 17.00 / 6.67 / 2.15 % (KITTI D1 below SGBM's 7.02) and is bundled; steps 700 / 900 and three
 # soups were worse on Middlebury (docs/model-card.md, session 16). Next round: data.seed 46, from it, as long.
+# Round 21 (session 17, data.seed 46, runs/r21_a, 1,364 steps): the mean of the start and steps 1050, 1150,
+# 1350 bundled (16.92 / 6.62 / 1.58 %). Round 22 (session 18, data.seed 47, runs/r22_a, 1,401 steps, lr 5e-5,
+# scored with three passes and the local search): the mean of the start and steps 750, 1300 bundled
+# (15.47 / 5.84 / 1.35 %, below SGBM on every family). Next round: data.seed 48, lr 5e-5 (train.lr=5e-5).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -111,7 +115,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 47             # a fresh seed per round: rounds 1-21 used 0-46 (round 20: 45, round 21: 46)
+  seed: 48             # a fresh seed per round: rounds 1-22 used 0-47 (round 21: 46, round 22: 47)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -131,7 +135,7 @@ seeding: {prob: 1.0, source: two_pass}  # every batch as inference's two passes 
 train:
   steps: 500
   batch_size: 4
-  lr: 1.0e-4
+  lr: 5.0e-5          # round 22: the snapshots swung less than at 1e-4 (rounds 15-21)
   milestones: [500]   # constant: round 5's best snapshot came before its first decay
   max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
@@ -148,5 +152,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r22
+out_dir: runs/campaign_r23
 resume: auto
