@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
 import torch
 
-from postprocess_cost import interleaved
+from postprocess_cost import interleaved, motorcycle
 
 
 def main() -> None:
@@ -21,12 +20,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from skimage.data import stereo_motorcycle
-
     from frsnet.api import load_model, with_passes
 
-    left, right, _ = stereo_motorcycle()
-    moto = [torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1)[None].float() / 255 for x in (left, right)]
+    moto = motorcycle()
     g = torch.Generator().manual_seed(0)
     kl = torch.rand(1, 3, 375, 1242, generator=g)
     kitti = [kl, kl.roll(-20, dims=-1)]

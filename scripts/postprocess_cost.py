@@ -29,14 +29,20 @@ def interleaved(fns: list, repeats: int) -> list[float]:
     return [statistics.median(t) for t in times]
 
 
+def motorcycle() -> tuple[torch.Tensor, torch.Tensor]:
+    """scikit-image's Motorcycle pair as ``(1, 3, 500, 741)`` float tensors in [0, 1]."""
+    from skimage.data import stereo_motorcycle
+
+    left, right, _ = stereo_motorcycle()
+    return tuple(torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1)[None].float() / 255 for x in (left, right))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from skimage.data import stereo_motorcycle
-
     from frsnet.api import load_model, with_passes
     from frsnet.models.edge_propagation import propagate_edges
     from frsnet.models.guided_median import guided_median
@@ -44,8 +50,7 @@ def main() -> None:
     from frsnet.models.occlusion_fill import fill_occlusions
     from frsnet.models.passes import POSTPROCESSING
 
-    left, right, _ = stereo_motorcycle()
-    lt, rt = (torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1)[None].float() / 255 for x in (left, right))
+    lt, rt = motorcycle()
     model = load_model()
     steps = {name: getattr(model, name) for name in POSTPROCESSING}  # in the order FRSNet runs them
     run = with_passes(model, 2)

@@ -299,8 +299,8 @@ def test_end_to_end_directory_batch_subprocess(tmp_path):
     assert "2/2 pairs" in r.stdout
 
 
-def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
-    """``--passes 2`` runs a half-size pass, then the full-size pass seeded at --init-scale."""
+def _recording_net(monkeypatch):
+    """``frsnet_aa_fast_tiny`` that records ``(input size, init_scale)`` per call, what ``load_model`` returns."""
     net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
     calls = []
     orig = net.forward
@@ -311,6 +311,12 @@ def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
 
     net.forward = forward
     monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
+    return net, calls
+
+
+def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
+    """``--passes 2`` runs a half-size pass, then the full-size pass seeded at --init-scale."""
+    net, calls = _recording_net(monkeypatch)
     lp, rp = make_pair(tmp_path / "in", "p")
     out = tmp_path / "out"
     rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 2, "--init-scale", 6], capsys)
@@ -328,16 +334,7 @@ def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
 
 def test_three_passes_run_two_at_half_size_then_the_full_one(tmp_path, capsys, monkeypatch):
     """``--passes 3``: quarter-size pass, the half-size pass seeded by it, the full-size pass seeded."""
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
-    calls = []
-    orig = net.forward
-
-    def forward(left, right, init_disp=None, init_scale=None):
-        calls.append((tuple(left.shape[-2:]), init_scale))
-        return orig(left, right, init_disp=init_disp, init_scale=init_scale)
-
-    net.forward = forward
-    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
+    net, calls = _recording_net(monkeypatch)
     lp, rp = make_pair(tmp_path / "in", "p")
     out = tmp_path / "out"
     rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 3, "--init-scale", 6], capsys)

@@ -94,6 +94,20 @@ def test_bad_seeds_are_refused():
         model(left, right, init_disp=torch.full((1, 1, H, W), float("nan")), init_scale=12)
 
 
+def _halved(views, multiple):
+    """The views padded (bottom/right, replicated) to multiples of ``multiple`` and halved (anti-aliased),
+    and the map that turns a disparity on them into the full-size seed (up 2x, values x2, cropped)."""
+    h, w = views[0].shape[-2:]
+    ph, pw = (-h) % multiple, (-w) % multiple
+    small = [F.interpolate(F.pad(x, (0, pw, 0, ph), mode="replicate"), size=((h + ph) // 2, (w + pw) // 2),
+                           mode="bilinear", align_corners=False, antialias=True).clamp(0, 1) for x in views]
+
+    def seed_of(d):
+        return 2 * F.interpolate(d, size=(h + ph, w + pw), mode="bilinear", align_corners=False)[..., :h, :w]
+
+    return small, seed_of
+
+
 def test_two_pass_is_the_two_calls():
     torch.manual_seed(0)
     model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
@@ -105,12 +119,8 @@ def test_two_pass_is_the_two_calls():
         out = tp(left, right)
         # the definition: pad to multiples of twice the pad multiple, halve (anti-aliased), predict,
         # up-sample exactly 2x (values x2), crop; then the seeded full-resolution pass
-        m2 = 2 * model.pad_multiple
-        ph, pw = (-70) % m2, (-130) % m2
-        small = [F.interpolate(F.pad(x, (0, pw, 0, ph), mode="replicate"), size=((70 + ph) // 2, (130 + pw) // 2),
-                               mode="bilinear", align_corners=False, antialias=True).clamp(0, 1) for x in (left, right)]
-        d = model(*small)
-        seed = 2 * F.interpolate(d, size=(70 + ph, 130 + pw), mode="bilinear", align_corners=False)[..., :70, :130]
+        small, seed_of = _halved((left, right), 2 * model.pad_multiple)
+        seed = seed_of(model(*small))
         ref = model(left, right, init_disp=seed, init_scale=12)
     assert float(ref.abs().mean()) > 1.0  # a real signal
     assert out.shape == (1, 1, 70, 130)
@@ -136,12 +146,8 @@ def test_three_passes_are_two_passes_at_half_size_seeding_the_full_one():
         out = tp(left, right)
         # the definition: pad to multiples of four times the pad multiple, halve, two passes there,
         # up-sample exactly 2x (values x2), crop; then the seeded full-resolution pass
-        m4 = 4 * model.pad_multiple
-        ph, pw = (-70) % m4, (-130) % m4
-        small = [F.interpolate(F.pad(x, (0, pw, 0, ph), mode="replicate"), size=((70 + ph) // 2, (130 + pw) // 2),
-                               mode="bilinear", align_corners=False, antialias=True).clamp(0, 1) for x in (left, right)]
-        d = TwoPass(model, factor=2, init_scale=12)(*small)
-        seed = 2 * F.interpolate(d, size=(70 + ph, 130 + pw), mode="bilinear", align_corners=False)[..., :70, :130]
+        small, seed_of = _halved((left, right), 4 * model.pad_multiple)
+        seed = seed_of(TwoPass(model, factor=2, init_scale=12)(*small))
         ref = model(left, right, init_disp=seed, init_scale=12)
     assert float(ref.abs().mean()) > 1.0
     torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-5)

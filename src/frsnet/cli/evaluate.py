@@ -228,7 +228,7 @@ def _build_predictor(args):
         model = load_model(args.model, weights, device, **load_options(args))
     except (OSError, ValueError, KeyError) as exc:
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
-    from frsnet.api import default_passes, resolve_passes
+    from frsnet.api import resolve_passes
 
     net = wrap_passes(model, args)
     if args.hybrid != "none":
@@ -258,7 +258,7 @@ def _build_predictor(args):
         from frsnet.api import passes_for_max_disp, with_passes
         from frsnet.eval.evaluate import HintedPasses
 
-        many = default_passes(model) if args.pass_factor == 2.0 else 2  # three passes halve by 2 only
+        many = resolve_passes(model, None, args.pass_factor)
         pred = HintedPasses(predictor(model), predictor(with_passes(model, many, args.pass_factor, args.init_scale)),
                             _max_disp_for(args), lambda px: min(passes_for_max_disp(model, px), many))
         passes = f"per pair from --max-disp (1 up to 64 px, else {many})"

@@ -69,10 +69,32 @@ def lr_difference(disp_left: Tensor, disp_right: Tensor) -> tuple[Tensor, Tensor
     return torch.where(inside, diff, torch.full_like(diff, float("inf"))), inside
 
 
-def _box(x: Tensor, window: int) -> Tensor:
+def box_replicate(x: Tensor, window: int) -> Tensor:
+    """Mean of ``x (B, C, H, W)`` over ``window × window`` neighbourhoods, edges replicated (unlike
+    :func:`~frsnet.models.propagation.box_mean`, which leaves outside pixels out); separable: a row
+    mean, then a column mean. Same shape."""
     if window <= 1:
         return x
-    return F.avg_pool2d(F.pad(x, [window // 2] * 4, mode="replicate"), window, stride=1)
+    r = window // 2
+    x = F.avg_pool2d(F.pad(x, (r, r, 0, 0), mode="replicate"), (1, window), stride=1)
+    return F.avg_pool2d(F.pad(x, (0, 0, r, r), mode="replicate"), (window, 1), stride=1)
+
+
+def patch_stats(a: Tensor, window: int) -> tuple[Tensor, Tensor]:
+    """Mean and variance of ``a (B, 1, H, W)`` over ``window × window`` patches (:func:`box_replicate`)."""
+    ma = box_replicate(a, window)
+    return ma, (box_replicate(a * a, window) - ma * ma).clamp(min=0)
+
+
+def zncc_patches(a: Tensor, stats: tuple[Tensor, Tensor], b: Tensor, window: int, eps: float = 1e-4) -> Tensor:
+    """ZNCC in [−1, 1] of ``window × window`` patches of ``a`` and ``b`` (both ``(B, 1, H, W)``), given
+    ``stats = patch_stats(a, window)`` (so that many ``b`` can be scored against one ``a``); products whose
+    ``sqrt(var_a · var_b)`` is below ``eps`` are divided by ``eps`` (flat patches score about 0), the floor
+    taken under the root (no infinite gradient there). Returns ``(B, 1, H, W)``."""
+    ma, va = stats
+    mb, mbb, mab = box_replicate(torch.cat([b, b * b, a * b], dim=1), window).split(1, dim=1)  # one filter pass
+    vb = (mbb - mb * mb).clamp(min=0)
+    return ((mab - ma * mb) / (va * vb).clamp(min=eps * eps).sqrt()).clamp(-1.0, 1.0)
 
 
 def photometric_error(left: Tensor, right: Tensor, disp: Tensor, window: int = 5) -> Tensor:
@@ -85,7 +107,7 @@ def photometric_error(left: Tensor, right: Tensor, disp: Tensor, window: int = 5
     warped, inside = warp(right.float(), disp.float())
     err = (left.float() - warped).abs().mean(dim=1, keepdim=True)
     err = torch.where(inside > 0.5, err, torch.ones_like(err))
-    return _box(err, window)
+    return box_replicate(err, window)
 
 
 def zncc(left: Tensor, right: Tensor, disp: Tensor, window: int = 7, eps: float = 1e-4) -> Tensor:
@@ -96,11 +118,7 @@ def zncc(left: Tensor, right: Tensor, disp: Tensor, window: int = 7, eps: float 
     """
     a = left.float().mean(dim=1, keepdim=True)
     b, _ = warp(right.float().mean(dim=1, keepdim=True), disp.float())
-    ma, mb = _box(a, window), _box(b, window)
-    va = (_box(a * a, window) - ma * ma).clamp(min=0)
-    vb = (_box(b * b, window) - mb * mb).clamp(min=0)
-    cov = _box(a * b, window) - ma * mb
-    return (cov / (va * vb).sqrt().clamp(min=eps)).clamp(-1.0, 1.0)
+    return zncc_patches(a, patch_stats(a, window), b, window, eps)
 
 
 def peak_mass(logits: Tensor, radius: int = 1) -> Tensor:

@@ -25,10 +25,11 @@ chosen offset's parabola and the warp's bilinear weights, not through the choice
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from frsnet.ops.warp import warp
+
+from .confidence import patch_stats, zncc_patches
 
 SEARCH_RADIUS_PX = 3.0
 """Largest offset tried on either side of the network's disparity, px at full resolution."""
@@ -40,12 +41,11 @@ SEARCH_MARGIN = 0.05
 """Correlation by which another offset must beat the network's own (offset 0) to replace it."""
 
 
-def box_mean(x: Tensor, window: int) -> Tensor:
-    """Mean of ``x (B, C, H, W)`` over ``window × window`` neighbourhoods (edges replicated), same shape;
-    separable (a row mean, then a column mean)."""
-    r = window // 2
-    x = F.avg_pool2d(F.pad(x, (r, r, 0, 0), mode="replicate"), (1, window), stride=1)
-    return F.avg_pool2d(F.pad(x, (0, 0, r, r), mode="replicate"), (window, 1), stride=1)
+def check_settings(radius: float, step: float, window: int, margin: float) -> None:
+    """ValueError unless ``radius >= 0``, ``step > 0``, ``window`` odd and ``>= 1`` and ``margin >= 0``."""
+    if not (radius >= 0 and step > 0 and window >= 1 and window % 2 == 1 and margin >= 0):
+        raise ValueError(f"local search needs radius >= 0, step > 0, an odd window >= 1 and margin >= 0, got "
+                         f"radius={radius}, step={step}, window={window}, margin={margin}")
 
 
 def local_search(disp: Tensor, left: Tensor, right: Tensor, radius: float = SEARCH_RADIUS_PX,
@@ -67,15 +67,12 @@ def local_search(disp: Tensor, left: Tensor, right: Tensor, radius: float = SEAR
             or left.shape[0] != disp.shape[0]:
         raise ValueError(f"local_search expects disp (B, 1, H, W) and left, right (B, C, H, W) of its size, got "
                          f"{tuple(disp.shape)}, {tuple(left.shape)} and {tuple(right.shape)}")
-    if not (radius >= 0 and step > 0 and window >= 1 and window % 2 == 1 and margin >= 0):
-        raise ValueError(f"local_search needs radius >= 0, step > 0, an odd window >= 1 and margin >= 0, got "
-                         f"radius={radius}, step={step}, window={window}, margin={margin}")
+    check_settings(radius, step, window, margin)
     dtype = torch.promote_types(disp.dtype, torch.float32)  # float32, or float64 kept (the tests' loops)
     d = disp.to(dtype)
     a = left.to(dtype).mean(dim=1, keepdim=True)
     b = right.to(dtype).mean(dim=1, keepdim=True)
-    ma = box_mean(a, window)
-    va = (box_mean(a * a, window) - ma * ma).clamp(min=0)
+    stats = patch_stats(a, window)  # the left patches' mean and variance, once for every offset
     n = int(round(radius / step))
     neg = torch.full_like(d, -2.0)  # below any correlation
     best, lo, hi, prev = neg, neg, neg, neg
@@ -83,9 +80,7 @@ def local_search(disp: Tensor, left: Tensor, right: Tensor, radius: float = SEAR
     centre = neg
     for i in range(2 * n + 1):
         bw, _ = warp(b, d + (i - n) * step)
-        mb, mbb, mab = box_mean(torch.cat([bw, bw * bw, a * bw], dim=1), window).split(1, dim=1)  # one filter pass
-        vb = (mbb - mb * mb).clamp(min=0)
-        z = ((mab - ma * mb) / (va * vb).clamp(min=eps * eps).sqrt()).clamp(-1.0, 1.0)  # no ∞ gradient at 0
+        z = zncc_patches(a, stats, bw, window, eps)
         hi = torch.where(idx == i - 1, z, hi)  # the best so far was the previous offset: z is its right neighbour
         better = z > best
         best, lo = torch.where(better, z, best), torch.where(better, prev, lo)
@@ -109,9 +104,7 @@ class LocalSearch(nn.Module):
     def __init__(self, radius: float = SEARCH_RADIUS_PX, step: float = SEARCH_STEP_PX, window: int = SEARCH_WINDOW,
                  margin: float = SEARCH_MARGIN) -> None:
         super().__init__()
-        if not (radius >= 0 and step > 0 and window >= 1 and window % 2 == 1 and margin >= 0):
-            raise ValueError(f"local search needs radius >= 0, step > 0, an odd window >= 1 and margin >= 0, got "
-                             f"radius={radius}, step={step}, window={window}, margin={margin}")
+        check_settings(radius, step, window, margin)
         self.radius, self.step, self.window, self.margin = float(radius), float(step), int(window), float(margin)
 
     def forward(self, disp: Tensor, left: Tensor, right: Tensor) -> Tensor:
