@@ -45,8 +45,14 @@ def visible_mask(disp_left: np.ndarray, ids_left: np.ndarray, ids_right: np.ndar
     return inside & same
 
 
-def photometric(rng: np.random.Generator, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Independent per-view gain/bias/gamma, Gaussian noise and (sometimes) slight blur."""
+def photometric(rng: np.random.Generator, left: np.ndarray, right: np.ndarray,
+                noise_rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Independent per-view gain/bias/gamma, Gaussian noise and (sometimes) slight blur.
+
+    ``noise_rng``: where the noise itself is drawn (default ``rng``). A video passes the same
+    ``rng`` state for every frame (one camera: fixed gains) and a fresh ``noise_rng`` per frame.
+    """
+    noise_rng = rng if noise_rng is None else noise_rng
     out = []
     for img in (left, right):
         gain = rng.uniform(0.8, 1.2) * rng.uniform(0.95, 1.05, 3)
@@ -56,7 +62,7 @@ def photometric(rng: np.random.Generator, left: np.ndarray, right: np.ndarray) -
             img = _box_blur(img, 1) * 0.5 + img * 0.5
         # uniform noise with the variance of N(0, sigma^2): cheaper to draw than Gaussian noise
         sigma = rng.uniform(0.0, 0.02)
-        img = img + (rng.random(img.shape, dtype=np.float32) - np.float32(0.5)) * np.float32(sigma * 12 ** 0.5)
+        img = img + (noise_rng.random(img.shape, dtype=np.float32) - np.float32(0.5)) * np.float32(sigma * 12 ** 0.5)
         out.append(np.clip(img, 0, 1).astype(np.float32))
     return out[0], out[1]
 
