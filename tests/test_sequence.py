@@ -81,7 +81,7 @@ def test_frames_are_seeded_until_a_scene_change():
     b = pan_sequence(_big(5), 2, (64, 100), (0, 4))
     frames = a + b  # a cut between frame 2 and frame 3
     oracle = Oracle(frames)
-    seq = SequencePredictor(oracle)
+    seq = SequencePredictor(oracle, seed=True)
     flags = []
     for f in frames:
         d = seq(_t(f.left), _t(f.right))
@@ -112,7 +112,13 @@ def test_cli_sequence_writes_one_output_per_frame_in_order(tmp_path, capsys):
     so = capsys.readouterr().out
     assert rc == 0
     assert sorted(p.name for p in out.glob("*_disp.pfm")) == [f"{i:04d}_disp.pfm" for i in range(4)]
-    assert "of 4 frames seeded by the previous one" in so
+    assert "3 of 4 frames filtered with the previous one" in so
+    rc = main(["predict", str(tmp_path / "L"), str(tmp_path / "R"), "-o", str(tmp_path / "s"), "--sequence",
+               "--sequence-seed", "--model", "frsnet_aa_tiny", "--weights", "none", "--device", "cpu"])
+    assert rc == 0 and "3 of 4 frames seeded by the previous one" in capsys.readouterr().out
+    assert len(list((tmp_path / "s").glob("*_disp.pfm"))) == 4
+    rc = main(["predict", str(tmp_path / "L"), str(tmp_path / "R"), "-o", str(tmp_path / "y"), "--no-temporal-filter"])
+    assert rc == 2 and "need --sequence" in capsys.readouterr().err
     rc = main(["predict", str(tmp_path / "L"), str(tmp_path / "R"), "-o", str(tmp_path / "x"), "--sequence",
                "--seed", "sgbm"])
     assert rc == 2 and "--sequence seeds every frame" in capsys.readouterr().err
@@ -131,3 +137,71 @@ def test_frame_similarity_against_loops():
     assert frame_similarity(a, a) == pytest.approx(1.0, abs=1e-6)
     assert frame_similarity(a, 1 - a) == pytest.approx(-1.0, abs=1e-6)
     assert frame_similarity(torch.zeros(1, 3, 16, 16), a[..., :16, :16]) == 0.0
+
+
+def test_shifted_layer_renders_the_layer_moved():
+    from frsnet.data.synthetic.scenes import _SCENES, render_layers
+    from frsnet.data.synthetic.sequence import shifted_layer
+
+    layers = _SCENES["random"](np.random.default_rng(2), 60, 90, 20.0, [])
+    moved = [shifted_layer(layer, 3.0, 2.0, 0.0) for layer in layers]
+    for view in ("left", "right"):
+        a, da, _ = render_layers(layers, 60, 90, view)
+        b, db, _ = render_layers(moved, 60, 90, view)
+        np.testing.assert_allclose(b[2:, 3:], a[:-2, :-3], atol=1e-4)  # b[v, u] = a[v - 2, u - 3]
+        np.testing.assert_allclose(db[2:, 3:], da[:-2, :-3], atol=1e-4)
+    up = [shifted_layer(layer, 0.0, 0.0, 1.5) for layer in layers]  # moved in depth: every disparity + 1.5
+    _, du, _ = render_layers(up, 60, 90, "left")
+    _, d0, _ = render_layers(layers, 60, 90, "left")
+    np.testing.assert_allclose(du, d0 + 1.5, atol=1e-4)
+
+
+def test_layer_sequence_static_layers_follow_the_pan_and_movers_move():
+    from frsnet.data.synthetic.sequence import layer_sequence
+
+    step = (1, 5)
+    frames = layer_sequence(np.random.default_rng(3), 4, (64, 100), step, 30.0, moving=2, speed=3.0,
+                            photometric_noise=False)
+    assert len(frames) == 4 and frames[0].sample.left.shape == (64, 100, 3)
+    moved_any = False
+    for t in range(1, 4):
+        prev, cur = frames[t - 1], frames[t]
+        d_prev, seen = aligned_previous(prev.sample.disp, step)
+        s_prev, _ = aligned_previous(prev.static.astype(np.float32), step)
+        static = seen & cur.static & (s_prev > 0.5)
+        assert 0.5 < static.mean() < 1.0
+        np.testing.assert_allclose(d_prev[static], cur.sample.disp[static], atol=1e-4)  # the pan alone
+        img, _ = aligned_previous(prev.sample.left[..., 0], step)
+        np.testing.assert_allclose(img[static], cur.sample.left[..., 0][static], atol=1e-4)
+        moved_any |= bool((np.abs(d_prev - cur.sample.disp)[seen & ~static] > 0.01).any())
+        f = cur.sample  # every frame an exact stereo pair: the right view at x - d shows the left pixel
+        vs, us = np.nonzero(f.noc & (np.abs(f.disp - np.round(f.disp)) < 1e-4))
+        for v, u in list(zip(vs, us))[::97][:20]:
+            d = int(round(float(f.disp[v, u])))
+            if u - d >= 0:
+                np.testing.assert_allclose(f.right[v, u - d], f.left[v, u], atol=1e-3)
+    assert moved_any
+    with pytest.raises(ValueError, match="scene"):
+        layer_sequence(np.random.default_rng(0), 2, (32, 32), (0, 1), 10.0, scene="nope")
+    noisy = layer_sequence(np.random.default_rng(3), 2, (64, 100), step, 30.0, moving=2, speed=3.0)
+    # one camera: the same gains in every frame, so the static pixels differ only by the sensor noise
+    a, seen = aligned_previous(noisy[0].sample.left[..., 0], step)
+    s_prev, _ = aligned_previous(noisy[0].static.astype(np.float32), step)
+    m = seen & noisy[1].static & (s_prev > 0.5)
+    assert abs(float((a - noisy[1].sample.left[..., 0])[m].mean())) < 0.01
+
+
+def test_sequence_filter_and_unseeded_frames():
+    frames = pan_sequence(_big(0), 4, (64, 100), (1, 4))
+    oracle = Oracle(frames)
+    seq = SequencePredictor(oracle, seed=True)  # the filter is on by default: the ground truth stays what it is
+    for f in frames:
+        d = seq(_t(f.left), _t(f.right))
+        np.testing.assert_allclose(d[0, 0].numpy(), f.disp, atol=1e-4)
+    assert seq.last_shift == pytest.approx((1.0, 4.0), abs=0.05) and seq.last_filtered > 0.5
+    oracle.seeded.clear()
+    plain = SequencePredictor(oracle, seed=False, temporal=False)
+    for f in frames:
+        plain(_t(f.left), _t(f.right))
+    assert oracle.seeded == [False] * 4 and plain.last_linked and not plain.last_seeded
+    assert plain.last_filtered == 0.0

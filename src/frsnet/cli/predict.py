@@ -19,8 +19,10 @@ every output (disparity, colour preview, depth, point cloud); docs/confidence.md
 confidence is made of and how well it ranks errors.
 
 ``--sequence``: the pairs are the frames of a video in order (two folders sorted by name, or a pair
-list); each frame's iCFR loop is seeded by the previous frame's disparity, with an unseeded pass on the
-first frame, after a scene change and after a failed frame (``frsnet.models.sequence``).
+list); each frame's disparity goes through a temporal filter with the previous frame's, moved by the
+frames' estimated pan (``frsnet.models.temporal``); ``--sequence-seed`` also seeds each frame's iCFR
+loop from it (one pass a frame); nothing is carried over the first frame, a scene change or a failed
+frame (``frsnet.models.sequence``); ``--no-temporal-filter`` turns the filter off.
 
 ``--skip-existing`` leaves out the pairs whose outputs all exist already, so a stopped batch resumes.
 Launched by ``torchrun --nproc_per_node N -m frsnet.cli.main predict ...`` (one or several nodes, the
@@ -93,8 +95,13 @@ def add_parser(sub) -> None:
     p.add_argument("--skip-existing", action="store_true",
                    help="leave out pairs whose output files all exist (resume a stopped batch)")
     p.add_argument("--sequence", action="store_true",
-                   help="the pairs are the frames of a video, in order: each frame is seeded by the previous "
-                        "frame's disparity (an unseeded pass on the first frame and after a scene change)")
+                   help="the pairs are the frames of a video, in order: each frame's disparity is filtered with "
+                        "the previous frame's, moved by the estimated pan (nothing is carried over a scene change)")
+    p.add_argument("--sequence-seed", action="store_true",
+                   help="with --sequence: also seed each frame's iCFR loop from the previous frame (one pass a "
+                        "frame: about 1.3x faster, can drift on long videos)")
+    p.add_argument("--no-temporal-filter", action="store_true",
+                   help="with --sequence: no temporal filter (each frame as predicted)")
     add_model_options(p)
     add_device_options(p)
     add_resize_options(p)
@@ -351,6 +358,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                                   or args.backend != "torch" or args.lr_check):
         raise CLIError("--hybrid sgbm runs with --backend torch, without --sequence, --lr-check and a confidence "
                        "(--confidence / --min-confidence)")
+    if (args.sequence_seed or args.no_temporal_filter) and not args.sequence:
+        raise CLIError("--sequence-seed and --no-temporal-filter need --sequence")
     if args.sequence and (args.seed_method != "none" or args.lr_check):
         raise CLIError("--sequence seeds every frame from the previous one: it excludes --seed and --lr-check")
     if args.sequence and info.enabled:
@@ -421,7 +430,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             from frsnet.models.sequence import SequencePredictor
 
             try:
-                model = seq = SequencePredictor(base, fallback=model)
+                model = seq = SequencePredictor(base, fallback=model, seed=args.sequence_seed,
+                                                temporal=not args.no_temporal_filter)
             except ValueError as exc:
                 raise CLIError(f"--sequence: {exc}") from None
         if model is not None and (args.confidence or args.min_confidence is not None):
@@ -447,7 +457,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                     seq.reset()  # the next frame starts unseeded
                 continue
             if seq is not None:
-                seeded += bool(seq.last_seeded)
+                seeded += bool(seq.last_linked)
             written += 1
             clipped += clip
             vmaxes.append(vmax)
@@ -481,7 +491,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if skipped:
         summary += f"; {skipped} skipped (outputs exist)"
     if args.sequence:
-        summary += f"; {seeded} of {written} frames seeded by the previous one"
+        how = "seeded by" if args.sequence_seed else ("filtered with" if not args.no_temporal_filter else "after")
+        summary += f"; {seeded} of {written} frames {how} the previous one"
     if info.enabled:
         summary += f"; {info.world_size} ranks"
     if failures:
