@@ -12,6 +12,7 @@ from frsnet.models.confidence import (
     peak_mass,
     photometric_error,
     right_disparity,
+    rival_zncc,
     zncc,
 )
 
@@ -95,6 +96,41 @@ def test_zncc_matches_loops_and_flat_patches_score_zero():
     assert torch.all(same[..., 3:-3, 3:-3] > 0.99)
     flat = zncc(torch.full((1, 3, 9, 9), 0.5), torch.full((1, 3, 9, 9), 0.5), torch.zeros(1, 1, 9, 9))
     assert torch.all(flat.abs() < 1e-3)
+
+
+def test_rival_zncc_matches_loops():
+    h, w, win = 6, 14, 3
+    torch.manual_seed(3)
+    left, right = torch.rand(1, 3, h, w, dtype=torch.float64), torch.rand(1, 3, h, w, dtype=torch.float64)
+    disp = torch.rand(1, 1, h, w, dtype=torch.float64) * 6
+    out = rival_zncc(left, right, disp, exclude=1.5, window=win, max_disp=7)
+    a = left.mean(1)[0].tolist()
+    b = right.mean(1)[0].tolist()
+    for y in range(h):
+        for x in range(w):
+            best = -1.0
+            for k in range(8):
+                if abs(float(disp[0, 0, y, x]) - k) <= 1.5:
+                    continue
+                bk = [[row[max(u - k, 0)] for u in range(w)] for row in b]  # right shifted by k, edge replicated
+                ma, mb = _box_ref(a, y, x, win), _box_ref(bk, y, x, win)
+                va = _box_ref([[v * v for v in r] for r in a], y, x, win) - ma * ma
+                vb = _box_ref([[v * v for v in r] for r in bk], y, x, win) - mb * mb
+                cov = _box_ref([[p * q for p, q in zip(ra, rb)] for ra, rb in zip(a, bk)], y, x, win) - ma * mb
+                best = max(best, max(-1, min(1, cov / max(math.sqrt(max(va, 0) * max(vb, 0)), 1e-4))))
+            assert float(out[0, 0, y, x]) == pytest.approx(best, abs=1e-9)
+    # a texture repeated every 4 px: another disparity matches as well as the true one (ambiguous)
+    base = torch.rand(1, 3, 16, 4).repeat(1, 1, 1, 8)
+    shifted = torch.roll(base, -2, dims=-1)  # right[x] = left[x + 2]: true disparity 2 (and 6, 10, ...)
+    d = torch.full((1, 1, 16, 32), 2.0)
+    rival = rival_zncc(base, shifted, d)
+    own = zncc(base, shifted, d)
+    inner = (slice(None), slice(None), slice(3, -3), slice(16, -3))
+    assert torch.all(rival[inner] > own[inner] - 1e-4)
+    unique = torch.rand(1, 3, 16, 32)
+    rival_u = rival_zncc(unique, torch.roll(unique, -2, dims=-1), d)
+    own_u = zncc(unique, torch.roll(unique, -2, dims=-1), d)
+    assert float((own_u[inner] - rival_u[inner]).mean()) > 0.3
 
 
 def test_peak_mass_matches_loops():

@@ -121,6 +121,34 @@ def zncc(left: Tensor, right: Tensor, disp: Tensor, window: int = 7, eps: float 
     return zncc_patches(a, patch_stats(a, window), b, window, eps)
 
 
+def rival_zncc(left: Tensor, right: Tensor, disp: Tensor, exclude: float = 1.5, window: int = 7,
+               eps: float = 1e-4, max_disp: int | None = None) -> Tensor:
+    """The best ZNCC of any *other* disparity: ``max_k z_k(x)`` over the integers ``k = 0 … max_disp``
+    with ``|k − disp(x)| > exclude`` px (the estimate's own peak left out), ``z_k`` the ZNCC of grey
+    ``window × window`` patches of ``left`` and of ``right`` shifted by ``k`` (columns beyond the
+    border replicated). ``−1`` where no candidate remains.
+
+    With :func:`zncc` at the estimate it is SGBM's uniqueness test in correlation form: a disparity
+    that another one matches as well is ambiguous (a repeated or flat texture, or a wrong surface).
+    Args: ``left, right (B, 3, H, W)`` in [0, 1], ``disp (B, 1, H, W)`` px; ``max_disp`` default: the
+    largest of ``disp`` + 8. Cost: one ZNCC per candidate (no warps). Returns ``(B, 1, H, W)``.
+    """
+    dtype = torch.promote_types(disp.dtype, torch.float32)  # float32, or float64 kept (the tests' loops)
+    a = left.to(dtype).mean(dim=1, keepdim=True)
+    b = right.to(dtype).mean(dim=1, keepdim=True)
+    d = disp.to(dtype)
+    w = a.shape[-1]
+    top = int(torch.ceil(d.max()).item()) + 8 if max_disp is None else int(max_disp)
+    top = max(0, min(top, w - 1))
+    stats = patch_stats(a, window)
+    best = torch.full_like(d, -1.0)
+    for k in range(top + 1):
+        bk = F.pad(b[..., : w - k], (k, 0, 0, 0), mode="replicate") if k else b  # bk[x] = b[x - k]
+        z = zncc_patches(a, stats, bk, window, eps)
+        best = torch.where((d - k).abs() > exclude, torch.maximum(best, z), best)
+    return best
+
+
 def peak_mass(logits: Tensor, radius: int = 1) -> Tensor:
     """Probability within ``±radius`` hypotheses of the mode of ``softmax(logits)``: ``(B, 1, h, w)``
     in ``(0, 1]``.
