@@ -105,7 +105,9 @@
 # Round 21 (session 17, data.seed 46, runs/r21_a, 1,364 steps): the mean of the start and steps 1050, 1150,
 # 1350 bundled (16.92 / 6.62 / 1.58 %). Round 22 (session 18, data.seed 47, runs/r22_a, 1,401 steps, lr 5e-5,
 # scored with three passes and the local search): the mean of the start and steps 750, 1300 bundled
-# (15.47 / 5.84 / 1.35 %, below SGBM on every family). Next round: data.seed 48, lr 5e-5 (train.lr=5e-5).
+# (15.47 / 5.84 / 1.35 %, below SGBM on every family). Round 23 (session 19, data.seed 48, lr 5e-5,
+# runs/r23_a, 1,404 steps): no snapshot or soup improved Middlebury and KITTI together (best: step 1400,
+# 15.44 / 6.10 / 1.17 %), not bundled (docs/model-card.md, session 19). Next round: data.seed 49, lr 2.5e-5.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -115,7 +117,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 48             # a fresh seed per round: rounds 1-22 used 0-47 (round 21: 46, round 22: 47)
+  seed: 49             # a fresh seed per round: rounds 1-23 used 0-48 (round 22: 47, round 23: 48)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -135,7 +137,7 @@ seeding: {prob: 1.0, source: two_pass}  # every batch as inference's two passes 
 train:
   steps: 500
   batch_size: 4
-  lr: 5.0e-5          # round 22: the snapshots swung less than at 1e-4 (rounds 15-21)
+  lr: 2.5e-5          # round 24; rounds 22-23 ran 5e-5 (steadier than 1e-4, rounds 15-21; round 23 gained nothing)
   milestones: [500]   # constant: round 5's best snapshot came before its first decay
   max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
@@ -152,5 +154,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r23
+out_dir: runs/campaign_r24
 resume: auto
