@@ -75,8 +75,15 @@ def main() -> None:
             scene = "random" if args.scene == "layers" else args.scene
             frames += [(s, f.sample, f.static) for f in layer_sequence(rng, args.frames, (h, w), (dy, dx), args.max_disp,
                                                                       scene=scene, moving=args.moving)]
-    settings = {k: v for k, v in (("alpha", args.alpha), ("delta", args.delta), ("tau", args.tau),
-                                                   ("margin", args.margin)) if v is not None}
+    settings = {k: v for k, v in (("alpha", args.alpha), ("delta", args.delta), ("tau", args.tau), ("margin", args.margin))
+                if v is not None}
+    masks = {}  # frame index -> non-occluded pixels static in it and in the frame before (moved by the pan)
+    for i in range(1, len(frames)):
+        if frames[i][0] == frames[i - 1][0]:
+            prev_static, seen = aligned_previous(frames[i - 1][2].astype(np.float32), (dy, dx))
+            masks[i] = frames[i][1].noc & frames[i][2] & (prev_static > 0.5) & seen
+    samples = [f for _s, f, _st in frames]
+    cuts = [i for i in range(1, len(frames)) if frames[i][0] != frames[i - 1][0]]
     results = {}
     for mode in args.modes:
         seq = None
@@ -96,18 +103,10 @@ def main() -> None:
             if seq is not None and seq.last_shift is not None:
                 shifts.append([round(v, 3) for v in seq.last_shift])
                 kept.append(seq.last_filtered)
-        samples = [f for _s, f, _st in frames]
         epe = [float(np.abs(p - f.disp).mean()) for p, f in zip(preds, samples)]
         bad = [float((np.abs(p - f.disp) > 3).mean() * 100) for p, f in zip(preds, samples)]
-
-        def mask(i):  # non-occluded, static in both frames (moved by the pan)
-            prev_static, seen = aligned_previous(frames[i - 1][2].astype(np.float32), (dy, dx))
-            return frames[i][1].noc & frames[i][2] & (prev_static > 0.5) & seen
-
-        pairs = [i for i in range(1, len(frames)) if frames[i][0] == frames[i - 1][0]]
-        tinc = [temporal_inconsistency(preds[i - 1], preds[i], (dy, dx), mask(i)) for i in pairs]
-        gt_tinc = [temporal_inconsistency(frames[i - 1][1].disp, frames[i][1].disp, (dy, dx), mask(i)) for i in pairs]
-        cuts = [i for i in range(1, len(frames)) if frames[i][0] != frames[i - 1][0]]
+        tinc = [temporal_inconsistency(preds[i - 1], preds[i], (dy, dx), m) for i, m in masks.items()]
+        gt_tinc = [temporal_inconsistency(frames[i - 1][1].disp, frames[i][1].disp, (dy, dx), m) for i, m in masks.items()]
         drift = [float((p - f.disp).mean()) for p, f in zip(preds, samples)]
         results[mode] = {"mean_signed_error_per_frame": [round(x, 2) for x in drift], "epe": float(np.mean(epe)), "bad3": float(np.mean(bad)),
                          "temporal_inconsistency": float(np.mean(tinc)),

@@ -1,7 +1,7 @@
 """What linking video frames costs beside the network: the motion estimate, moving the previous frame
 and the temporal filter (``frsnet.models.temporal``), against the default inference of one frame.
 
-Times (medians of ``--repeats`` runs, in turn) at 320x512 (the video probe), KITTI 384x1248 and HD
+Times (medians of ``--repeats`` runs after a warm-up, in turn) at 320x512 (the video probe), KITTI 384x1248 and HD
 1080x1920 on a synthetic panning pair; the network (the default three passes and final steps of the
 bundled ``frsnet_aa_fast``) at KITTI size only.
 
@@ -10,8 +10,6 @@ bundled ``frsnet_aa_fast``) at KITTI size only.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 import torch
@@ -22,18 +20,11 @@ from frsnet.data.synthetic.sequence import pan_sequence
 from frsnet.models.temporal import TemporalFilter, estimate_shift, shift_map
 from frsnet.registry import DEFAULT_PASSES
 
+from postprocess_cost import interleaved  # scripts/ is on the path when run as a script
+
 
 def to_t(img: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1)))[None]
-
-
-def median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -57,13 +48,11 @@ def main() -> None:
             return flt(disp, lb, rb, p, pl, seen)
 
         with torch.inference_mode():
-            t_shift = median_time(lambda: estimate_shift(la, lb), args.repeats)
-            t_link = median_time(link, args.repeats)
+            t_shift, t_link = interleaved([lambda: estimate_shift(la, lb), link], args.repeats)
             line = f"{h}x{w}: motion estimate {t_shift:.3f} s, motion + moving + filter {t_link:.3f} s"
             if (h, w) == (384, 1248):
                 net = with_passes(load_model("frsnet_aa_fast", "default"), DEFAULT_PASSES)
-                net(lb, rb)  # warm-up
-                t_net = median_time(lambda: net(lb, rb), max(1, args.repeats // 2))
+                (t_net,) = interleaved([lambda: net(lb, rb)], max(1, args.repeats // 2))
                 line += f"; the default inference {t_net:.3f} s (linking: {t_link / t_net * 100:.1f} % of it)"
         print(line, flush=True)
 

@@ -35,9 +35,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from frsnet.ops.warp import warp
-
-from .confidence import box_replicate, patch_stats, zncc_patches
+from .confidence import box_replicate, zncc
 from .local_search import SEARCH_MARGIN, SEARCH_WINDOW
 
 
@@ -171,10 +169,9 @@ class TemporalFilter:
         return seen & (box_replicate((grey(left) - grey(prev_left)).abs(), self.window) <= self.tau)
 
     def score(self, disp: Tensor, left: Tensor, right: Tensor) -> Tensor:
-        """ZNCC in [−1, 1] of the left patches and the right image warped by ``disp``, ``(1, 1, H, W)``."""
-        a, b = grey(left), grey(right)
-        bw, _ = warp(b, disp.float())
-        return zncc_patches(a, patch_stats(a, self.window_zncc), bw, self.window_zncc)
+        """ZNCC in [−1, 1] of the left patches and the right image warped by ``disp``, ``(1, 1, H, W)``
+        (:func:`~frsnet.models.confidence.zncc`)."""
+        return zncc(left, right, disp.float(), self.window_zncc)
 
     def __call__(self, disp: Tensor, left: Tensor, right: Tensor, prev_disp: Tensor, prev_left: Tensor,
                  seen: Tensor) -> tuple[Tensor, Tensor]:
