@@ -250,3 +250,81 @@ def test_api_returns_disparity_and_confidence():
     assert np.allclose(checked, disp)  # a model without final steps: its own map
     with pytest.raises(ValueError, match="hybrid excludes"):
         frsnet.predict(img, right, model=Shift(), lr_check=True, hybrid="sgbm")
+
+
+def test_opinion_tier_matches_loops():
+    from frsnet.models.confidence import opinion_tier
+
+    g = torch.Generator().manual_seed(7)
+    disp = torch.rand(2, 1, 5, 9, generator=g) * 20
+    other = disp + (torch.rand(2, 1, 5, 9, generator=g) - 0.5) * 12
+    accepted = torch.rand(2, 1, 5, 9, generator=g) > 0.3
+    tier = opinion_tier(disp, other, accepted, 3.0)
+    for b in range(2):
+        for y in range(5):
+            for x in range(9):
+                if not accepted[b, 0, y, x]:
+                    want = 0.5
+                else:
+                    want = 1.0 if abs(float(disp[b, 0, y, x]) - float(other[b, 0, y, x])) <= 3.0 else 0.0
+                assert float(tier[b, 0, y, x]) == want
+    with pytest.raises(ValueError, match="one shape"):
+        opinion_tier(disp, other[:, :, :4], accepted, 3.0)
+
+
+def test_sgbm_range_follows_the_estimate_and_the_width():
+    from frsnet.eval.sgbm import range_for
+
+    assert range_for(10.0, 640) == 16  # at least 16
+    assert range_for(100.0, 640) == 112  # 110 rounded up to 16
+    assert range_for(500.0, 200) == 192  # capped: SGBM needs the image wider than range + block // 2
+    assert range_for(500.0, 194) == 176
+    assert range_for(3.0, 18) is None  # not even 16 fits
+
+
+def test_sgbm_check_ranks_by_its_verdict_first():
+    pytest.importorskip("cv2", reason="OpenCV (opencv-python-headless) is needed for SGBM")
+    from frsnet.eval.sgbm import SGBMMatcher, sgbm_opinion
+
+    left, right, masks = _layered_scene()
+    sgbm = SGBMMatcher(max_disparity=32)
+    with torch.no_grad():
+        d_plain, c_plain = WithConfidence(sgbm)(left, right)
+        d, conf, terms = WithConfidence(sgbm, sgbm_check=True)(left, right, cues=True)
+    assert torch.equal(d, d_plain)  # the check ranks, it does not change the disparity
+    assert set(terms) == {"photometric", "zncc", "sgbm"}
+    other, accepted = sgbm_opinion(left, right, d)
+    tier = terms["sgbm"]
+    assert torch.equal(tier, torch.where(accepted, ((d - other).abs() <= 3).float(), torch.full_like(d, 0.5)))
+    # each verdict owns a third of [0, 1]; the cues order the pixels within it
+    pos = c_plain > 0
+    assert torch.allclose(conf[pos], ((2 * tier + c_plain) / 3)[pos])
+    assert (conf[~pos] == 0).all()
+    assert float(tier[0, 0][masks["textured"]].mean()) > 0.8  # SGBM agrees with itself on texture
+    # a wrong map: where SGBM accepted the pixel it now contradicts it, and those pixels fall below a third
+    class Off(torch.nn.Module):
+        def forward(self, left, right):
+            return sgbm(left, right) + 10.0
+
+    with torch.no_grad():
+        _, c_off, t_off = WithConfidence(Off(), sgbm_check=True)(left, right, cues=True)
+    contra = (t_off["sgbm"] == 0) & (c_off > 0)
+    assert contra.float().mean() > 0.3 and float(c_off[contra].max()) < 1 / 3 + 1e-6
+
+
+def test_sgbm_check_in_the_api_needs_the_confidence():
+    pytest.importorskip("cv2", reason="OpenCV (opencv-python-headless) is needed for SGBM")
+    import frsnet
+
+    class Shift(torch.nn.Module):
+        def forward(self, left, right):
+            return torch.full((left.shape[0], 1, *left.shape[-2:]), 3.0)
+
+    rng = np.random.default_rng(2)
+    img = rng.random((48, 96, 3)).astype(np.float32)
+    right = np.roll(img, -3, axis=1)
+    disp, conf = frsnet.predict(img, right, model=Shift(), return_confidence=True, sgbm_check=True)
+    assert disp.shape == conf.shape == (48, 96) and 0 <= conf.min() and conf.max() <= 1
+    assert np.median(conf[8:-8, 24:-8]) >= 2 / 3  # SGBM finds the same 3 px on random texture
+    with pytest.raises(ValueError, match="needs return_confidence"):
+        frsnet.predict(img, right, model=Shift(), sgbm_check=True)

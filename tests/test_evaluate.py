@@ -358,3 +358,11 @@ def test_cli_confidence_sparsification(tmp_path):
     assert s["confidence"] == "cues + left-right check" and s["confidence_sparsification"]["all"]["pairs"] == 1
     r = _cli("--dataset", "kitti2015", "--data-root", root, "--method", "sgbm", "--lr-check", "-o", tmp_path / "x")
     assert r.returncode == 2 and "--lr-check checks a network's map" in r.stderr
+    r = _cli("--dataset", "kitti2015", "--data-root", root, "--model", "frsnet_aa_tiny", "--weights", "none",
+             "--confidence", "--sgbm-check", "-o", tmp_path / "g", "--device", "cpu")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "g" / "summary.json").read_text())
+    assert s["confidence"] == "cues, ranked first by SGBM's verdict"
+    r = _cli("--dataset", "kitti2015", "--data-root", root, "--method", "sgbm", "--confidence", "--sgbm-check",
+             "-o", tmp_path / "y")
+    assert r.returncode == 2 and "--sgbm-check ranks a network's confidence" in r.stderr

@@ -212,12 +212,14 @@ def _bad_cases(tmp_path):
         "lr_check_hybrid": ([lp, rp, "--lr-check", "--hybrid", "sgbm"], "--hybrid sgbm runs with"),
         "hybrid_and_seed": ([lp, rp, "--hybrid", "sgbm", "--seed", "sgbm"], "exclude each other"),
         "hybrid_confidence": ([lp, rp, "--hybrid", "sgbm", "--confidence"], "--hybrid sgbm runs with"),
+        "sgbm_check_alone": ([lp, rp, "--sgbm-check"], "--sgbm-check ranks the confidence: add --confidence"),
     }
 
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
          "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan",
-         "seed_and_auto", "auto_onnx", "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_hybrid", "hybrid_and_seed", "hybrid_confidence"]
+         "seed_and_auto", "auto_onnx", "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_hybrid", "hybrid_and_seed", "hybrid_confidence",
+         "sgbm_check_alone"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -443,6 +445,21 @@ def test_confidence_outputs_and_masking(tmp_path, fake_model, capsys):
     disp, depth = read_pfm(out2 / f"{stem}_disp.pfm"), read_pfm(out2 / f"{stem}_depth.pfm")
     assert ((disp == 0) == (conf < t)).all() and ((depth == 0) == (conf < t)).all()
     assert np.allclose(disp[conf >= t], 4.0)
+
+
+def test_sgbm_check_ranks_the_written_confidence(tmp_path, fake_model, capsys):
+    """--confidence --sgbm-check: where SGBM agrees with the map (4 px against the pair's 3) the
+    confidence lies in the top third; the disparity is the same as without the check."""
+    pytest.importorskip("cv2", reason="OpenCV (opencv-python-headless) is needed for SGBM")
+    lp, rp = make_pair(tmp_path / "in", "scene")
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "a", "--confidence", "--sgbm-check"], capsys)
+    assert rc == 0, se
+    conf = read_pfm(tmp_path / "a" / "scene_l_conf.pfm")
+    assert conf.shape == (40, 60) and conf.min() >= 0 and conf.max() <= 1
+    assert np.median(conf[:, 20:]) >= 2 / 3  # SGBM accepts and agrees right of its unsearchable band
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "b", "--confidence"], capsys)
+    assert rc == 0, se
+    assert np.array_equal(read_pfm(tmp_path / "a" / "scene_l_disp.pfm"), read_pfm(tmp_path / "b" / "scene_l_disp.pfm"))
 
 
 # ------------------------------------------------------------------------------------ batches at scale

@@ -368,6 +368,7 @@ def predict(
     seed: str | None = None,
     return_confidence: bool = False,
     lr_check: bool = False,
+    sgbm_check: bool = False,
     max_memory: int | str | None = None,
     hybrid: str | None = None,
     hybrid_max_disparity: float = 192.0,
@@ -402,6 +403,10 @@ def predict(
             are refilled and the final median trusts agreeing neighbours more (more accurate on real
             pairs, docs/predict.md); with ``return_confidence`` it is also the confidence's strongest cue.
             Not with ``hybrid``.
+        sgbm_check: with ``return_confidence``, rank the confidence first by OpenCV SGBM's verdict on
+            each pixel (agrees within 3 px / rejected it / contradicts), then by the cues
+            (:class:`~frsnet.models.confidence.WithConfidence`; needs OpenCV, adds SGBM's time; the
+            disparity is unchanged).
         max_memory: bytes (or a size such as ``"8G"``) the prediction may use on the device (the host's
             RAM on a CPU, images included; default: what is free). A pair whose estimate exceeds it is
             predicted in tiles (:class:`~frsnet.models.tiling.Budgeted`; a
@@ -420,6 +425,8 @@ def predict(
     """
     if hybrid is not None and (seed is not None or return_confidence or lr_check):
         raise ValueError("hybrid excludes seed, return_confidence and lr_check")
+    if sgbm_check and not return_confidence:
+        raise ValueError("sgbm_check ranks the confidence: it needs return_confidence=True")
     left_f = as_float_rgb(left, "left", compact=True)  # uint8 stays uint8 until the network needs floats
     right_f = as_float_rgb(right, "right", compact=True)
     if left_f.shape != right_f.shape:
@@ -446,7 +453,7 @@ def predict(
         if hybrid is not None:
             wrapped = with_hybrid(wrapped, hybrid, hybrid_max_disparity)
         if return_confidence:
-            wrapped = WithConfidence(wrapped, lr_check=lr_check)
+            wrapped = WithConfidence(wrapped, lr_check=lr_check, sgbm_check=sgbm_check)
         elif lr_check:
             from .models.left_right import LeftRightCheck
 

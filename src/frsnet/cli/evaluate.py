@@ -116,6 +116,9 @@ def add_parser(sub) -> None:
     cf.add_argument("--lr-check", action="store_true",
                     help="network: the left-right consistency check (a second prediction on the mirrored pair, "
                          "twice the time) for the disparity and, with --confidence, the confidence")
+    cf.add_argument("--sgbm-check", action="store_true",
+                    help="network, with --confidence: rank the confidence first by OpenCV SGBM's verdict "
+                         "(agrees within 3 px, rejected the pixel, contradicts), then by the cues")
     o = p.add_argument_group("output")
     o.add_argument("-o", "--out", required=True, metavar="OUT_DIR", help="output directory")
     o.add_argument("--limit", type=int, default=None, metavar="N", help="score only the first N pairs")
@@ -244,7 +247,10 @@ def _build_predictor(args):
         if args.confidence:
             from frsnet.models.confidence import WithConfidence
 
-            n = WithConfidence(n, lr_check=args.lr_check)
+            try:
+                n = WithConfidence(n, lr_check=args.lr_check, sgbm_check=args.sgbm_check)
+            except ImportError as exc:
+                raise CLIError(f"--sgbm-check: {exc}") from None
         elif args.lr_check:
             from frsnet.models.left_right import LeftRightCheck
 
@@ -265,7 +271,8 @@ def _build_predictor(args):
     else:
         pred = predictor(net)
     return pred, {
-        "confidence": ("cues + left-right check" if args.lr_check else "cues") if args.confidence else None,
+        "confidence": (("cues + left-right check" if args.lr_check else "cues")
+                       + (", ranked first by SGBM's verdict" if args.sgbm_check else "")) if args.confidence else None,
         "lr_check": bool(args.lr_check),
         "method": args.model,
         "passes": passes,
@@ -321,6 +328,9 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     check_pass_options(args)
     if args.lr_check and (args.method != "network" or args.predictions is not None):
         raise CLIError("--lr-check checks a network's map (SGBM runs its own left-right check)")
+    if args.sgbm_check and (args.method != "network" or args.predictions is not None or not args.confidence):
+        raise CLIError("--sgbm-check ranks a network's confidence: it needs --confidence, not --method sgbm "
+                       "or --predictions")
     if args.confidence and args.predictions is not None:
         raise CLIError("--confidence scores a network or --method sgbm, not --predictions files")
     out = Path(args.out)

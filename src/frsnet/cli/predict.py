@@ -88,6 +88,10 @@ def add_parser(sub) -> None:
                    help="left-right consistency check: a second prediction on the mirrored pair (about twice "
                         "the time); pixels whose views disagree are refilled, the final median trusts agreeing "
                         "neighbours more, and the confidence uses it (docs/predict.md)")
+    c.add_argument("--sgbm-check", action="store_true",
+                   help="rank the confidence first by OpenCV SGBM's verdict (agrees within 3 px, rejected the "
+                        "pixel, contradicts), then by the cues; with --confidence or --min-confidence "
+                        "(docs/confidence.md)")
     c.add_argument("--min-confidence", type=float, default=None, metavar="T",
                    help="mark pixels with confidence below T (in [0, 1]) invalid (0) in every output")
     p.add_argument("--keep-going", action="store_true",
@@ -358,6 +362,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                                   or args.backend != "torch" or args.lr_check):
         raise CLIError("--hybrid sgbm runs with --backend torch, without --sequence, --lr-check and a confidence "
                        "(--confidence / --min-confidence)")
+    if args.sgbm_check and not (args.confidence or args.min_confidence is not None):
+        raise CLIError("--sgbm-check ranks the confidence: add --confidence or --min-confidence")
     if (args.sequence_seed or args.no_temporal_filter) and not args.sequence:
         raise CLIError("--sequence-seed and --no-temporal-filter need --sequence")
     if args.sequence and (args.seed_method != "none" or args.lr_check):
@@ -437,7 +443,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         if model is not None and (args.confidence or args.min_confidence is not None):
             from frsnet.models.confidence import WithConfidence
 
-            model = WithConfidence(model, lr_check=args.lr_check)
+            try:
+                model = WithConfidence(model, lr_check=args.lr_check, sgbm_check=args.sgbm_check)
+            except ImportError as exc:
+                raise CLIError(f"--sgbm-check: {exc}") from None
         elif model is not None and args.lr_check:
             from frsnet.models.left_right import LeftRightCheck
 

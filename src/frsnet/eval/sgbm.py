@@ -25,6 +25,8 @@ or the only one that exists; a row without any valid pixel becomes 0.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 
@@ -207,3 +209,40 @@ class SGBMMatcher:
 
     def to(self, *args, **kwargs) -> "SGBMMatcher":
         return self
+
+
+def range_for(disp_max: float, width: int, block_size: int = 5) -> int | None:
+    """SGBM's search range for a pair whose largest expected disparity is ``disp_max`` px: ``disp_max``
+    × 1.1 rounded up to a multiple of 16 (at least 16), capped so that the image stays wider than the
+    range (:meth:`SGBMMatcher.compute` needs ``width > range + block_size // 2``). ``None`` when even 16
+    does not fit (an image at most ``16 + block_size // 2`` px wide)."""
+    cap = (int(width) - block_size // 2 - 1) // 16 * 16
+    if cap < 16:
+        return None
+    want = -(-int(math.ceil(max(float(disp_max), 0.0) * 1.1)) // 16) * 16
+    return max(16, min(want, cap))
+
+
+def sgbm_opinion(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """OpenCV SGBM's disparity for the pairs that ``disp`` describes, as an independent second opinion.
+
+    The search range comes from the estimate itself (:func:`range_for` of each pair's largest
+    disparity; no ground truth), holes are not filled. Args: ``left, right (B, 3, H, W)`` float in
+    [0, 1]; ``disp (B, 1, H, W)`` px. Returns ``(other (B, 1, H, W) float32 px, accepted (B, 1, H, W)
+    bool)`` on ``disp``'s device: ``accepted`` is False where SGBM rejected the pixel (its uniqueness,
+    left-right and speckle checks) and everywhere in a pair too narrow for SGBM to run.
+    """
+    if left.dim() != 4 or left.shape != right.shape or disp.shape[0] != left.shape[0] or disp.shape[1] != 1:
+        raise ValueError(f"expected left/right (B, 3, H, W) and disp (B, 1, H, W), got {tuple(left.shape)}, "
+                         f"{tuple(right.shape)} and {tuple(disp.shape)}")
+    others, accepted = [], []
+    for lft, rgt, d in zip(left, right, disp):
+        rng = range_for(float(d.max()), lft.shape[-1])
+        if rng is None:
+            others.append(torch.zeros(d.shape[-2:]))
+            accepted.append(torch.zeros(d.shape[-2:], dtype=torch.bool))
+            continue
+        s, invalid = SGBMMatcher(max_disparity=rng, fill=False).compute(lft.float().cpu(), rgt.float().cpu())
+        others.append(torch.from_numpy(s))
+        accepted.append(torch.from_numpy(~invalid))
+    return torch.stack(others)[:, None].to(disp.device), torch.stack(accepted)[:, None].to(disp.device)

@@ -31,6 +31,11 @@ fitted; of five fixed forms compared on the validation pairs (scripts/confidence
 ranked errors best on every dataset. The ranking is that of the product, so a pixel that fails any one check loses its
 confidence; the geometric mean keeps the values on one scale whatever the number of terms. It is a
 ranking score, not a calibrated probability.
+
+With ``sgbm_check`` a second, independent matcher (OpenCV SGBM) votes first (:func:`opinion_tier`):
+pixels where it agrees within 3 px rank above those it rejects, which rank above those it
+contradicts; the geometric mean orders the pixels within each group. Two matchers that fail in
+different places rarely agree on a wrong disparity (docs/confidence.md, "A second opinion").
 """
 from __future__ import annotations
 
@@ -209,12 +214,29 @@ class HeadDistribution:
             self._handle = None
 
 
+def opinion_tier(disp: Tensor, other: Tensor, accepted: Tensor, tolerance: float) -> Tensor:
+    """How a second, independent matcher sides with ``disp``: 1 where it accepted its pixel and agrees
+    within ``tolerance`` px, 0.5 where it rejected the pixel (no opinion), 0 where it contradicts.
+
+    Args: ``disp, other (B, 1, H, W)`` px of one resolution; ``accepted (B, 1, H, W)`` bool. Returns
+    ``(B, 1, H, W)`` float32 in {0, 0.5, 1}.
+    """
+    if disp.shape != other.shape or disp.shape != accepted.shape:
+        raise ValueError(f"opinion_tier expects three maps of one shape, got {tuple(disp.shape)}, "
+                         f"{tuple(other.shape)} and {tuple(accepted.shape)}")
+    agree = (disp.float() - other.float()).abs() <= tolerance
+    return torch.where(accepted, agree.float(), torch.full_like(disp, 0.5, dtype=torch.float32))
+
+
 ZNCC_FLOOR = 0.01
 """Smallest ZNCC term: a flat or anti-correlated patch keeps a trace of confidence for the other terms to rank."""
 PHOTO_SCALE = 0.05
 """Photometric error (fraction of the colour range) at which its confidence term is 1/e."""
 DISP_SCALE_PX = 1.0
 """Left-right / two-pass disagreement (px of the prediction resolution) at which a term is 1/e."""
+SGBM_TOLERANCE_PX = 3.0
+"""``sgbm_check``: the network and SGBM agree where they differ by at most this (px of the prediction
+resolution): the bad-3 threshold, the tolerance within which a disparity is counted right."""
 
 
 class WithConfidence(nn.Module):
@@ -228,17 +250,33 @@ class WithConfidence(nn.Module):
             model is then wrapped in :class:`~frsnet.models.left_right.LeftRightCheck` (unless it is
             one already, which implies ``lr_check``), so the disparity uses the check too.
 
+        sgbm_check: also ask OpenCV SGBM (an independent classical matcher, :func:`~frsnet.eval.sgbm.sgbm_opinion`,
+            its range from the network's own estimate) and rank by its verdict first: the confidence
+            lies in [2/3, 1] where SGBM accepted the pixel and agrees within ``sgbm_tolerance`` px, in
+            [1/3, 2/3) where SGBM rejected it, in [0, 1/3) where it contradicts; the cues above rank
+            the pixels within each third (:func:`opinion_tier`). Needs OpenCV; SGBM's time on top.
+        sgbm_tolerance: px of the prediction resolution (:data:`SGBM_TOLERANCE_PX`).
+
     Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(disp (B, 1, H, W) px, conf (B, 1, H, W))``;
-    with ``cues=True`` a third item, ``{name: (B, 1, H, W)}`` of each term in [0, 1].
+    with ``cues=True`` a third item, ``{name: (B, 1, H, W)}`` of each term in [0, 1] (with
+    ``sgbm_check``, ``"sgbm"``: the tier 0 / 0.5 / 1).
     """
 
-    def __init__(self, model: nn.Module, lr_check: bool = False) -> None:
+    def __init__(self, model: nn.Module, lr_check: bool = False, sgbm_check: bool = False,
+                 sgbm_tolerance: float = SGBM_TOLERANCE_PX) -> None:
         super().__init__()
         from .left_right import LeftRightCheck
 
         if lr_check and not isinstance(model, LeftRightCheck):
             model = LeftRightCheck(model)
+        if sgbm_check:
+            from frsnet.eval.sgbm import _require_cv2
+
+            _require_cv2()
+        if not sgbm_tolerance >= 0:
+            raise ValueError(f"sgbm_tolerance must be >= 0 px, got {sgbm_tolerance}")
         self.model, self.lr_check = model, isinstance(model, LeftRightCheck)
+        self.sgbm_check, self.sgbm_tolerance = bool(sgbm_check), float(sgbm_tolerance)
         self.train(False)
 
     def forward(self, left: Tensor, right: Tensor, cues: bool = False):
@@ -264,5 +302,11 @@ class WithConfidence(nn.Module):
         # geometric mean: the ranking of the product, on a scale that does not shrink with the number of cues
         log = sum(torch.log(t.clamp(min=1e-12)) for t in terms.values()) / len(terms)
         conf = torch.where(torch.stack(list(terms.values())).amin(dim=0) > 0, torch.exp(log), torch.zeros_like(log))
+        if self.sgbm_check:
+            from frsnet.eval.sgbm import sgbm_opinion
+
+            other, accepted = sgbm_opinion(left, right, disp)
+            terms["sgbm"] = opinion_tier(disp, other, accepted, self.sgbm_tolerance)
+            conf = torch.where(conf > 0, (2.0 * terms["sgbm"] + conf) / 3.0, conf)  # the verdict first, cues within
         conf = conf.clamp(0.0, 1.0)
         return (disp, conf, terms) if cues else (disp, conf)
