@@ -366,3 +366,21 @@ def test_cli_confidence_sparsification(tmp_path):
     r = _cli("--dataset", "kitti2015", "--data-root", root, "--method", "sgbm", "--confidence", "--sgbm-check",
              "-o", tmp_path / "y")
     assert r.returncode == 2 and "--sgbm-check ranks a network's confidence" in r.stderr
+
+
+def test_cli_gated_hybrid(tmp_path):
+    """--hybrid gated scores (with and without --lr-check) and says what it ran; no confidence with it."""
+    pytest.importorskip("cv2", reason="OpenCV (opencv-python-headless) is needed for the hybrid")
+    from test_sgbm import synthetic_pair
+
+    left, right, gt = synthetic_pair()
+    root = _kitti_root(tmp_path / "kitti", {"000000_10": (left, right, gt, gt)})
+    common = ("--dataset", "kitti2015", "--data-root", root, "--model", "frsnet_aa_tiny", "--weights", "none",
+              "--device", "cpu", "--hybrid", "gated")
+    for extra in ((), ("--lr-check",)):
+        r = _cli(*common, *extra, "-o", tmp_path / f"g{len(extra)}")
+        assert r.returncode == 0, r.stderr
+        s = json.loads((tmp_path / f"g{len(extra)}" / "summary.json").read_text())
+        assert s["hybrid"].startswith("gated") and s["lr_check"] == bool(extra)
+    r = _cli(*common, "--confidence", "-o", tmp_path / "x")
+    assert r.returncode == 2 and "--hybrid gated has no confidence yet" in r.stderr

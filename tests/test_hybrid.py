@@ -59,3 +59,70 @@ def test_predict_api_with_hybrid_matches_the_wrapper():
     np.testing.assert_allclose(got, want, atol=1e-5)
     with pytest.raises(ValueError, match="hybrid excludes"):
         frsnet.predict(left, right, model=net, hybrid="sgbm", return_confidence=True)
+
+
+def _textured_pair(seed, h=40, w=96, shift=6):
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 256, (1, h, w, 3), dtype=np.uint8)
+    left = torch.from_numpy(img).permute(0, 3, 1, 2).float() / 255
+    return left, torch.roll(left, -shift, dims=3)  # disparity `shift` everywhere (wrapped band aside)
+
+
+def test_gated_hybrid_matches_its_rule_pixel_by_pixel():
+    from frsnet.eval.sgbm import SGBMMatcher, range_for
+    from frsnet.models.confidence import WithConfidence
+    from frsnet.models.hybrid import GATE, GatedSGBMHybrid
+
+    left, right = _textured_pair(3)
+
+    class Patchy(nn.Module):
+        """Right (6 px) on the left half of the image, wrong (20 px) on the right half."""
+
+        def forward(self, left, right):
+            b, _, h, w = left.shape
+            return torch.where(torch.arange(w) < w // 2, 6.0, 20.0).expand(b, 1, h, w).clone()
+
+    net = Patchy().eval()
+    hyb = GatedSGBMHybrid(net).eval()
+    with torch.no_grad():
+        out = hyb(left, right)
+        d, conf = WithConfidence(net)(left, right)
+    s, invalid = SGBMMatcher(max_disparity=range_for(float(d.max()), 96), fill=False).compute(left[0], right[0])
+    overruled = 0
+    for y in range(40):
+        for x in range(96):
+            dd, cc = float(d[0, 0, y, x]), float(conf[0, 0, y, x])
+            take = (not invalid[y, x]) and abs(dd - s[y, x]) > 3 and cc < GATE
+            overruled += take
+            assert float(out[0, 0, y, x]) == pytest.approx(s[y, x] if take else dd), (y, x)
+            assert bool(hyb.last_overruled[0, 0, y, x]) == take
+    assert overruled > 100  # SGBM corrects much of the wrong half
+    assert (hyb.last_overruled[0, 0, :, 20:48] == 0).all()  # and leaves the right half alone
+    err_before = (d[0, 0, :, 56:90] - 6).abs().gt(3).float().mean()
+    err_after = (out[0, 0, :, 56:90] - 6).abs().gt(3).float().mean()
+    assert err_after < 0.5 * err_before
+
+
+def test_gated_hybrid_in_the_api_with_and_without_the_left_right_check():
+    import frsnet
+    from frsnet.models.hybrid import GatedSGBMHybrid
+    from frsnet.models.left_right import LeftRightCheck
+
+    left, right = _textured_pair(4)
+    l8 = (left[0].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+    r8 = (right[0].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+    net = _Ramp().eval()
+    for lr in (False, True):
+        got = frsnet.predict(l8, r8, model=net, hybrid="gated", lr_check=lr)
+        hyb = GatedSGBMHybrid(LeftRightCheck(net) if lr else net).eval()
+        assert isinstance(hyb.model, LeftRightCheck) == lr
+        with torch.no_grad():
+            want = hyb(torch.from_numpy(l8).permute(2, 0, 1)[None].float() / 255,
+                       torch.from_numpy(r8).permute(2, 0, 1)[None].float() / 255)[0, 0].numpy()
+        np.testing.assert_allclose(got, want, atol=1e-5)
+    with pytest.raises(ValueError, match="hybrid excludes"):
+        frsnet.predict(l8, r8, model=net, hybrid="sgbm", lr_check=True)
+    with pytest.raises(ValueError, match="gate must lie"):
+        GatedSGBMHybrid(net, gate=1.5)
+    with pytest.raises(RuntimeError, match="inference wrapper"):
+        GatedSGBMHybrid(net).train()(left, right)

@@ -213,13 +213,14 @@ def _bad_cases(tmp_path):
         "hybrid_and_seed": ([lp, rp, "--hybrid", "sgbm", "--seed", "sgbm"], "exclude each other"),
         "hybrid_confidence": ([lp, rp, "--hybrid", "sgbm", "--confidence"], "--hybrid sgbm runs with"),
         "sgbm_check_alone": ([lp, rp, "--sgbm-check"], "--sgbm-check ranks the confidence: add --confidence"),
+        "gated_confidence": ([lp, rp, "--hybrid", "gated", "--confidence"], "--hybrid gated runs with --backend torch, without --sequence and"),
     }
 
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
          "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan",
          "seed_and_auto", "auto_onnx", "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_hybrid", "hybrid_and_seed", "hybrid_confidence",
-         "sgbm_check_alone"]
+         "sgbm_check_alone", "gated_confidence"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -409,6 +410,29 @@ def test_hybrid_keeps_sgbm_where_it_is_sure_and_the_network_elsewhere(tmp_path, 
             assert got[y, x] == pytest.approx(4.0 if invalid[y, x] else sgbm[y, x]), (y, x)
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "narrow", "--hybrid", "sgbm", "--seed-max-disp", 128], capsys)
     assert rc == 2 and "too narrow for SGBM" in se and se.count("\n") == 1
+
+
+def test_gated_hybrid_lets_sgbm_overrule_a_wrong_unsure_map(tmp_path, fake_model, capsys):
+    """--hybrid gated: a stand-in 9 px off (12 against the pair's 3) on random texture is unsure
+    everywhere, so SGBM's value replaces it wherever SGBM accepted the pixel; the rest stays 12.
+    With --lr-check the mirrored pair runs too (its confidence uses the check)."""
+    pytest.importorskip("cv2")
+    from frsnet.eval.sgbm import SGBMMatcher, range_for
+    from frsnet.io.images import read_image
+
+    fake_model.value = 12.0
+    lp, rp = make_pair(tmp_path / "in", "g", h=48, w=96)
+    sgbm, invalid = SGBMMatcher(max_disparity=range_for(12.0, 96), fill=False).compute(read_image(lp), read_image(rp))
+    for extra, runs in (([], 1), (["--lr-check"], 2)):
+        fake_model.seen.clear()
+        out = tmp_path / f"out{runs}"
+        rc, so, se = run_cli([lp, rp, "-o", out, "--hybrid", "gated", *extra], capsys)
+        assert rc == 0, se
+        assert len(fake_model.seen) == runs
+        got = read_pfm(out / "g_l_disp.pfm")
+        took = np.isclose(got, sgbm) & ~invalid & (np.abs(sgbm - 12.0) > 3)
+        assert (took | np.isclose(got, 12.0)).all()  # each pixel: SGBM's value or the map's
+        assert took[~invalid].mean() > 0.9 and not took[invalid].any()
 
 
 def test_degenerate_pair_warns_and_gives_zeros(tmp_path, fake_model, capsys):

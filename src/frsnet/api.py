@@ -225,17 +225,24 @@ def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0
 
 
 def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 192.0) -> nn.Module:
-    """SGBM where SGBM is sure, ``model`` elsewhere (:class:`~frsnet.models.hybrid.SGBMHybrid`).
+    """``model`` combined with OpenCV SGBM (docs/predict.md, "Hybrids with SGBM").
 
-    ``model`` is used as given (wrap it with :func:`with_passes` first); ``max_disparity``: SGBM's
-    search range in px.
+    ``method``: ``"sgbm"`` — SGBM where SGBM is sure, ``model`` elsewhere
+    (:class:`~frsnet.models.hybrid.SGBMHybrid`; SGBM searches ``max_disparity`` px); ``"gated"`` —
+    ``model``'s map, SGBM only where it is sure, contradicts the map by more than 3 px and the
+    network's confidence is below 1/e (:class:`~frsnet.models.hybrid.GatedSGBMHybrid`; SGBM's range
+    from the map, ``max_disparity`` unused). ``model`` is used as given (wrap it with
+    :func:`with_passes` first, and with :class:`~frsnet.models.left_right.LeftRightCheck` for the
+    left-right check).
     """
-    if method != "sgbm":
-        raise ValueError(f"unknown hybrid {method!r}; choose 'sgbm'")
+    if method not in ("sgbm", "gated"):
+        raise ValueError(f"unknown hybrid {method!r}; choose 'sgbm' or 'gated'")
     from .eval.sgbm import SGBMMatcher, _require_cv2
-    from .models.hybrid import SGBMHybrid
+    from .models.hybrid import GatedSGBMHybrid, SGBMHybrid
 
     _require_cv2()
+    if method == "gated":
+        return GatedSGBMHybrid(model)
     return SGBMHybrid(model, SGBMMatcher(max_disparity=int(math.ceil(max_disparity)), fill=False))
 
 
@@ -413,8 +420,11 @@ def predict(
             :class:`~frsnet.models.tiling.TiledPredictionNotice` warning says so); a budget too small
             even for tiles raises :class:`InsufficientMemoryError`.
         hybrid: ``"sgbm"``: OpenCV SGBM's disparity where SGBM passes its own checks, the network's
-            elsewhere (:func:`with_hybrid`, docs/predict.md; needs OpenCV); SGBM searches
-            ``hybrid_max_disparity`` px. Not with ``seed`` or ``return_confidence``.
+            elsewhere (SGBM searches ``hybrid_max_disparity`` px); ``"gated"``: the network's map,
+            overruled by SGBM only where SGBM is sure, contradicts it and the network's confidence is
+            low (the most accurate on devval; SGBM's range from the map; with ``lr_check`` its
+            confidence uses the left-right check). :func:`with_hybrid`, docs/predict.md; needs OpenCV.
+            Not with ``seed`` or ``return_confidence``; ``"sgbm"`` not with ``lr_check``.
         max_disp: the largest disparity you expect, px at the prediction resolution (after
             ``max_side``): with ``passes=None`` it picks the passes (:func:`passes_for_max_disp`: one
             up to 64 px, else the default three).
@@ -423,8 +433,8 @@ def predict(
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
         the pair ``(disparity, confidence)``, both float32 ``(H, W)``.
     """
-    if hybrid is not None and (seed is not None or return_confidence or lr_check):
-        raise ValueError("hybrid excludes seed, return_confidence and lr_check")
+    if hybrid is not None and (seed is not None or return_confidence or (lr_check and hybrid != "gated")):
+        raise ValueError("hybrid excludes seed and return_confidence, and hybrid='sgbm' lr_check")
     if sgbm_check and not return_confidence:
         raise ValueError("sgbm_check ranks the confidence: it needs return_confidence=True")
     left_f = as_float_rgb(left, "left", compact=True)  # uint8 stays uint8 until the network needs floats
@@ -451,8 +461,12 @@ def predict(
 
                 left_f, right_f = to_float_rgb(left_f, "left"), to_float_rgb(right_f, "right")
         if hybrid is not None:
+            if lr_check:  # only "gated" gets here with it: its confidence uses the check
+                from .models.left_right import LeftRightCheck
+
+                wrapped = LeftRightCheck(wrapped)
             wrapped = with_hybrid(wrapped, hybrid, hybrid_max_disparity)
-        if return_confidence:
+        elif return_confidence:
             wrapped = WithConfidence(wrapped, lr_check=lr_check, sgbm_check=sgbm_check)
         elif lr_check:
             from .models.left_right import LeftRightCheck

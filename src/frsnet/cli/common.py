@@ -101,9 +101,11 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--seed", default="none", choices=["none", "sgbm"], dest="seed_method",
                    help="sgbm: start the network from an OpenCV SGBM map (holes filled) and let it "
                         "correct it; implies one network pass")
-    g.add_argument("--hybrid", default="none", choices=["none", "sgbm"],
+    g.add_argument("--hybrid", default="none", choices=["none", "sgbm", "gated"],
                    help="sgbm: keep OpenCV SGBM's disparity where SGBM passes its own uniqueness and "
-                        "left-right checks, the network's (the default passes) everywhere else (docs/predict.md)")
+                        "left-right checks, the network's (the default passes) everywhere else; gated: keep "
+                        "the network's map, SGBM's only where SGBM passes its checks, differs by more than "
+                        "3 px and the network's confidence is below 1/e (docs/predict.md)")
     g.add_argument("--propagate", action="store_true",
                    help="candidate propagation instead of bilinear up-sampling at 1/6 and 1/3 (FRSNet-AA "
                         "models): sharper depth edges, about 1.15x the time (docs/foundation.md)")
@@ -150,7 +152,7 @@ def check_pass_options(args) -> None:
     if args.seed_method != "none" and args.passes in (2, 3, "auto"):
         raise CLIError(f"--seed sgbm and --passes {args.passes} exclude each other (the seed replaces the first pass)")
     if args.hybrid != "none" and args.seed_method != "none":
-        raise CLIError("--hybrid sgbm and --seed sgbm exclude each other (choose one way to use SGBM)")
+        raise CLIError(f"--hybrid {args.hybrid} and --seed sgbm exclude each other (choose one way to use SGBM)")
     if args.init_scale is not None and args.passes == 1 and args.seed_method == "none":
         raise CLIError("--init-scale needs --passes 2 or --seed sgbm")
     if not (math.isfinite(args.seed_max_disp) and 1 <= args.seed_max_disp <= 4096):

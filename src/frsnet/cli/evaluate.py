@@ -235,11 +235,17 @@ def _build_predictor(args):
 
     net = wrap_passes(model, args)
     if args.hybrid != "none":
-        if args.confidence or args.lr_check:
-            raise CLIError("--hybrid sgbm has no confidence or left-right check yet: drop --confidence / --lr-check")
+        if args.confidence or (args.lr_check and args.hybrid == "sgbm"):
+            raise CLIError(f"--hybrid {args.hybrid} has no confidence"
+                           + (" or left-right check" if args.hybrid == "sgbm" else "")
+                           + " yet: drop --confidence" + (" / --lr-check" if args.hybrid == "sgbm" else ""))
         from frsnet.api import with_hybrid
 
         try:
+            if args.lr_check:  # --hybrid gated: its confidence uses the check
+                from frsnet.models.left_right import LeftRightCheck
+
+                net = LeftRightCheck(net)
             net = with_hybrid(net, args.hybrid, args.seed_max_disp)
         except (ValueError, ImportError) as exc:
             raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
@@ -251,7 +257,7 @@ def _build_predictor(args):
                 n = WithConfidence(n, lr_check=args.lr_check, sgbm_check=args.sgbm_check)
             except ImportError as exc:
                 raise CLIError(f"--sgbm-check: {exc}") from None
-        elif args.lr_check:
+        elif args.lr_check and args.hybrid == "none":  # a gated hybrid has its check inside
             from frsnet.models.left_right import LeftRightCheck
 
             n = LeftRightCheck(n)
@@ -277,7 +283,9 @@ def _build_predictor(args):
         "method": args.model,
         "passes": passes,
         "seed": args.seed_method,
-        "hybrid": None if args.hybrid == "none" else f"{args.hybrid} (range {args.seed_max_disp:g} px)",
+        "hybrid": None if args.hybrid == "none" else (
+            f"{args.hybrid} (range {args.seed_max_disp:g} px)" if args.hybrid == "sgbm" else
+            "gated (SGBM where sure, > 3 px off and the network's confidence < 1/e; range from the map)"),
         "weights": weights or "none (random init)",
         "device": str(device),
         "precision": args.precision,

@@ -359,9 +359,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.min_confidence is not None:
         check_number("--min-confidence", args.min_confidence, low=0, high=1)
     if args.hybrid != "none" and (args.sequence or args.confidence or args.min_confidence is not None
-                                  or args.backend != "torch" or args.lr_check):
-        raise CLIError("--hybrid sgbm runs with --backend torch, without --sequence, --lr-check and a confidence "
-                       "(--confidence / --min-confidence)")
+                                  or args.backend != "torch" or (args.lr_check and args.hybrid == "sgbm")):
+        raise CLIError(f"--hybrid {args.hybrid} runs with --backend torch, without --sequence"
+                       + (", --lr-check" if args.hybrid == "sgbm" else "")
+                       + " and a confidence (--confidence / --min-confidence)")
     if args.sgbm_check and not (args.confidence or args.min_confidence is not None):
         raise CLIError("--sgbm-check ranks the confidence: add --confidence or --min-confidence")
     if (args.sequence_seed or args.no_temporal_filter) and not args.sequence:
@@ -428,6 +429,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             from frsnet.api import with_hybrid
 
             try:
+                if args.lr_check:  # --hybrid gated: its confidence uses the check
+                    from frsnet.models.left_right import LeftRightCheck
+
+                    model = LeftRightCheck(model)
                 model = with_hybrid(model, args.hybrid, args.seed_max_disp)
             except (ValueError, ImportError) as exc:
                 raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
@@ -447,7 +452,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
                 model = WithConfidence(model, lr_check=args.lr_check, sgbm_check=args.sgbm_check)
             except ImportError as exc:
                 raise CLIError(f"--sgbm-check: {exc}") from None
-        elif model is not None and args.lr_check:
+        elif model is not None and args.lr_check and args.hybrid == "none":  # a gated hybrid has it inside
             from frsnet.models.left_right import LeftRightCheck
 
             model = LeftRightCheck(model)

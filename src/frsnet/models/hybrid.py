@@ -10,11 +10,29 @@ value where it did not reject the pixel and takes the network's (three passes by
 Measured on ``../shared/devval`` with the round-5 ``frsnet_aa_fast`` (docs/model-card.md, session 6):
 KITTI D1 7.0 → 6.1 %, ETH3D bad-3 3.5 → 2.2 % against SGBM with its background fill, Middlebury bad-3
 16.0 → 19.4 % (worse: there SGBM's background fill of occlusions beats the network).
+
+:class:`GatedSGBMHybrid` (``--hybrid gated``) turns the roles round: the network's map stays, and SGBM
+overrules it only where SGBM accepted the pixel, contradicts the map by more than 3 px, and the
+network's own confidence (:class:`~frsnet.models.confidence.WithConfidence`) is below 1/e::
+
+    out = where(sgbm_accepted & (|d − sgbm| > 3 px) & (conf < 1/e), sgbm, d)
+
+SGBM's range comes from the network's estimate (:func:`~frsnet.eval.sgbm.range_for`). On devval with
+the round-22 file it is the most accurate map on Middlebury, KITTI and ETH3D at once (docs/predict.md).
 """
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor, nn
+
+GATE = math.exp(-1.0)
+"""``--hybrid gated``: SGBM may overrule pixels whose confidence is below this — the geometric mean of the
+cues at 1/e, i.e. every cue on average at its own 1/e scale (photometric error 0.05, ZNCC 0.37, 1 px of
+left-right or two-pass disagreement)."""
+TOLERANCE_PX = 3.0
+"""``--hybrid gated``: SGBM contradicts the map where they differ by more than this (px, the bad-3 tolerance)."""
 
 
 class SGBMHybrid(nn.Module):
@@ -54,3 +72,49 @@ class SGBMHybrid(nn.Module):
         net = self.model(left, right).float()
         self.last_kept = k
         return torch.where(k, s, net)
+
+
+class GatedSGBMHybrid(nn.Module):
+    """The network's map, overruled by SGBM where SGBM is sure, disagrees and the network is unsure.
+
+    Args:
+        model: any disparity network in inference convention (e.g. three passes); a
+            :class:`~frsnet.models.left_right.LeftRightCheck` adds its left-right term to the confidence.
+        gate: confidence below which SGBM may overrule (:data:`GATE`).
+        tolerance: px; SGBM contradicts where ``|d − sgbm|`` exceeds it (:data:`TOLERANCE_PX`).
+
+    Forward: ``left, right (B, 3, H, W)`` in [0, 1] (or uint8) → ``(B, 1, H, W)`` px (eval mode only).
+    ``last_overruled``: ``(B, 1, H, W)`` bool, where the last call took SGBM's value.
+    """
+
+    def __init__(self, model: nn.Module, gate: float = GATE, tolerance: float = TOLERANCE_PX) -> None:
+        super().__init__()
+        from frsnet.eval.sgbm import _require_cv2
+
+        from .confidence import WithConfidence
+
+        _require_cv2()
+        if not 0.0 <= gate <= 1.0 or not tolerance >= 0.0:
+            raise ValueError(f"gate must lie in [0, 1] and tolerance be >= 0 px, got {gate} and {tolerance}")
+        self.confidence = WithConfidence(model)
+        self.model = self.confidence.model
+        self.gate, self.tolerance = float(gate), float(tolerance)
+        self.last_overruled: Tensor | None = None
+        self.train(model.training)
+
+    @property
+    def max_disparity(self) -> float:
+        return float(getattr(self.model, "max_disparity", 0.0))
+
+    def forward(self, left: Tensor, right: Tensor) -> Tensor:
+        if self.training:
+            raise RuntimeError("GatedSGBMHybrid is an inference wrapper; train the wrapped model itself")
+        from frsnet.eval.sgbm import sgbm_opinion
+
+        if left.dtype == torch.uint8:
+            left, right = left.float() / 255.0, right.float() / 255.0
+        disp, conf = self.confidence(left, right)
+        other, accepted = sgbm_opinion(left, right, disp)
+        overrule = accepted & ((disp - other).abs() > self.tolerance) & (conf < self.gate)
+        self.last_overruled = overrule
+        return torch.where(overrule, other, disp)
