@@ -117,7 +117,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 49             # a fresh seed per round: rounds 1-23 used 0-48 (round 22: 47, round 23: 48)
+  seed: 50             # a fresh seed per round: rounds 1-24 used 0-49 (round 22: 47, round 23: 48, round 24: 49)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -137,7 +137,7 @@ seeding: {prob: 1.0, source: two_pass}  # every batch as inference's two passes 
 train:
   steps: 500
   batch_size: 4
-  lr: 2.5e-5          # round 24; rounds 22-23 ran 5e-5 (steadier than 1e-4, rounds 15-21; round 23 gained nothing)
+  lr: 2.5e-5          # rounds 24-25; rounds 22-23 ran 5e-5 (steadier than 1e-4, rounds 15-21; rounds 23-24 gained nothing)
   milestones: [500]   # constant: round 5's best snapshot came before its first decay
   max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
@@ -154,5 +154,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r24
+out_dir: runs/campaign_r25
 resume: auto
