@@ -17,12 +17,12 @@ below, global, nothing per image.
 
 The network's outputs are cached per pair (``--cache``) so that a second run only re-scores.
 """
-import argparse, json, math, os, time, numpy as np, torch
+import argparse, json, os, time, numpy as np, torch
 from frsnet.api import load_model, with_passes
 from frsnet.data.index import IndexDataset
 from frsnet.eval.sgbm import SGBMMatcher, range_for
 from frsnet.models.confidence import WithConfidence
-from frsnet.eval.sparsification import pair_fields, DENSITIES
+from frsnet.eval.sparsification import curve_at, pair_fields, summarize
 
 ap = argparse.ArgumentParser()
 ap.add_argument('--cache', default='runs/sgbm_agree')
@@ -70,18 +70,12 @@ for i in range(len(ds)):
     g = it['group']
     for k, c in variants.items():
         f = pair_fields(d, gt, valid, c.astype(np.float32))
-        rows.setdefault(k, []).append((g, f))
-    print(i, g, round(time.perf_counter() - t0, 1), {k: round(rows[k][-1][1]['conf_auc'], 2) for k in rows},
+        rows.setdefault(k, []).append({**f, 'group': g})
+    print(i, g, round(time.perf_counter() - t0, 1), {k: round(rows[k][-1]['conf_auc'], 2) for k in rows},
           flush=True)
 for k, rs in rows.items():
     print('==', k)
-    groups = {}
-    for g, f in rs:
-        groups.setdefault(g, []).append(f); groups.setdefault('all', []).append(f)
-    for g, fs in groups.items():
-        curve = np.mean([[float(v) for v in f['conf_curve'].split()] for f in fs], axis=0)
+    for g, m in summarize(rs).items():
         dens = sg[g]['conf_density']
-        at = float(np.interp(dens, np.array(DENSITIES)[::-1], curve[::-1]))
-        print(f"  {g:28s} auc {np.mean([f['conf_auc'] for f in fs]):.3f} at50 "
-              f"{np.mean([f['conf_bad3_at_50'] for f in fs]):.3f} at SGBM density {dens:.3f}: {at:.3f} "
-              f"(SGBM {sg[g]['conf_bad3_kept']:.3f})")
+        print(f"  {g:28s} auc {m['conf_auc']:.3f} at50 {m['conf_bad3_at_50']:.3f} at SGBM density {dens:.3f}: "
+              f"{curve_at(m['conf_curve'], dens):.3f} (SGBM {sg[g]['conf_bad3_kept']:.3f})")

@@ -11,11 +11,11 @@ bad-3 at SGBM's mask density (read off the mean curve, as docs/confidence.md), a
 
     OMP_NUM_THREADS=1 python scripts/uniqueness_probe.py > uniqueness_probe.txt
 """
-import json, sys, time, numpy as np, torch
+import json, time, numpy as np, torch
 from frsnet.api import load_model, with_passes
 from frsnet.data.index import IndexDataset
 from frsnet.models.confidence import WithConfidence, zncc, rival_zncc
-from frsnet.eval.sparsification import pair_fields, DENSITIES
+from frsnet.eval.sparsification import curve_at, pair_fields, summarize
 torch.set_num_threads(1)
 net = WithConfidence(with_passes(load_model('frsnet_aa_fast', 'default'), 3), lr_check=True)
 ds = IndexDataset('../shared/devval')
@@ -43,16 +43,11 @@ for i in range(len(ds)):
     g = it['group']
     for k, c in variants.items():
         f = pair_fields(d[0, 0].numpy(), gt, valid, c[0, 0].numpy())
-        rows.setdefault(k, []).append((g, f))
-        print(i, g, round(time.perf_counter() - t0, 1), {k: round(rows[k][-1][1]['conf_auc'], 2) for k in rows}, flush=True)
+        rows.setdefault(k, []).append({**f, 'group': g})
+        print(i, g, round(time.perf_counter() - t0, 1), {k: round(rows[k][-1]['conf_auc'], 2) for k in rows}, flush=True)
 for k, rs in rows.items():
     print('==', k)
-    groups = {}
-    for g, f in rs:
-        groups.setdefault(g, []).append(f); groups.setdefault('all', []).append(f)
-    for g, fs in groups.items():
-        curve = np.mean([[float(v) for v in f['conf_curve'].split()] for f in fs], axis=0)
+    for g, m in summarize(rs).items():
         dens = sg[g]['conf_density']
-        dd = np.array(DENSITIES)[::-1]; cc = curve[::-1]
-        at = float(np.interp(dens, dd, cc))
-        print(f"  {g:28s} auc {np.mean([f['conf_auc'] for f in fs]):.3f} at50 {np.mean([f['conf_bad3_at_50'] for f in fs]):.3f} at SGBM density {dens:.3f}: {at:.3f} (SGBM {sg[g]['conf_bad3_kept']:.3f})")
+        print(f"  {g:28s} auc {m['conf_auc']:.3f} at50 {m['conf_bad3_at_50']:.3f} at SGBM density {dens:.3f}: "
+              f"{curve_at(m['conf_curve'], dens):.3f} (SGBM {sg[g]['conf_bad3_kept']:.3f})")

@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from frsnet.eval.sparsification import DENSITIES, auc, curve, error_at_density, oracle_curve, random_curve, sparsify
+from frsnet.eval.sparsification import (DENSITIES, auc, curve, curve_at, error_at_density, oracle_curve, random_curve,
+                                        sparsify)
 
 
 def _reference_curve(err, conf, densities):
@@ -66,6 +67,24 @@ def test_perfect_and_adversarial_confidence():
     assert np.allclose(curve(err, -err), oracle_curve(err))
     worst = curve(err, err)  # the wrong pixels first
     assert worst[-1] == 100.0 and worst[0] == pytest.approx(30.0)
+
+
+def test_curve_at_interpolates_between_the_two_neighbouring_densities():
+    rng = np.random.default_rng(5)
+    values = rng.random(len(DENSITIES)) * 10
+    for density in rng.uniform(0.02, 1.0, 20):
+        pts = sorted(zip(DENSITIES, values))  # (density, value), increasing density
+        if density <= pts[0][0]:
+            want = pts[0][1]
+        else:
+            for (d0, v0), (d1, v1) in zip(pts, pts[1:]):
+                if d0 <= density <= d1:
+                    want = v0 + (v1 - v0) * (density - d0) / (d1 - d0)
+                    break
+        assert curve_at(values, density) == pytest.approx(want)
+    assert curve_at(values, 0.5) == pytest.approx(values[DENSITIES.index(0.5)])
+    with pytest.raises(ValueError, match="differ in length"):
+        curve_at(values[:-1], 0.5)
 
 
 def test_bad_inputs():

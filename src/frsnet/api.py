@@ -224,7 +224,8 @@ def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0
     return Seeded(model, SGBMMatcher(max_disparity=int(math.ceil(max_disparity))), init_scale=init_scale)
 
 
-def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 192.0) -> nn.Module:
+def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 192.0,
+                lr_check: bool = False) -> nn.Module:
     """``model`` combined with OpenCV SGBM (docs/predict.md, "Hybrids with SGBM").
 
     ``method``: ``"sgbm"`` — SGBM where SGBM is sure, ``model`` elsewhere
@@ -232,17 +233,19 @@ def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 1
     ``model``'s map, SGBM only where it is sure, contradicts the map by more than 3 px and the
     network's confidence is below 1/e (:class:`~frsnet.models.hybrid.GatedSGBMHybrid`; SGBM's range
     from the map, ``max_disparity`` unused). ``model`` is used as given (wrap it with
-    :func:`with_passes` first, and with :class:`~frsnet.models.left_right.LeftRightCheck` for the
-    left-right check).
+    :func:`with_passes` first); ``lr_check``: ``"gated"`` only, the left-right check for the map and
+    its confidence (:class:`~frsnet.models.left_right.LeftRightCheck`).
     """
     if method not in ("sgbm", "gated"):
         raise ValueError(f"unknown hybrid {method!r}; choose 'sgbm' or 'gated'")
+    if lr_check and method != "gated":
+        raise ValueError("the left-right check goes with hybrid 'gated' only")
     from .eval.sgbm import SGBMMatcher, _require_cv2
     from .models.hybrid import GatedSGBMHybrid, SGBMHybrid
 
     _require_cv2()
     if method == "gated":
-        return GatedSGBMHybrid(model)
+        return GatedSGBMHybrid(model, lr_check=lr_check)
     return SGBMHybrid(model, SGBMMatcher(max_disparity=int(math.ceil(max_disparity)), fill=False))
 
 
@@ -461,11 +464,7 @@ def predict(
 
                 left_f, right_f = to_float_rgb(left_f, "left"), to_float_rgb(right_f, "right")
         if hybrid is not None:
-            if lr_check:  # only "gated" gets here with it: its confidence uses the check
-                from .models.left_right import LeftRightCheck
-
-                wrapped = LeftRightCheck(wrapped)
-            wrapped = with_hybrid(wrapped, hybrid, hybrid_max_disparity)
+            wrapped = with_hybrid(wrapped, hybrid, hybrid_max_disparity, lr_check=lr_check)
         elif return_confidence:
             wrapped = WithConfidence(wrapped, lr_check=lr_check, sgbm_check=sgbm_check)
         elif lr_check:

@@ -242,11 +242,7 @@ def _build_predictor(args):
         from frsnet.api import with_hybrid
 
         try:
-            if args.lr_check:  # --hybrid gated: its confidence uses the check
-                from frsnet.models.left_right import LeftRightCheck
-
-                net = LeftRightCheck(net)
-            net = with_hybrid(net, args.hybrid, args.seed_max_disp)
+            net = with_hybrid(net, args.hybrid, args.seed_max_disp, lr_check=args.lr_check)
         except (ValueError, ImportError) as exc:
             raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
     def predictor(n):

@@ -429,11 +429,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
             from frsnet.api import with_hybrid
 
             try:
-                if args.lr_check:  # --hybrid gated: its confidence uses the check
-                    from frsnet.models.left_right import LeftRightCheck
-
-                    model = LeftRightCheck(model)
-                model = with_hybrid(model, args.hybrid, args.seed_max_disp)
+                model = with_hybrid(model, args.hybrid, args.seed_max_disp, lr_check=args.lr_check)
             except (ValueError, ImportError) as exc:
                 raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
         seq = None  # the SequencePredictor with --sequence (WithConfidence may wrap it below)

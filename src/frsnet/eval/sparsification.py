@@ -81,6 +81,18 @@ def error_at_density(err, conf, density: float) -> float:
     return float(curve(err, conf, (density,))[0])
 
 
+def curve_at(values, density: float, densities=DENSITIES) -> float:
+    """A curve given at ``densities`` (e.g. :func:`summarize`'s mean ``conf_curve``) read at ``density``,
+    linearly interpolated between its points (clamped to its end values outside them): how two
+    confidences compare at one density, such as that of SGBM's validity mask."""
+    v = np.asarray(values, dtype=np.float64)
+    d = np.asarray(densities, dtype=np.float64)
+    if v.shape != d.shape:
+        raise ValueError(f"values and densities differ in length: {v.size} vs {d.size}")
+    idx = np.argsort(d)
+    return float(np.interp(density, d[idx], v[idx]))
+
+
 def sparsify(err, conf, densities=DENSITIES) -> dict:
     """Curves and AUCs of one image: ``{"densities", "curve", "oracle", "random", "auc", "auc_oracle",
     "auc_random"}`` (lists of floats and floats, in the units of ``err``)."""

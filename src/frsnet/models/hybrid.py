@@ -78,8 +78,9 @@ class GatedSGBMHybrid(nn.Module):
     """The network's map, overruled by SGBM where SGBM is sure, disagrees and the network is unsure.
 
     Args:
-        model: any disparity network in inference convention (e.g. three passes); a
-            :class:`~frsnet.models.left_right.LeftRightCheck` adds its left-right term to the confidence.
+        model: any disparity network in inference convention (e.g. three passes).
+        lr_check: wrap it in :class:`~frsnet.models.left_right.LeftRightCheck` (unless it is one
+            already), so the map uses the check and the confidence its left-right term.
         gate: confidence below which SGBM may overrule (:data:`GATE`).
         tolerance: px; SGBM contradicts where ``|d − sgbm|`` exceeds it (:data:`TOLERANCE_PX`).
 
@@ -87,7 +88,8 @@ class GatedSGBMHybrid(nn.Module):
     ``last_overruled``: ``(B, 1, H, W)`` bool, where the last call took SGBM's value.
     """
 
-    def __init__(self, model: nn.Module, gate: float = GATE, tolerance: float = TOLERANCE_PX) -> None:
+    def __init__(self, model: nn.Module, lr_check: bool = False, gate: float = GATE,
+                 tolerance: float = TOLERANCE_PX) -> None:
         super().__init__()
         from frsnet.eval.sgbm import _require_cv2
 
@@ -96,11 +98,15 @@ class GatedSGBMHybrid(nn.Module):
         _require_cv2()
         if not 0.0 <= gate <= 1.0 or not tolerance >= 0.0:
             raise ValueError(f"gate must lie in [0, 1] and tolerance be >= 0 px, got {gate} and {tolerance}")
-        self.confidence = WithConfidence(model)
-        self.model = self.confidence.model
+        self.confidence = WithConfidence(model, lr_check=lr_check)  # in eval mode
         self.gate, self.tolerance = float(gate), float(tolerance)
         self.last_overruled: Tensor | None = None
-        self.train(model.training)
+        self.train(False)
+
+    @property
+    def model(self) -> nn.Module:
+        """The wrapped network (a :class:`~frsnet.models.left_right.LeftRightCheck` with ``lr_check``)."""
+        return self.confidence.model
 
     @property
     def max_disparity(self) -> float:
