@@ -123,3 +123,68 @@ def test_trainer_with_frozen_batchnorm_keeps_the_initial_statistics(tmp_path):
     assert any(not torch.allclose(before[k].half().float(), after[k].float()) for k in learned)
     with pytest.raises(ValueError, match="train.freeze_bn"):
         load_config(tiny, [f"out_dir={tmp_path}", "train.freeze_bn=maybe"])
+
+
+def test_recalibration_loader_is_fixed_and_evenly_spaced():
+    from frsnet.train.batchnorm import recalibration_loader
+
+    data = [{"i": torch.tensor(i)} for i in range(10)]
+    loader = recalibration_loader(data, 2, 2)
+    got = [b["i"].tolist() for b in loader]
+    assert got == [[0, 2], [5, 7]] == [b["i"].tolist() for b in loader]  # i * 10 // 4 for i < 4; same twice
+    assert sum(len(b["i"]) for b in recalibration_loader(data, 50, 4)) == 10  # never more than the set
+
+
+def test_trainer_recalibrate_bn_validates_and_exports_the_mean_statistics_and_leaves_training_alone(tmp_path):
+    """``train.recalibrate_bn``: val.csv and the exported file are those of a copy re-estimated over the
+    fixed training batches; the training itself (its checkpoint) is bit-identical to a run without."""
+    import csv
+
+    from safetensors.torch import load_file
+
+    from frsnet.registry import create_model
+    from frsnet.train import trainer as T
+    from frsnet.train.batchnorm import recalibration_loader
+    from frsnet.train.checkpoint import load_checkpoint
+    from frsnet.train.config import load_config
+    from frsnet.train.data import build_data, collate
+
+    tiny = __import__("pathlib").Path(__file__).resolve().parents[1] / "configs" / "tiny_test.yaml"
+    common = ["train.steps=2", "val.every=1", "train.checkpoint_every=1"]
+    plain, recal = tmp_path / "plain", tmp_path / "recal"
+    T.train(load_config(tiny, [f"out_dir={plain}", *common]))
+    cfg = load_config(tiny, [f"out_dir={recal}", *common, "train.recalibrate_bn=2"])
+    T.train(cfg)
+    a, b = (load_checkpoint(p / "checkpoints" / "last.pt")["model"] for p in (plain, recal))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)  # training untouched
+
+    model = create_model("frsnet_aa_tiny")
+    model.load_state_dict(b)
+    reference = copy.deepcopy(model)
+    train_set = build_data(cfg["data"], train=True)
+    recalibrate_batchnorm(reference, recalibration_loader(train_set, 2, 2, collate), 2)
+    exported = load_file(str(recal / "frsnet_aa_tiny.safetensors"))
+    ref_sd = reference.state_dict()
+    running = [k for k in ref_sd if k.endswith(("running_mean", "running_var"))]
+    assert running
+    for k in running:
+        assert torch.allclose(exported[k].float(), ref_sd[k].half().float(), rtol=1e-3, atol=1e-4), k
+    assert any(not torch.allclose(ref_sd[k], b[k]) for k in running)  # the file's statistics are not training's
+    from frsnet.weights_io import read_metadata
+
+    assert read_metadata(recal / "frsnet_aa_tiny.safetensors")["bn_recalibrated"] == {"batches": 2, "batch_size": 2}
+    assert "bn_recalibrated" not in read_metadata(plain / "frsnet_aa_tiny.safetensors")
+    with open(recal / "val.csv", newline="") as f:
+        last = list(csv.DictReader(f))[-1]
+    from torch.utils.data import DataLoader
+
+    from frsnet.train.validation import validate
+
+    val = DataLoader(build_data(cfg["val"], train=False), batch_size=int(cfg["val"]["batch_size"]), collate_fn=collate)
+    expected = validate(reference, val, torch.device("cpu"), None, cfg["loss"]["max_disp"] or float(model.max_disparity))
+    assert float(last["epe"]) == pytest.approx(expected["epe"], rel=1e-5)
+
+    with pytest.raises(ValueError, match="recalibrate_bn"):
+        load_config(tiny, [f"out_dir={tmp_path}", "train.recalibrate_bn=2", "train.freeze_bn=true"])
+    with pytest.raises(ValueError, match="recalibrate_bn"):
+        load_config(tiny, [f"out_dir={tmp_path}", "train.recalibrate_bn=-1"])

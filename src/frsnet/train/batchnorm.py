@@ -10,11 +10,13 @@ batches of the training distribution (momentum ``None``: a cumulative mean), whi
 """
 from __future__ import annotations
 
+import copy
 import itertools
 from collections.abc import Callable, Iterable
 
 import torch
 from torch import nn
+from torch.utils.data import DataLoader, Subset
 
 BN_TYPES = (nn.BatchNorm1d, nn.BatchNorm2d, nn.BatchNorm3d, nn.SyncBatchNorm)
 
@@ -60,6 +62,30 @@ def recalibrate_batchnorm(model: nn.Module, batches: Iterable[dict], n_batches: 
     if used < n_batches:
         raise ValueError(f"recalibrating BatchNorm: the data gave {used} batches, {n_batches} were asked for")
     return used
+
+
+def recalibrated_copy(model: nn.Module, batches: Iterable[dict], n_batches: int) -> nn.Module:
+    """A copy of ``model`` in eval mode whose BatchNorm statistics are re-estimated over ``n_batches``.
+
+    ``model`` itself (weights, running statistics, mode) and the global random state are untouched, so
+    a training run that validates and exports the copy (``train.recalibrate_bn``) resumes bit-exactly.
+    """
+    net = copy.deepcopy(model)
+    state = torch.get_rng_state()
+    try:
+        recalibrate_batchnorm(net, batches, n_batches)
+    finally:
+        torch.set_rng_state(state)
+    return net.eval()
+
+
+def recalibration_loader(dataset, n_batches: int, batch_size: int, collate_fn=None) -> DataLoader:
+    """``n_batches`` fixed batches of ``dataset`` (its pairs evenly spaced over it, in order; fewer if it
+    is smaller), the same at every call: what ``train.recalibrate_bn`` re-estimates the statistics on."""
+    n_pairs = max(1, min(len(dataset), n_batches * batch_size))
+    idx = [i * len(dataset) // n_pairs for i in range(n_pairs)]
+    return DataLoader(Subset(dataset, idx), batch_size=batch_size, shuffle=False, num_workers=0,
+                      collate_fn=collate_fn)
 
 
 class _FrozenMixin:

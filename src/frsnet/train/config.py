@@ -81,6 +81,8 @@ DEFAULTS: dict = {
         "keep_checkpoints": 2,     # step-numbered checkpoints kept besides last.pt
         "max_seconds": None,       # wall-clock budget: checkpoint, validate and export, then stop
         "freeze_bn": False,        # BatchNorm in eval mode throughout (fixed statistics; affine still learns)
+        "recalibrate_bn": 0,       # N > 0: validate and export a copy whose BatchNorm statistics are the mean
+                                   # over N training batches (frsnet.train.batchnorm), not the running average
         "trainable": None,         # parameter-name prefixes to train, e.g. [refinement]; the rest stays fixed
         "lr_mult": {},             # {parameter-name prefix: factor} on lr, e.g. {upsamplers.: 10} (trainable.py)
         "ema": 0.0,                # decay of a weight EMA (frsnet.train.ema), e.g. 0.99; 0 disables it.
@@ -221,6 +223,11 @@ def validate(cfg: dict) -> None:
         raise ValueError(f"train.max_seconds must be a positive number of seconds or null, got {ms!r}")
     if not isinstance(t.get("freeze_bn"), bool):
         raise ValueError(f"train.freeze_bn must be true or false, got {t.get('freeze_bn')!r}")
+    rb = t.get("recalibrate_bn")
+    if isinstance(rb, bool) or not isinstance(rb, int) or rb < 0:
+        raise ValueError(f"train.recalibrate_bn must be a number of batches >= 0 (0: off), got {rb!r}")
+    if rb and t["freeze_bn"]:
+        raise ValueError("train.recalibrate_bn needs BatchNorm statistics that move: not with train.freeze_bn")
     tr = t.get("trainable")
     if tr is not None and (not isinstance(tr, (list, tuple)) or not tr
                            or not all(isinstance(x, str) and x for x in tr)):

@@ -36,7 +36,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from . import distributed as D
-from .batchnorm import freeze_batchnorm
+from .batchnorm import freeze_batchnorm, recalibrated_copy, recalibration_loader
 from .checkpoint import (CKPT_FORMAT, _rng_state, _set_rng_state, load_checkpoint,  # noqa: F401 (API)
                          param_checksum, save_checkpoint)
 from .data import Augmented, build_data, collate, describe_data, synthetic_sources  # noqa: F401 (API)
@@ -253,12 +253,25 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     export_name = cfg["export"]["name"] or f"{cfg['model']['name']}.safetensors"
     export_dtype = {"float16": torch.float16, "bfloat16": torch.bfloat16, "float32": None}[cfg["export"]["dtype"]]
 
-    def export(path: Path, metrics: dict | None, real: dict | None = None, averaged: bool = False) -> None:
-        """Write the trained weights, or with ``averaged`` the EMA's, with the run's metadata.
+    # train.recalibrate_bn: fixed training pairs, evenly spaced over the set, the same at every validation
+    n_recal = int(t.get("recalibrate_bn") or 0)
+    recal_loader = recalibration_loader(train_set, n_recal, batch_size, collate) if n_recal and info.is_main else None
+
+    def eval_net() -> torch.nn.Module:
+        """What validation scores and the exports write: the model, or its BN-recalibrated copy."""
+        if recal_loader is None:
+            return model
+        return recalibrated_copy(model, recal_loader, len(recal_loader))
+
+    def export(path: Path, metrics: dict | None, real: dict | None = None, averaged: bool = False,
+               net: torch.nn.Module | None = None) -> None:
+        """Write the trained weights (``net``: a recalibrated copy of them), or with ``averaged`` the
+        EMA's, with the run's metadata.
 
         The EMA is not validated (that would double the cost of every validation): its file carries
         no metrics, and is scored afterwards like any snapshot (scripts/devval_score.py).
         """
+        net = model if net is None or averaged else net
         meta = {"recipe": cfg, "steps": state["step"], "data": describe_data(cfg["data"]),
                 "val_data": describe_data(v) if val_loader is not None else None,
                 "metrics": {"val": metrics} if metrics and not averaged else {}, "trained_by": "frsnet train",
@@ -269,16 +282,19 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
                 meta["metrics"]["val_real"] = real
         if ema is not None:
             meta["ema"] = {"decay": ema.decay, "updates": ema.updates, "averaged": averaged}
+        if net is not model:
+            meta["bn_recalibrated"] = {"batches": len(recal_loader), "batch_size": batch_size}
         with ema.applied(model) if averaged else contextlib.nullcontext():
-            save_weights(model, path, metadata=meta, dtype=export_dtype)
+            save_weights(net, path, metadata=meta, dtype=export_dtype)
 
-    def export_all(metrics: dict | None, real: dict | None) -> None:
+    def export_all(metrics: dict | None, real: dict | None, net: torch.nn.Module | None = None) -> None:
         """The latest weights (and snapshots, if configured); the same again for the EMA."""
         name = Path(export_name)
         for averaged, tag in ((False, ""), (True, "_ema")) if ema is not None else ((False, ""),):
-            export(out / f"{name.stem}{tag}{name.suffix}", metrics, real, averaged)
+            export(out / f"{name.stem}{tag}{name.suffix}", metrics, real, averaged, net)
             if cfg["export"].get("snapshots"):  # one file per validation, to score later on real pairs
-                export(out / f"{name.stem}{tag}_step{state['step']:07d}{name.suffix}", metrics, real, averaged)
+                export(out / f"{name.stem}{tag}_step{state['step']:07d}{name.suffix}", metrics, real, averaged,
+                       net)
 
     def checkpoint() -> None:
         payload = {"format": CKPT_FORMAT, "config_json": json.dumps(cfg), "model": model.state_dict(),
@@ -294,8 +310,9 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
 
     def run_validation() -> dict | None:
         metrics = real = None
+        net = eval_net() if info.is_main else model
         if info.is_main and val_loader is not None:
-            metrics = validate(model, val_loader, device, amp_dtype, max_disp)
+            metrics = validate(net, val_loader, device, amp_dtype, max_disp)
             state["last_val"] = metrics
             if logs:
                 logs["val"].write({"step": state["step"], **metrics})
@@ -303,7 +320,7 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
                 for k in ("epe", "bad1", "bad3"):
                     writer.add_scalar(f"val/{k}", metrics[k], state["step"])
         if real_val is not None:
-            real = real_val.run(model, device, amp_dtype)
+            real = real_val.run(net, device, amp_dtype)
             state["last_val_real"] = real
             if "val_real" in logs:
                 for row in RealValidation.rows(state["step"], real):
@@ -316,8 +333,8 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
         if info.is_main and (val_loader is not None or real_val is not None):
             if metrics is not None and metrics["epe"] < state["best_epe"]:
                 state["best_epe"] = metrics["epe"]
-                export(out / "best.safetensors", metrics, real)
-            export_all(metrics, real)
+                export(out / "best.safetensors", metrics, real, net=net)
+            export_all(metrics, real, net)
         D.barrier()
         return metrics
 
@@ -462,7 +479,7 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     metrics = run_validation() if (val_enabled or real_enabled) and not terminated else None
     if info.is_main:
         if terminated or not (val_enabled or real_enabled):
-            export_all(None, None)
+            export_all(None, None, None if terminated else eval_net())  # SIGTERM: no time to recalibrate
         if ck_dir.joinpath("last.pt").is_file():
             checkpoint()  # records best_epe / last_val of the final validation
         if writer is not None:
