@@ -87,3 +87,39 @@ def test_ga_head_starts_near_zero_residual():
     head = GAHead(6, num_disp=4, channels=4, guidance_hidden=8)
     (res,) = head(torch.randn(1, 6, 5, 7), torch.randn(1, 6, 5, 7), image=torch.randn(1, 3, 15, 21))
     assert res.abs().max() < 0.1
+
+
+def test_guidance_groups_share_one_weight_set_per_group_against_a_loop():
+    """``sga_groups=G``: the weight heads have 20·G outputs and channel c gets the set of group
+    c // (C / G), checked element by element; kernel 1 is a 1×1 conv; groups must divide C."""
+    torch.manual_seed(0)
+    g = Guidance(5, [(8, 0), (4, 1)], num_lga=1, hidden=(8, 8), sga_groups=2, kernel=1)
+    assert [h.out_channels for h in g.sga_heads] == [40, 40] and all(h.kernel_size == (1, 1) for h in g.sga_heads)
+    assert g.lga_heads[0][1].kernel_size == (1, 1)
+    image, feat = torch.randn(2, 3, 30, 42), torch.randn(2, 5, 10, 14)
+    out = g(image, feat)
+    assert [tuple(t.shape) for t in out["sga"]] == [(2, 4, 5, 8, 10, 14), (2, 4, 5, 4, 5, 7)]
+    g0 = g.trunk0(torch.cat([g.image_conv(torch.nn.functional.interpolate(image, size=(10, 14), mode="area")),
+                              feat], 1))
+    raw = g.sga_heads[0](g0).view(2, 4, 5, 2, 10, 14)  # the G = 2 sets before sharing
+    w = out["sga"][0]
+    for c in range(8):
+        assert torch.equal(w[:, :, :, c], raw[:, :, :, c // 4])
+    w.sum().backward()
+    assert g.sga_heads[0].weight.grad is not None and g.sga_heads[0].weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="sga_groups"):
+        Guidance(5, [(6, 0)], sga_groups=4)
+    with pytest.raises(ValueError, match="kernel"):
+        Guidance(5, [(6, 0)], kernel=5)
+
+
+def test_frsnet_ga_fast_preset():
+    fast, full = frsnet.create_model("frsnet_ga_fast"), frsnet.create_model("frsnet_ga")
+    assert fast.scales == full.scales and fast.max_disparity == full.max_disparity == 186
+    assert sum(p.numel() for p in fast.parameters()) < 0.6 * sum(p.numel() for p in full.parameters())
+    assert [h.sga_blocks[0].channels for h in fast.heads.values()] == [16, 16, 16, 8, 8]
+    assert all(head.sga_groups == [4] * 3 for head in (h.guidance for h in fast.heads.values()))
+    fast.eval()
+    with torch.no_grad():
+        out = fast(torch.rand(1, 3, 50, 70), torch.rand(1, 3, 50, 70))
+    assert out.shape == (1, 1, 50, 70) and torch.isfinite(out).all()

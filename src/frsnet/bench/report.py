@@ -13,7 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 #: Side-by-side pairs reported as ratios ``a / b`` when both models are benchmarked.
-KNOWN_PAIRS: tuple[tuple[str, str], ...] = (("frsnet_aa", "aanet"), ("frsnet_ga", "ganet_deep"))
+KNOWN_PAIRS: tuple[tuple[str, str], ...] = (
+    ("frsnet_aa", "aanet"), ("frsnet_aa_fast", "aanet"), ("frsnet_ga", "ganet_deep"), ("frsnet_ga_fast", "ganet_deep"))
 
 
 def _method(rec: dict) -> str:

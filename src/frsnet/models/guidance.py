@@ -29,6 +29,9 @@ class Guidance(nn.Module):
             level 0 = the head's resolution, 1 = half of it.
         num_lga: number of LGA weight maps (at level 0).
         hidden: trunk widths at level 0 and level 1.
+        sga_groups: weight sets per SGA layer, each shared by ``C / sga_groups`` consecutive volume
+            channels (its 3×3 conv then has ``20·sga_groups`` outputs); ``None``: one per channel (GANet).
+        kernel: the weight heads' conv size, 3 (GANet) or 1 (9× fewer multiply-adds).
 
     ``forward(image (B, 3, H, W) normalised, feat (B, feat_channels, h, w))`` returns
     ``{"sga": [(B, 4, 5, C, h_l, w_l) per layer], "lga": [(B, 75, h, w) per map]}`` with
@@ -36,11 +39,19 @@ class Guidance(nn.Module):
     """
 
     def __init__(self, feat_channels: int, sga_layers: Sequence[tuple[int, int]], num_lga: int = 1,
-                 hidden: tuple[int, int] = (32, 48), image_channels: int = 16) -> None:
+                 hidden: tuple[int, int] = (32, 48), image_channels: int = 16, sga_groups: int | None = None,
+                 kernel: int = 3) -> None:
         super().__init__()
         self.sga_layers = [(int(c), int(lv)) for c, lv in sga_layers]
         if any(lv not in (0, 1) for _, lv in self.sga_layers):
             raise ValueError(f"guidance levels must be 0 or 1, got {self.sga_layers}")
+        if kernel not in (1, 3):
+            raise ValueError(f"guidance kernel must be 1 or 3, got {kernel}")
+        # G weight sets per SGA layer, each shared by C / G consecutive volume channels (None: G = C)
+        self.sga_groups = [c if sga_groups is None else int(sga_groups) for c, _ in self.sga_layers]
+        bad = [(c, g) for (c, _), g in zip(self.sga_layers, self.sga_groups) if g < 1 or c % g]
+        if bad:
+            raise ValueError(f"sga_groups must divide every SGA layer's channels, got (channels, groups) {bad}")
         h0, h1 = hidden
         self.image_conv = conv_bn_act(3, image_channels, 3)
         self.trunk0 = nn.Sequential(
@@ -52,11 +63,14 @@ class Guidance(nn.Module):
         if any(lv == 1 for _, lv in self.sga_layers):
             self.trunk1 = nn.Sequential(conv_bn_act(h0, h1, 3, stride=2), conv_bn_act(h1, h1, 3), conv_bn_act(h1, h1, 3))
         widths = (h0, h1)
+        pad = kernel // 2
         self.sga_heads = nn.ModuleList(
-            nn.Conv2d(widths[lv], 20 * c, 3, padding=1, bias=False) for c, lv in self.sga_layers
+            nn.Conv2d(widths[lv], 20 * g, kernel, padding=pad, bias=False)
+            for (_, lv), g in zip(self.sga_layers, self.sga_groups)
         )
         self.lga_heads = nn.ModuleList(
-            nn.Sequential(conv_bn_act(h0, 16, 3), nn.Conv2d(16, 75, 3, padding=1, bias=False)) for _ in range(num_lga)
+            nn.Sequential(conv_bn_act(h0, 16, kernel), nn.Conv2d(16, 75, kernel, padding=pad, bias=False))
+            for _ in range(num_lga)
         )
 
     def forward(self, image: Tensor, feat: Tensor) -> dict[str, list[Tensor]]:  # noqa: D102
@@ -66,6 +80,8 @@ class Guidance(nn.Module):
         g0 = self.trunk0(torch.cat([self.image_conv(img.to(feat.dtype)), feat], dim=1))
         g1 = self.trunk1(g0) if self.trunk1 is not None else None
         levels = (g0, g1)
-        sga = [weights_from_guidance(head(levels[lv]), c) for head, (c, lv) in zip(self.sga_heads, self.sga_layers)]
+        sga = [weights_from_guidance(head(levels[lv]), g).repeat_interleave(c // g, dim=3) if g < c
+               else weights_from_guidance(head(levels[lv]), c)
+               for head, (c, lv), g in zip(self.sga_heads, self.sga_layers, self.sga_groups)]
         lga = [head(g0) for head in self.lga_heads]
         return {"sga": sga, "lga": lga}

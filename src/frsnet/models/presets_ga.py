@@ -19,7 +19,7 @@ def build_frsnet_ga(
     symmetric: bool = True,
     refinement: bool = True,
     channels: Sequence[int] = (32, 48, 64, 96, 128),
-    head_channels: int = 16,
+    head_channels: int | Sequence[int] = 16,
     num_sga: int = 2,
     extra_sga: bool = True,
     lga_iterations: int = 3,
@@ -27,19 +27,25 @@ def build_frsnet_ga(
     deformable_features: bool = False,
     deformable_refinement: bool = True,
     refinement_channels: Sequence[int] = (16, 32, 48, 64, 96),
+    guidance_groups: int | None = None,
+    guidance_kernel: int = 3,
 ) -> FRSNet:
     """FRSNet with GAHeads (paper §3.5). ``scales``: any subset of 3, 6, 12, 24, 48 (coarse → fine
-    order is taken care of); ``num_disp``: D_cv per scale (int or one per scale);
+    order is taken care of); ``num_disp``: D_cv per scale (int or one per scale); ``head_channels``:
+    the 3D aggregation width (int or one per scale, coarse → fine);
+    ``guidance_groups`` / ``guidance_kernel``: the guidance weight heads (``GAHead``);
     ``extra_sga`` / ``lga_iterations``: the paper's two improvements (on by default).
     The extractor is GANet's (no deformable convs, ``deformable_features=False``); the refinement
     is FRSNet's AANet+-style hourglass (deformable)."""
     scales = icfr_scales(scales)
     ds = _per_scale(num_disp, scales, "num_disp")
+    hcs = _per_scale(head_channels, scales, "head_channels")
     extractor = FeatureExtractor(tuple(channels), deformable=deformable_features)
     heads = {
-        s: GAHead(extractor.channels[s], d, symmetric=symmetric, channels=head_channels, num_sga=num_sga,
-                  extra_sga=extra_sga, lga_iterations=lga_iterations, guidance_hidden=guidance_hidden)
-        for s, d in zip(scales, ds)
+        s: GAHead(extractor.channels[s], d, symmetric=symmetric, channels=hc, num_sga=num_sga,
+                  extra_sga=extra_sga, lga_iterations=lga_iterations, guidance_hidden=guidance_hidden,
+                  guidance_groups=guidance_groups, guidance_kernel=guidance_kernel)
+        for s, d, hc in zip(scales, ds, hcs)
     }
     ref = HourglassRefinement(tuple(refinement_channels), deformable=deformable_refinement) if refinement else None
     return FRSNet(extractor, heads, ref)
@@ -68,6 +74,32 @@ def build_ganet_deep(
 def frsnet_ga(**kwargs) -> FRSNet:
     """FRSNet-GA, paper Table 3: scales 1/48 … 1/3, D_cv = 4, D_max = 186 px, refinement on."""
     return build_frsnet_ga(**kwargs)
+
+
+_GA_FAST = dict(
+    guidance_groups=4,
+    head_channels=(16, 16, 16, 8, 8),
+    deformable_refinement=False,
+    refinement_channels=(8, 16, 24, 32, 48),
+)
+
+
+@register_model
+def frsnet_ga_fast(**kwargs) -> FRSNet:
+    """CPU-first FRSNet-GA: the same five GAHeads and D_max = 186 px, with four SGA weight sets per
+    layer (each shared by 4 of the 16 aggregation channels, or 2 of the 8), an 8-channel aggregation at
+    1/6 and 1/3, and ``frsnet_aa_fast``'s narrow non-deformable refinement. Its time and accuracy
+    against ``frsnet_ga`` and ``ganet_deep``: docs/ga.md.
+    """
+    return build_frsnet_ga(**{**_GA_FAST, **kwargs})
+
+
+@register_model(test_only=True)
+def frsnet_ga_fast_tiny(**kwargs) -> FRSNet:
+    """Tiny ``frsnet_ga_fast`` for tests (groups of 2 of its 4 aggregation channels, 2 at the fine scales)."""
+    tiny = dict(channels=(8, 8, 12, 12, 16), guidance_hidden=8, head_channels=(4, 4, 4, 2, 2), guidance_groups=2,
+                refinement_channels=(8, 8, 8, 8, 8))
+    return build_frsnet_ga(**{**_GA_FAST, **tiny, **kwargs})
 
 
 @register_model(test_only=True)

@@ -62,6 +62,9 @@ class GAHead(nn.Module):
             3D conv block that follows the first SGA block.
         lga_iterations: LGA applications with shared weights (0 disables LGA).
         guidance_hidden: guidance trunk width.
+        guidance_groups: SGA weight sets shared across channel groups (:class:`~frsnet.models.guidance.
+            Guidance`'s ``sga_groups``; ``None``: one per channel, as GANet).
+        guidance_kernel: the guidance weight heads' conv size (3, GANet; or 1).
 
     ``forward(left (B, C, h, w), right_warped (B, C, h, w), image (B, 3, H, W))`` → ``[(B, 1, h, w)]``.
     """
@@ -69,7 +72,8 @@ class GAHead(nn.Module):
     level_factors = (1,)
 
     def __init__(self, in_channels: int, num_disp: int = 4, symmetric: bool = True, channels: int = 16,
-                 num_sga: int = 2, extra_sga: bool = True, lga_iterations: int = 3, guidance_hidden: int = 32) -> None:
+                 num_sga: int = 2, extra_sga: bool = True, lga_iterations: int = 3, guidance_hidden: int = 32,
+                 guidance_groups: int | None = None, guidance_kernel: int = 3) -> None:
         super().__init__()
         if num_disp < 1 or num_sga < 1 or lga_iterations < 0:
             raise ValueError(f"GAHead needs num_disp >= 1, num_sga >= 1, lga_iterations >= 0; got "
@@ -92,7 +96,8 @@ class GAHead(nn.Module):
             nn.init.zeros_(self.to_cost.weight)
             self.cost_prior = nn.Parameter(2.0 * hypotheses(num_disp, True).abs().view(1, num_disp, 1, 1))
         self.guidance = Guidance(in_channels, [(channels, 0)] * n_total, num_lga=1 if lga_iterations else 0,
-                                 hidden=(guidance_hidden, guidance_hidden))
+                                 hidden=(guidance_hidden, guidance_hidden), sga_groups=guidance_groups,
+                                 kernel=guidance_kernel)
 
     def forward(self, left: Tensor, right: Tensor, image: Tensor | None = None) -> list[Tensor]:  # noqa: D102
         if image is None:
