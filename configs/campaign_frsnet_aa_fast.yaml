@@ -108,6 +108,9 @@
 # (15.47 / 5.84 / 1.35 %, below SGBM on every family). Round 23 (session 19, data.seed 48, lr 5e-5,
 # runs/r23_a, 1,404 steps): no snapshot or soup improved Middlebury and KITTI together (best: step 1400,
 # 15.44 / 6.10 / 1.17 %), not bundled (docs/model-card.md, session 19). Next round: data.seed 49, lr 2.5e-5.
+# Round 24 (session 20, seed 49, lr 2.5e-5, runs/r24_a, 1,286 steps): the last step bundled (15.38 / 5.77 /
+# 1.33 %). Round 25 (session 21, seed 50, runs/r25_a, 1,214 steps): the last step bundled again (15.30 / 5.73 /
+# 1.31 %); gains now sit within the snapshots' swing. Next round: data.seed 51, the same rate.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -117,7 +120,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 50             # a fresh seed per round: rounds 1-24 used 0-49 (round 22: 47, round 23: 48, round 24: 49)
+  seed: 51             # a fresh seed per round: rounds 1-25 used 0-50 (round 23: 48, round 24: 49, round 25: 50)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -154,5 +157,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r25
+out_dir: runs/campaign_r26
 resume: auto
