@@ -80,8 +80,9 @@ class Guidance(nn.Module):
         g0 = self.trunk0(torch.cat([self.image_conv(img.to(feat.dtype)), feat], dim=1))
         g1 = self.trunk1(g0) if self.trunk1 is not None else None
         levels = (g0, g1)
-        sga = [weights_from_guidance(head(levels[lv]), g).repeat_interleave(c // g, dim=3) if g < c
-               else weights_from_guidance(head(levels[lv]), c)
-               for head, (c, lv), g in zip(self.sga_heads, self.sga_layers, self.sga_groups)]
+        sga = []
+        for head, (c, lv), g in zip(self.sga_heads, self.sga_layers, self.sga_groups):
+            w = weights_from_guidance(head(levels[lv]), g)  # (B, 4, 5, G, h_l, w_l)
+            sga.append(w if g == c else w.repeat_interleave(c // g, dim=3))  # each set to its C / G channels
         lga = [head(g0) for head in self.lga_heads]
         return {"sga": sga, "lga": lga}

@@ -81,7 +81,8 @@ def recalibrated_copy(model: nn.Module, batches: Iterable[dict], n_batches: int)
 
 def recalibration_loader(dataset, n_batches: int, batch_size: int, collate_fn=None) -> DataLoader:
     """``n_batches`` fixed batches of ``dataset`` (its pairs evenly spaced over it, in order; fewer if it
-    is smaller), the same at every call: what ``train.recalibrate_bn`` re-estimates the statistics on."""
+    is smaller): what ``train.recalibrate_bn`` re-estimates the statistics on. The pairs are the same at
+    every call; a training augmentation (crop, jitter) of an ``Augmented`` set follows its epoch."""
     n_pairs = max(1, min(len(dataset), n_batches * batch_size))
     idx = [i * len(dataset) // n_pairs for i in range(n_pairs)]
     return DataLoader(Subset(dataset, idx), batch_size=batch_size, shuffle=False, num_workers=0,
