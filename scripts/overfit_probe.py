@@ -36,6 +36,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--bn-eval", action="store_true", help="BatchNorm in eval mode (running stats)")
     ap.add_argument("--beta", type=float, default=1.0, help="Huber transition, px of each scale (0 = L1)")
+    ap.add_argument("--ce-weight", type=float, default=0.0,
+                    help="the loss's distribution term on the heads' scores (frsnet.train.loss; 0 = off)")
     ap.add_argument("--mode", default="mixed", help="synthetic mode of the fixed pairs")
     ap.add_argument("--train-only", default=None, metavar="PREFIX",
                     help="train only the parameters whose name starts with PREFIX (e.g. refinement)")
@@ -56,7 +58,7 @@ def main() -> None:
         w = {t: (0.5 if "/" not in t else 0.2) for t in tags if t.startswith("head@") and not t.startswith("head@3")}
     elif args.weights == "uniform":
         w = {t: 1.0 for t in tags}
-    loss_fn = MultiScaleLoss(w, max_disp=float(model.max_disparity), beta=args.beta)
+    loss_fn = MultiScaleLoss(w, max_disp=float(model.max_disparity), beta=args.beta, ce_weight=args.ce_weight)
     if args.train_only:  # the others keep no gradient, so Adam leaves them as they are
         select_trainable(model, [args.train_only])
     opt = torch.optim.Adam(model.parameters(), args.lr)

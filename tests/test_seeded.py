@@ -4,6 +4,7 @@ import torch
 import torch.nn.functional as F
 
 import frsnet
+import frsnet.api  # the submodule by name: frsnet/__init__ does not import it
 from frsnet.models.passes import TwoPass
 from frsnet.models.presets import _TINY, build_frsnet_aa
 from frsnet.ops.cost_volume import hypotheses

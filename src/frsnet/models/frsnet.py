@@ -38,12 +38,28 @@ class Prediction(NamedTuple):
     resolution. ``factor``: down-sampling factor w.r.t. the input. ``kind``: ``"head"``,
     ``"head_final"`` (the finest iCFR scale's own output), ``"up"`` (a guided up-sampler's output,
     before that scale's head adds its residual) or ``"refine"``. ``tag``: unique label.
+
+    A head's outputs also carry what their residual was regressed from (``None`` elsewhere, and for
+    heads without ``returns_scores``): ``scores`` ``(B, D, h, w)`` float32 logits over the head's
+    hypotheses (softmax over ``D`` gives their probabilities), ``offsets`` ``(D,)`` the hypotheses in
+    px of that resolution, ``prior`` ``(B, 1, h, w)`` the disparity the residual is added to (px of
+    that resolution), so that ``disp = prior + sum(softmax(scores) * offsets)``. The loss's
+    distribution term (``MultiScaleLoss(ce_weight=...)``) supervises ``scores`` directly.
     """
 
     disp: Tensor
     factor: int
     kind: str
     tag: str
+    scores: Tensor | None = None
+    offsets: Tensor | None = None
+    prior: Tensor | None = None
+
+
+def _crop_prediction(p: Prediction, h: int, w: int) -> Prediction:
+    """``p`` with its maps cut to ``h x w`` cells (the model pads bottom/right)."""
+    crop = {k: getattr(p, k)[..., :h, :w] for k in ("disp", "scores", "prior") if getattr(p, k) is not None}
+    return p._replace(**crop)
 
 
 def _resize_disparity(disp: Tensor, size: tuple[int, int]) -> Tensor:
@@ -277,17 +293,29 @@ class FRSNet(nn.Module):
                 fr_w, _ = warp(fr, disp)
                 fr_w = fr_w.to(fr.dtype)
             head = self.heads[str(s)]
-            residuals = head(fl, fr_w, image=lp)
-            for lf, r in zip(head.level_factors, residuals):
+            scores = None
+            if self.training and getattr(head, "returns_scores", False):
+                residuals, scores = head(fl, fr_w, image=lp, return_scores=True)
+            else:
+                residuals = head(fl, fr_w, image=lp)
+            extras = [{} for _ in residuals]
+            if scores is not None:
+                extras = [{"scores": v.float(), "offsets": hypotheses(v.shape[1], head.symmetric, device=v.device)}
+                          for v in scores]
+            for lf, r, ex in zip(head.level_factors, residuals, extras):
                 if lf == 1:
                     continue
                 if self.training:
                     prior = _resize_disparity(disp, tuple(r.shape[-2:]))
-                    preds.append(Prediction(prior + r.float(), s * lf, "head", f"head@{s}/l{lf}"))
+                    if ex:
+                        ex["prior"] = prior
+                    preds.append(Prediction(prior + r.float(), s * lf, "head", f"head@{s}/l{lf}", **ex))
+            if self.training and extras[-1]:
+                extras[-1]["prior"] = disp
             disp = disp + residuals[-1].float()
             last = s == self.scales[-1]
             if self.training:
-                preds.append(Prediction(disp, s, "head_final" if last else "head", f"head@{s}"))
+                preds.append(Prediction(disp, s, "head_final" if last else "head", f"head@{s}", **extras[-1]))
         del feats_l, feats_r, fl, fr, fr_w, residuals
         if self.refinement is not None:
             outs = self.refinement(disp, lp, rp)
@@ -300,7 +328,7 @@ class FRSNet(nn.Module):
             if self.training:
                 preds.append(Prediction(final, 1, "refine", "upsample@1"))
         if self.training:
-            return [p._replace(disp=p.disp[..., : -(-h // p.factor), : -(-w // p.factor)]) for p in preds]
+            return [_crop_prediction(p, -(-h // p.factor), -(-w // p.factor)) for p in preds]
         final = final[..., :h, :w]
         if self.edge_propagation is None and self.local_search is None and self.occlusion_fill is None \
                 and self.guided_median is None:

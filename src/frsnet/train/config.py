@@ -89,7 +89,10 @@ DEFAULTS: dict = {
                                    # Every export also writes <stem>_ema[_step<N>].safetensors
     },
     # edge_weight: pixels within edge_radius px of a ground-truth depth edge weigh 1 + edge_weight (0: off)
-    "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto", "beta": 1.0, "edge_weight": 0.0, "edge_radius": 8},
+    # ce_weight: cross-entropy of each head's hypothesis scores against the two-hot true residual,
+    # times the output's own weight (0: off; frsnet.train.loss)
+    "loss": {"weights": {}, "max_disp": None, "gt_resize": "auto", "beta": 1.0, "edge_weight": 0.0, "edge_radius": 8,
+             "ce_weight": 0.0},
     # seeded training (frsnet.train.seeding): with probability prob a batch starts the iCFR loop at
     # init_scale from a corrupted ground truth, so the finer heads learn to correct a prior
     "seeding": dict(SEEDING_DEFAULTS),
@@ -254,6 +257,9 @@ def validate(cfg: dict) -> None:
         raise ValueError(f"loss.edge_weight must be a finite number >= 0 (0 = off), got {ew!r}")
     if isinstance(er, bool) or not isinstance(er, int) or er < 0:
         raise ValueError(f"loss.edge_radius must be an integer >= 0 (px), got {er!r}")
+    cw = cfg["loss"]["ce_weight"]
+    if isinstance(cw, bool) or not isinstance(cw, (int, float)) or not math.isfinite(cw) or cw < 0:
+        raise ValueError(f"loss.ce_weight must be a finite number >= 0 (0 = off), got {cw!r}")
     for sect in ("data", "val"):
         d = cfg[sect]
         if d.get("name") in (None, "none") and sect == "data":

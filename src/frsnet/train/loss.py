@@ -51,6 +51,16 @@ prediction's cell weighs as its most-weighted pixel, and each loss becomes the w
 ``sum(w l) / sum(w)`` over its valid cells (so its scale stays that of a mean). On the real pairs the
 network's errors concentrate 3-20 px from depth edges (docs/model-card.md, session 12).
 
+Distribution term (``ce_weight``, off by default): the heads' residuals are soft-argmins over a few
+hypotheses, and an L1 loss on their mean pulls every score along the hypothesis axis at once (at
+initialisation, with uniform scores, its gradient is linear in the hypothesis), so the features are
+slow to learn to *match*. For each head output that carries its ``scores`` (logits ``(B, D, h, w)``),
+the ground-truth residual ``t = gt_s - prior`` (px of that grid) is spread over its two nearest
+hypotheses (``(1 - a)`` on ``floor``, ``a`` on the next; Zhang et al.'s and ACVNet's sub-pixel
+"two-hot" target) and the cross-entropy ``-sum_k q_k log softmax(scores)_k`` is averaged over the valid
+cells whose ``t`` lies within the hypotheses. It adds ``ce_weight * w_i * CE_i`` to the total, ``w_i``
+the output's own weight, and logs as ``ce:<tag>``.
+
 With ``n`` intermediate levels at the finest scale the weights are ``0.6 * k / (n + 1)``,
 ``k = 1 .. n`` coarse to fine (0.2, 0.4 for the paper's two).
 """
@@ -202,6 +212,46 @@ def prediction_weights(preds, overrides: Mapping[str, float] | None = None,
     return out
 
 
+def two_hot(target: Tensor, offsets: Tensor) -> tuple[Tensor, Tensor]:
+    """Sub-pixel target over evenly spaced hypotheses.
+
+    Args:
+        target: ``(B, 1, h, w)`` values, px of the hypotheses' grid.
+        offsets: ``(D,)`` hypotheses, ascending, spaced 1 px apart.
+
+    Returns:
+        ``(q, inside)``: ``(B, D, h, w)`` weights (``1 - a`` on the hypothesis at or below ``target``,
+        ``a`` on the next, zero elsewhere; zero everywhere outside) and the ``(B, 1, h, w)`` bool mask of
+        targets within ``[offsets[0], offsets[-1]]``.
+    """
+    lo, hi = float(offsets[0]), float(offsets[-1])
+    inside = (target >= lo) & (target <= hi)
+    pos = (target.clamp(lo, hi) - lo)  # fractional index
+    k = pos.floor().clamp(max=max(offsets.numel() - 2, 0))
+    a = pos - k
+    q = target.new_zeros(target.shape[0], offsets.numel(), *target.shape[-2:])
+    q.scatter_(1, k.long(), 1.0 - a)
+    if offsets.numel() > 1:
+        q.scatter_add_(1, (k.long() + 1), a)
+    return q * inside, inside
+
+
+def distribution_loss(scores: Tensor, offsets: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+    """Mean cross-entropy between ``softmax(scores)`` and :func:`two_hot` ``(target)`` over the cells of
+    ``mask`` whose target is within the hypotheses (a zero that keeps the graph if there are none).
+
+    ``scores`` ``(B, D, h, w)`` logits; ``offsets`` ``(D,)`` px; ``target``, ``mask`` ``(B, 1, h, w)``.
+    """
+    q, inside = two_hot(target.float(), offsets.float())
+    m = mask & inside
+    n = m.sum()
+    logp = torch.log_softmax(scores.float(), dim=1)
+    ce = -(q * logp).sum(dim=1, keepdim=True)
+    if n.item() == 0:
+        return scores.sum() * 0.0
+    return (ce * m).sum() / n
+
+
 class MultiScaleLoss(torch.nn.Module):
     """Weighted sum of per-prediction smooth-L1 losses (paper Eq. 7).
 
@@ -212,12 +262,16 @@ class MultiScaleLoss(torch.nn.Module):
         beta: the Huber transition, px of each prediction's scale (1 = the paper; 0 = L1).
         edge_weight: extra weight of pixels near ground-truth depth edges (0 = off, the paper);
         edge_radius: how near, px of the ground truth (see the module doc).
+        ce_weight: the distribution term's multiplier (0 = off, the paper; see the module doc).
     """
 
     def __init__(self, weights: Mapping[str, float] | None = None, max_disp: float | None = None,
                  gt_resize: str = "auto", beta: float = 1.0, edge_weight: float = 0.0,
-                 edge_radius: int = 8) -> None:
+                 edge_radius: int = 8, ce_weight: float = 0.0) -> None:
         super().__init__()
+        if not ce_weight >= 0:
+            raise ValueError(f"loss ce_weight must be >= 0, got {ce_weight}")
+        self.ce_weight = float(ce_weight)
         if not edge_weight >= 0:
             raise ValueError(f"loss edge_weight must be >= 0, got {edge_weight}")
         if int(edge_radius) != edge_radius or edge_radius < 0:
@@ -271,4 +325,8 @@ class MultiScaleLoss(torch.nn.Module):
                 term = (smooth_l1(d - g, self.beta) * m).sum() / n
             parts[p.tag] = float(term.detach())
             total = total + weights[p.tag] * term
+            if self.ce_weight > 0 and p.scores is not None:
+                ce = distribution_loss(p.scores, p.offsets, g - p.prior.detach().float(), m)
+                parts[f"ce:{p.tag}"] = float(ce.detach())
+                total = total + self.ce_weight * weights[p.tag] * ce
         return total, parts

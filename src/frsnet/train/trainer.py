@@ -145,7 +145,8 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     max_disp = cfg["loss"]["max_disp"] or float(model.max_disparity)
     loss_fn = MultiScaleLoss(cfg["loss"]["weights"], max_disp=max_disp, gt_resize=cfg["loss"]["gt_resize"],
                             beta=float(cfg["loss"]["beta"]), edge_weight=float(cfg["loss"]["edge_weight"]),
-                            edge_radius=int(cfg["loss"]["edge_radius"]))
+                            edge_radius=int(cfg["loss"]["edge_radius"]),
+                            ce_weight=float(cfg["loss"]["ce_weight"]))
     seeding = dict(cfg["seeding"])
     seed_prob = float(seeding.pop("prob"))
     seed_scale = seeding.pop("init_scale")

@@ -98,8 +98,12 @@ class AAHead(nn.Module):
         symmetric: symmetric hypotheses ``−D/2 … D/2−1`` (paper §3.2.1) or ``0 … D−1``.
 
     Forward: ``left, right (B, in_channels, h, w)`` (right already warped) → residuals
-    ``[(B, 1, h/4, w/4), (B, 1, h/2, w/2), (B, 1, h, w)]`` in pixels of each level.
+    ``[(B, 1, h/4, w/4), (B, 1, h/2, w/2), (B, 1, h, w)]`` in pixels of each level; with
+    ``return_scores=True`` also the logits they were regressed from, ``[(B, D/4, h/4, w/4), (B, D/2, h/2,
+    w/2), (B, D, h, w)]`` (softmax over the hypotheses ``hypotheses(D_l, symmetric)``).
     """
+
+    returns_scores = True
 
     def __init__(
         self,
@@ -137,7 +141,8 @@ class AAHead(nn.Module):
                     conv.weight.zero_()
                     conv.bias.copy_(-hypotheses(d, True).abs())
 
-    def forward(self, left: Tensor, right: Tensor, image: Tensor | None = None) -> list[Tensor]:
+    def forward(self, left: Tensor, right: Tensor, image: Tensor | None = None,
+                return_scores: bool = False) -> list[Tensor] | tuple[list[Tensor], list[Tensor]]:
         b = left.shape[0]
         # Left and right share the pyramid: run them as one batch.
         x = torch.cat([left, right], dim=0)
@@ -148,6 +153,9 @@ class AAHead(nn.Module):
             vols.append(correlation_volume(fl, fr, self.dims[l], self.symmetric))
         for module in self.aggregation:
             vols = module(vols)
-        preds = [soft_argmin(f(v), self.symmetric, similarity=True) for f, v in zip(self.final, vols)]
+        scores = [f(v) for f, v in zip(self.final, vols)]
+        preds = [soft_argmin(v, self.symmetric, similarity=True) for v in scores]
+        if return_scores:
+            return preds[::-1], scores[::-1]  # coarsest first
         return preds[::-1]  # coarsest first
 

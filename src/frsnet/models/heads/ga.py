@@ -66,10 +66,12 @@ class GAHead(nn.Module):
             Guidance`'s ``sga_groups``; ``None``: one per channel, as GANet).
         guidance_kernel: the guidance weight heads' conv size (3, GANet; or 1).
 
-    ``forward(left (B, C, h, w), right_warped (B, C, h, w), image (B, 3, H, W))`` → ``[(B, 1, h, w)]``.
+    ``forward(left (B, C, h, w), right_warped (B, C, h, w), image (B, 3, H, W))`` → ``[(B, 1, h, w)]``;
+    with ``return_scores=True`` also ``[(B, D, h, w)]``, the negated costs (logits of the soft-argmin).
     """
 
     level_factors = (1,)
+    returns_scores = True
 
     def __init__(self, in_channels: int, num_disp: int = 4, symmetric: bool = True, channels: int = 16,
                  num_sga: int = 2, extra_sga: bool = True, lga_iterations: int = 3, guidance_hidden: int = 32,
@@ -99,7 +101,8 @@ class GAHead(nn.Module):
                                  hidden=(guidance_hidden, guidance_hidden), sga_groups=guidance_groups,
                                  kernel=guidance_kernel)
 
-    def forward(self, left: Tensor, right: Tensor, image: Tensor | None = None) -> list[Tensor]:  # noqa: D102
+    def forward(self, left: Tensor, right: Tensor, image: Tensor | None = None,  # noqa: D102
+                return_scores: bool = False) -> list[Tensor] | tuple[list[Tensor], list[Tensor]]:
         if image is None:
             raise ValueError("GAHead needs the left image for its guidance subnet (image=None given)")
         g = self.guidance(image, left)
@@ -115,4 +118,5 @@ class GAHead(nn.Module):
             cost = lga(cost, g["lga"][0], iterations=self.lga_iterations)
         if self.cost_prior is not None:
             cost = cost + self.cost_prior.to(cost.dtype)
-        return [soft_argmin(cost, symmetric=self.symmetric, similarity=False)]
+        disp = [soft_argmin(cost, symmetric=self.symmetric, similarity=False)]
+        return (disp, [-cost]) if return_scores else disp
