@@ -111,6 +111,10 @@
 # Round 24 (session 20, seed 49, lr 2.5e-5, runs/r24_a, 1,286 steps): the last step bundled (15.38 / 5.77 /
 # 1.33 %). Round 25 (session 21, seed 50, runs/r25_a, 1,214 steps): the last step bundled again (15.30 / 5.73 /
 # 1.31 %); gains now sit within the snapshots' swing. Next round: data.seed 51, the same rate.
+# Round 26 (session 22, seed 51, runs/r26_a, 961 steps): no snapshot or soup improved KITTI D1 (best 5.79 vs
+# 5.73 %), not bundled; the same batches with loss.ce_weight=0.2 (runs/r26_ce) were worse at step 500
+# (docs/model-card.md, session 22). Next round: data.seed 52 and a change to the recipe (train.accumulate=4,
+# or lr 1e-5): this rate has converged.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -120,7 +124,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 51             # a fresh seed per round: rounds 1-25 used 0-50 (round 23: 48, round 24: 49, round 25: 50)
+  seed: 52             # a fresh seed per round: rounds 1-26 used 0-51 (round 24: 49, round 25: 50, round 26: 51)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -157,5 +161,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r26
+out_dir: runs/campaign_r27
 resume: auto
