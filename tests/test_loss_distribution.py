@@ -84,7 +84,7 @@ def test_distribution_loss_matches_loop_reference_and_gradcheck():
 def test_distribution_loss_without_valid_cells_is_zero_with_gradient():
     s = torch.randn(1, 4, 3, 3, requires_grad=True)
     loss = distribution_loss(s, hypotheses(4, True), torch.full((1, 1, 3, 3), 9.0), torch.ones(1, 1, 3, 3, dtype=torch.bool))
-    assert float(loss) == 0.0
+    assert float(loss.detach()) == 0.0
     loss.backward()
     assert s.grad is not None and float(s.grad.abs().sum()) == 0.0
 
@@ -119,24 +119,24 @@ def test_loss_ce_weight_adds_the_weighted_term_and_zero_is_the_plain_loss():
     gt = torch.rand(2, 1, 48, 96) * 30 + 1
     plain_total, plain = MultiScaleLoss(max_disp=m.max_disparity)(preds, gt)
     zero_total, zero = MultiScaleLoss(max_disp=m.max_disparity, ce_weight=0.0)(preds, gt)
-    assert zero == plain and float(zero_total) == float(plain_total)
+    assert zero == plain and float(zero_total.detach()) == float(plain_total.detach())
     lf = MultiScaleLoss(max_disp=m.max_disparity, ce_weight=0.7)
     total, parts = lf(preds, gt)
     from frsnet.train.loss import prediction_weights
 
     weights = prediction_weights(preds)
     mask = valid_mask(gt, None, m.max_disparity)
-    want = float(plain_total)
+    want = float(plain_total.detach())
     for p in preds:
         if p.scores is None:
             assert f"ce:{p.tag}" not in parts
             continue
         g, mm = resize_ground_truth(gt, mask, p.factor, lf.resize_mode(mask))
-        ce = float(distribution_loss(p.scores, p.offsets, g - p.prior, mm))
+        ce = float(distribution_loss(p.scores, p.offsets, g - p.prior, mm).detach())
         assert parts[f"ce:{p.tag}"] == pytest.approx(ce, rel=1e-6, abs=1e-7)
         want += 0.7 * weights[p.tag] * ce
     assert parts["ce:head@24"] > 0  # the coarsest head starts at zero: its truth lies within ±4 cells
-    assert float(total) == pytest.approx(want, rel=1e-5)
+    assert float(total.detach()) == pytest.approx(want, rel=1e-5)
     total.backward()
     assert all(p.grad is not None for p in m.parameters() if p.requires_grad)
 
