@@ -56,6 +56,14 @@ class Prediction(NamedTuple):
     prior: Tensor | None = None
 
 
+def _score_fields(scores: list[Tensor] | None, level: int, prior: Tensor, symmetric: bool) -> dict:
+    """The :class:`Prediction` fields of a head's ``level``-th output (``{}`` without ``scores``)."""
+    if scores is None:
+        return {}
+    v = scores[level].float()
+    return {"scores": v, "offsets": hypotheses(v.shape[1], symmetric, device=v.device), "prior": prior}
+
+
 def _crop_prediction(p: Prediction, h: int, w: int) -> Prediction:
     """``p`` with its maps cut to ``h x w`` cells (the model pads bottom/right)."""
     crop = {k: getattr(p, k)[..., :h, :w] for k in ("disp", "scores", "prior") if getattr(p, k) is not None}
@@ -298,24 +306,18 @@ class FRSNet(nn.Module):
                 residuals, scores = head(fl, fr_w, image=lp, return_scores=True)
             else:
                 residuals = head(fl, fr_w, image=lp)
-            extras = [{} for _ in residuals]
-            if scores is not None:
-                extras = [{"scores": v.float(), "offsets": hypotheses(v.shape[1], head.symmetric, device=v.device)}
-                          for v in scores]
-            for lf, r, ex in zip(head.level_factors, residuals, extras):
+            for i, (lf, r) in enumerate(zip(head.level_factors, residuals)):
                 if lf == 1:
                     continue
                 if self.training:
                     prior = _resize_disparity(disp, tuple(r.shape[-2:]))
-                    if ex:
-                        ex["prior"] = prior
-                    preds.append(Prediction(prior + r.float(), s * lf, "head", f"head@{s}/l{lf}", **ex))
-            if self.training and extras[-1]:
-                extras[-1]["prior"] = disp
+                    preds.append(Prediction(prior + r.float(), s * lf, "head", f"head@{s}/l{lf}",
+                                            **_score_fields(scores, i, prior, head.symmetric)))
+            fields = _score_fields(scores, -1, disp, head.symmetric)  # the prior: disp before the residual
             disp = disp + residuals[-1].float()
             last = s == self.scales[-1]
             if self.training:
-                preds.append(Prediction(disp, s, "head_final" if last else "head", f"head@{s}", **extras[-1]))
+                preds.append(Prediction(disp, s, "head_final" if last else "head", f"head@{s}", **fields))
         del feats_l, feats_r, fl, fr, fr_w, residuals
         if self.refinement is not None:
             outs = self.refinement(disp, lp, rp)

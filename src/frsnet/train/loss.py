@@ -226,13 +226,13 @@ def two_hot(target: Tensor, offsets: Tensor) -> tuple[Tensor, Tensor]:
     """
     lo, hi = float(offsets[0]), float(offsets[-1])
     inside = (target >= lo) & (target <= hi)
-    pos = (target.clamp(lo, hi) - lo)  # fractional index
+    pos = target.clamp(lo, hi) - lo  # fractional index
     k = pos.floor().clamp(max=max(offsets.numel() - 2, 0))
     a = pos - k
     q = target.new_zeros(target.shape[0], offsets.numel(), *target.shape[-2:])
     q.scatter_(1, k.long(), 1.0 - a)
     if offsets.numel() > 1:
-        q.scatter_add_(1, (k.long() + 1), a)
+        q.scatter_add_(1, k.long() + 1, a)
     return q * inside, inside
 
 
@@ -245,10 +245,9 @@ def distribution_loss(scores: Tensor, offsets: Tensor, target: Tensor, mask: Ten
     q, inside = two_hot(target.float(), offsets.float())
     m = mask & inside
     n = m.sum()
-    logp = torch.log_softmax(scores.float(), dim=1)
-    ce = -(q * logp).sum(dim=1, keepdim=True)
     if n.item() == 0:
         return scores.sum() * 0.0
+    ce = -(q * torch.log_softmax(scores.float(), dim=1)).sum(dim=1, keepdim=True)
     return (ce * m).sum() / n
 
 
@@ -326,7 +325,7 @@ class MultiScaleLoss(torch.nn.Module):
             parts[p.tag] = float(term.detach())
             total = total + weights[p.tag] * term
             if self.ce_weight > 0 and p.scores is not None:
-                ce = distribution_loss(p.scores, p.offsets, g - p.prior.detach().float(), m)
+                ce = distribution_loss(p.scores, p.offsets, g - p.prior.detach(), m)
                 parts[f"ce:{p.tag}"] = float(ce.detach())
                 total = total + self.ce_weight * weights[p.tag] * ce
         return total, parts
