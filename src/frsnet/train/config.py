@@ -12,6 +12,7 @@ import os
 import re
 from pathlib import Path
 
+from .schedule import SCHEDULES
 from .seeding import DEFAULTS as SEEDING_DEFAULTS
 
 DEFAULTS: dict = {
@@ -67,6 +68,9 @@ DEFAULTS: dict = {
         "milestones": [],          # steps at which the lr is multiplied by gamma
         "milestone_epochs": [],    # the same in epochs (converted to steps)
         "gamma": 0.5,              # paper: halving
+        "schedule": "step",        # step (milestones x gamma) | cosine (frsnet.train.schedule)
+        "warmup": 0,               # steps of linear warm-up to lr (either schedule)
+        "min_lr": 0.0,             # cosine: the floor, as a fraction of lr
         "precision": "auto",       # auto (fp16 on CUDA, fp32 on CPU) | fp32 | bf16 | fp16
         "grad_clip": 10.0,         # max global grad norm; 0/None disables
         "max_nonfinite": 20,       # stop after this many consecutive non-finite losses
@@ -220,6 +224,14 @@ def validate(cfg: dict) -> None:
         v = t[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise ValueError(f"train.{key} must be a positive finite number, got {v!r}")
+    if t["schedule"] not in SCHEDULES:
+        raise ValueError(f"train.schedule must be one of {'|'.join(SCHEDULES)}, got {t['schedule']!r}")
+    w = t["warmup"]
+    if isinstance(w, bool) or not isinstance(w, int) or w < 0:
+        raise ValueError(f"train.warmup must be a number of steps >= 0, got {w!r}")
+    mn = t["min_lr"]
+    if isinstance(mn, bool) or not isinstance(mn, (int, float)) or not math.isfinite(mn) or not 0 <= mn <= 1:
+        raise ValueError(f"train.min_lr must be a fraction of train.lr in [0, 1], got {mn!r}")
     ms = t.get("max_seconds")
     if ms is not None and (isinstance(ms, bool) or not isinstance(ms, (int, float)) or not math.isfinite(ms)
                            or ms <= 0):

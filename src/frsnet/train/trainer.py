@@ -42,6 +42,7 @@ from .checkpoint import (CKPT_FORMAT, _rng_state, _set_rng_state, load_checkpoin
 from .data import Augmented, build_data, collate, describe_data, synthetic_sources  # noqa: F401 (API)
 from .ema import WeightEMA
 from .loss import MultiScaleLoss, valid_mask
+from .schedule import lr_at  # noqa: F401 (API: trainer.lr_at)
 from .signals import GracefulStop, ignore_sigterm
 from .trainable import param_groups, select_trainable
 from . import seeding as S
@@ -60,11 +61,6 @@ def resolve_precision(precision: str, device: torch.device) -> torch.dtype | Non
     if precision == "fp16" and device.type != "cuda":
         raise ValueError("train.precision=fp16 needs CUDA; use bf16 on the CPU")
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
-
-
-def lr_at(step: int, base_lr: float, milestones: list[int], gamma: float) -> float:
-    """Step schedule: ``base_lr * gamma ** (number of milestones <= step)``."""
-    return base_lr * gamma ** sum(1 for m in milestones if step >= m)
 
 
 class _CSV:
@@ -365,8 +361,11 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
             left, right = batch["left"].to(device, non_blocking=True), batch["right"].to(device, non_blocking=True)
             gt, valid = batch["disp"].to(device), batch["valid"].to(device)
             if micro == 0:  # the first micro-batch of an optimiser step
+                step_lr = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"]),
+                                schedule=t["schedule"], warmup=int(t["warmup"]), total_steps=total_steps,
+                                min_lr=float(t["min_lr"]))
                 for g in opt.param_groups:
-                    g["lr"] = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"])) * g.get("lr_mult", 1.0)
+                    g["lr"] = step_lr * g.get("lr_mult", 1.0)
                 opt.zero_grad(set_to_none=True)
                 bad, acc = False, torch.zeros(2, device=device)
             # from (seed, step, micro-batch): the same after a resume; accumulate=1 draws as before
