@@ -1,7 +1,7 @@
 """The training loop: data, optimiser, mixed precision, checkpoints, resume, validation, export.
 
 Entry point :func:`train(cfg)` takes a resolved config (:mod:`frsnet.train.config`). Everything a run
-produces lives in ``cfg["out_dir"]``::
+produces lives in ``cfg["out_dir"]`` (the logs and weight exports are written by :mod:`frsnet.train.outputs`)::
 
     checkpoints/last.pt, checkpoints/step_00001000.pt   resumable state (rank 0 writes)
     train.csv, val.csv                                   logs (one row per log step / validation)
@@ -23,7 +23,6 @@ files this program wrote; weights for users are safetensors.
 from __future__ import annotations
 
 import contextlib
-import csv
 import json
 import math
 import random
@@ -42,11 +41,12 @@ from .checkpoint import (CKPT_FORMAT, _rng_state, _set_rng_state, load_checkpoin
 from .data import Augmented, build_data, collate, describe_data, synthetic_sources  # noqa: F401 (API)
 from .ema import WeightEMA
 from .loss import MultiScaleLoss, valid_mask
+from .outputs import RunLogs, WeightExporter, write_config
 from .schedule import lr_at  # noqa: F401 (API: trainer.lr_at)
 from .signals import GracefulStop, ignore_sigterm
 from .trainable import param_groups, select_trainable
 from . import seeding as S
-from .validation import RealValidation, build_real_validation, validate  # noqa: F401 (validate: API)
+from .validation import RealValidation, build_real_validation, validate  # noqa: F401 (API)
 from .validation import autocast as _autocast
 
 
@@ -63,27 +63,25 @@ def resolve_precision(precision: str, device: torch.device) -> torch.dtype | Non
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
-class _CSV:
-    """Append-only CSV log; on resume, rows past the resumed step are dropped (they were redone)."""
+def optimiser_step(model: torch.nn.Module, opt, scaler, grad_clip: float, ema=None) -> tuple[float, bool]:
+    """Unscale, clip (``grad_clip`` <= 0: measure only), step and update the EMA.
 
-    def __init__(self, path: Path, fields: list[str], resume_step: int | None):
-        self.path, self.fields = path, fields
-        if resume_step is not None and path.is_file():
-            with open(path, newline="") as f:
-                rows = [r for r in csv.DictReader(f) if r.get("step") and int(r["step"]) <= resume_step]
-            self._write_all(rows)
-        elif not path.is_file() or resume_step is None:
-            self._write_all([])
-
-    def _write_all(self, rows):
-        with open(self.path, "w", newline="") as f:
-            w = csv.DictWriter(f, self.fields, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(rows)
-
-    def write(self, row: dict) -> None:
-        with open(self.path, "a", newline="") as f:
-            csv.DictWriter(f, self.fields, extrasaction="ignore").writerow(row)
+    Returns ``(grad_norm, bad)``: the global gradient norm before clipping, and whether the step was
+    dropped because it was not finite (with a grad scaler, ``scaler.step`` skips such an update itself).
+    """
+    scaler.unscale_(opt)
+    grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip if grad_clip > 0 else float("inf")))
+    bad = False
+    if scaler.is_enabled():
+        scaler.step(opt)  # skips the update itself on inf/NaN gradients
+    elif math.isfinite(grad_norm):
+        opt.step()
+    else:
+        bad = True
+    scaler.update()
+    if ema is not None and not bad:
+        ema.update(model)
+    return grad_norm, bad
 
 
 # ---------------------------------------------------------------------------------------- main loop
@@ -226,29 +224,11 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     real_enabled = bool((cfg.get("val_real") or {}).get("root"))
     real_val = build_real_validation(cfg["val_real"]) if info.is_main and real_enabled else None
 
-    logs = {}
-    writer = None
+    logs = None
     if info.is_main:
         out.mkdir(parents=True, exist_ok=True)
-        _write_config(out / "config.yaml", cfg)
-        if cfg["log"]["csv"]:
-            logs["train"] = _CSV(out / "train.csv", ["step", "epoch", "loss", "epe", "lr", "grad_norm",
-                                                     "samples_per_s", "skipped"], resumed_at)
-            logs["val"] = _CSV(out / "val.csv", ["step", "epe", "bad1", "bad3", "n_pairs"], resumed_at)
-            if real_val is not None:
-                logs["val_real"] = _CSV(out / "val_real.csv", ["step", "group", "epe", "bad2", "bad3", "d1",
-                                                               "pixels", "pairs", "time_s"], resumed_at)
-        if cfg["log"]["tensorboard"]:
-            try:
-                from torch.utils.tensorboard import SummaryWriter
-
-                writer = SummaryWriter(str(out / "tb"), purge_step=resumed_at)
-            except ModuleNotFoundError:
-                print("frsnet train: TensorBoard logging needs tensorboard: pip install tensorboard (CSV only)",
-                      file=sys.stderr)
-
-    export_name = cfg["export"]["name"] or f"{cfg['model']['name']}.safetensors"
-    export_dtype = {"float16": torch.float16, "bfloat16": torch.bfloat16, "float32": None}[cfg["export"]["dtype"]]
+        write_config(out / "config.yaml", cfg)
+        logs = RunLogs(cfg, out, resumed_at, with_real=real_val is not None)
 
     # train.recalibrate_bn: fixed training pairs, evenly spaced over the set, the same at every validation
     n_recal = int(t.get("recalibrate_bn") or 0)
@@ -260,38 +240,11 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
             return model
         return recalibrated_copy(model, recal_loader, len(recal_loader))
 
-    def export(path: Path, metrics: dict | None, real: dict | None = None, averaged: bool = False,
-               net: torch.nn.Module | None = None) -> None:
-        """Write the trained weights (``net``: a recalibrated copy of them), or with ``averaged`` the
-        EMA's, with the run's metadata.
-
-        The EMA is not validated (that would double the cost of every validation): its file carries
-        no metrics, and is scored afterwards like any snapshot (scripts/devval_score.py).
-        """
-        net = model if net is None or averaged else net
-        meta = {"recipe": cfg, "steps": state["step"], "data": describe_data(cfg["data"]),
-                "val_data": describe_data(v) if val_loader is not None else None,
-                "metrics": {"val": metrics} if metrics and not averaged else {}, "trained_by": "frsnet train",
-                "world_size": info.world_size}
-        if real_val is not None:
-            meta["val_real_data"] = real_val.describe()
-            if real and not averaged:
-                meta["metrics"]["val_real"] = real
-        if ema is not None:
-            meta["ema"] = {"decay": ema.decay, "updates": ema.updates, "averaged": averaged}
-        if net is not model:
-            meta["bn_recalibrated"] = {"batches": len(recal_loader), "batch_size": batch_size}
-        with ema.applied(model) if averaged else contextlib.nullcontext():
-            save_weights(net, path, metadata=meta, dtype=export_dtype)
-
-    def export_all(metrics: dict | None, real: dict | None, net: torch.nn.Module | None = None) -> None:
-        """The latest weights (and snapshots, if configured); the same again for the EMA."""
-        name = Path(export_name)
-        for averaged, tag in ((False, ""), (True, "_ema")) if ema is not None else ((False, ""),):
-            export(out / f"{name.stem}{tag}{name.suffix}", metrics, real, averaged, net)
-            if cfg["export"].get("snapshots"):  # one file per validation, to score later on real pairs
-                export(out / f"{name.stem}{tag}_step{state['step']:07d}{name.suffix}", metrics, real, averaged,
-                       net)
+    exporter = WeightExporter(cfg, out, model, state, save_weights, ema=ema,
+                              val_data=v if val_loader is not None else None, real_val=real_val,
+                              world_size=info.world_size,
+                              recal_batches=len(recal_loader) if recal_loader is not None else 0,
+                              recal_batch_size=batch_size)
 
     def checkpoint() -> None:
         payload = {"format": CKPT_FORMAT, "config_json": json.dumps(cfg), "model": model.state_dict(),
@@ -311,27 +264,16 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
         if info.is_main and val_loader is not None:
             metrics = validate(net, val_loader, device, amp_dtype, max_disp)
             state["last_val"] = metrics
-            if logs:
-                logs["val"].write({"step": state["step"], **metrics})
-            if writer is not None:
-                for k in ("epe", "bad1", "bad3"):
-                    writer.add_scalar(f"val/{k}", metrics[k], state["step"])
+            logs.val(state["step"], metrics)
         if real_val is not None:
             real = real_val.run(net, device, amp_dtype)
             state["last_val_real"] = real
-            if "val_real" in logs:
-                for row in RealValidation.rows(state["step"], real):
-                    logs["val_real"].write(row)
-            if writer is not None:
-                for g, m in [*real["groups"].items(), ("all", real["all"])]:
-                    tag = "".join(c if c.isalnum() else "_" for c in g)
-                    for k in ("epe", "bad3", "d1"):
-                        writer.add_scalar(f"val_real/{tag}/{k}", m[k], state["step"])
+            logs.val_real(state["step"], real)
         if info.is_main and (val_loader is not None or real_val is not None):
             if metrics is not None and metrics["epe"] < state["best_epe"]:
                 state["best_epe"] = metrics["epe"]
-                export(out / "best.safetensors", metrics, real, net=net)
-            export_all(metrics, real, net)
+                exporter.export(out / "best.safetensors", metrics, real, net=net)
+            exporter.export_all(metrics, real, net)
         D.barrier()
         return metrics
 
@@ -403,24 +345,11 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
             micro = (micro + 1) % accum
             if not last_micro:
                 continue
-            grad_norm = math.nan
             if bad:
                 opt.zero_grad(set_to_none=True)
+                grad_norm = math.nan
             else:
-                scaler.unscale_(opt)
-                if grad_clip > 0:
-                    grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip))
-                else:
-                    grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), float("inf")))
-                if scaler.is_enabled():
-                    scaler.step(opt)  # skips the update itself on inf/NaN gradients
-                elif math.isfinite(grad_norm):
-                    opt.step()
-                else:
-                    bad = True
-                scaler.update()
-                if ema is not None and not bad:
-                    ema.update(model)
+                grad_norm, bad = optimiser_step(model, opt, scaler, grad_clip, ema)
             if bad:
                 state["nonfinite"] += 1
                 state["skipped"] += 1
@@ -447,11 +376,7 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
                        "lr": opt.param_groups[0]["lr"], "grad_norm": grad_norm,
                        "samples_per_s": samples / max(now - t_last, 1e-9), "skipped": state["skipped"]}
                 if info.is_main:
-                    if logs:
-                        logs["train"].write(row)
-                    if writer is not None:
-                        for k in ("loss", "epe", "lr", "samples_per_s"):
-                            writer.add_scalar(f"train/{k}", row[k], state["step"])
+                    logs.train(row)
                 run_loss, run_epe, run_n, t_last, samples = 0.0, 0.0, 0, now, 0
             if val_every and state["step"] % val_every == 0 and state["step"] < total_steps:
                 run_validation()
@@ -479,16 +404,15 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     metrics = run_validation() if (val_enabled or real_enabled) and not terminated else None
     if info.is_main:
         if terminated or not (val_enabled or real_enabled):
-            export_all(None, None, None if terminated else eval_net())  # SIGTERM: no time to recalibrate
+            exporter.export_all(None, None, None if terminated else eval_net())  # SIGTERM: no time to recalibrate
         if ck_dir.joinpath("last.pt").is_file():
             checkpoint()  # records best_epe / last_val of the final validation
-        if writer is not None:
-            writer.close()
+        logs.close()
     dbg = (cfg.get("debug") or {}).get("checksum_file")
     if dbg:
         Path(str(dbg).format(rank=info.rank)).write_text(param_checksum(model) + "\n")
     D.barrier()
-    return {"step": state["step"], "epoch": state["epoch"], "weights": str(out / export_name),
+    return {"step": state["step"], "epoch": state["epoch"], "weights": str(exporter.path),
             "val": metrics or state.get("last_val"), "val_real": state.get("last_val_real"),
             "best_epe": state["best_epe"], "skipped": state["skipped"], "stopped_early": stop}
 
@@ -506,15 +430,3 @@ def _resume_path(cfg: dict, ck_dir: Path) -> Path | None:
             raise FileNotFoundError(f"--resume: no checkpoint at {p}")
         return p
     return Path(r)
-
-
-def _write_config(path: Path, cfg: dict) -> None:
-    from frsnet.io.atomic import atomic_write_bytes
-
-    try:
-        import yaml
-
-        text = yaml.safe_dump(cfg, sort_keys=False)
-    except ModuleNotFoundError:  # pragma: no cover
-        text = json.dumps(cfg, indent=2)
-    atomic_write_bytes(path, text.encode())
