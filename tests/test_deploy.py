@@ -108,6 +108,8 @@ def test_cli_export_and_predict_backend(exported, tmp_path, capsys):
                     "--model", "frsnet_aa_fast_tiny", "--weights", str(weights), "--passes", "2", *extra]
             if backend != "torch":  # the graph runs two passes, as the torch run is told to
                 args += ["--backend", backend, "--onnx", str(onnx_path)]
+            else:  # the network's own map: the default gated SGBM hybrid runs with --backend torch only
+                args += ["--hybrid", "none"]
             assert main(args) == 0, capsys.readouterr().err
             outs[backend, bool(extra)] = np.load(out / "l_disp.npy")
     # up to the occlusion fill (in torch after the graph) the two agree to the runtime's rounding, but for

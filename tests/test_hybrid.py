@@ -126,3 +126,62 @@ def test_gated_hybrid_in_the_api_with_and_without_the_left_right_check():
         GatedSGBMHybrid(net, gate=1.5)
     with pytest.raises(RuntimeError, match="inference wrapper"):
         GatedSGBMHybrid(net).train()(left, right)
+
+
+def _tiny_frsnet():
+    from frsnet.registry import create_model
+
+    torch.manual_seed(0)
+    return create_model("frsnet_aa_fast_tiny", weights=None).eval()
+
+
+def test_auto_hybrid_is_gated_only_for_an_frsnet_on_a_cpu_with_opencv_and_nothing_excluding_it(monkeypatch):
+    from frsnet.models import hybrid as H
+    from frsnet.models.passes import TwoPass
+
+    net, cpu = _tiny_frsnet(), torch.device("cpu")
+    assert H.resolve_hybrid("auto", cpu, net) == "gated"
+    assert H.resolve_hybrid("auto", cpu, TwoPass(net)) == "gated"          # found inside a wrapper
+    assert H.resolve_hybrid("auto", torch.device("cuda"), net) is None     # SGBM would dominate a GPU's time
+    assert H.resolve_hybrid("auto", cpu, _Ramp()) is None                  # not an FRSNet: its own map
+    assert H.resolve_hybrid("auto", cpu, net, excluded=True) is None       # a seed, a confidence, ...
+    for given in ("sgbm", "gated"):                                        # explicit choices stay
+        assert H.resolve_hybrid(given, torch.device("cuda"), _Ramp()) == given
+    assert H.resolve_hybrid("none", cpu, net) is None and H.resolve_hybrid(None, cpu, net) is None
+    with pytest.raises(ValueError, match="unknown hybrid"):
+        H.resolve_hybrid("census", cpu, net)
+    monkeypatch.setattr(H, "opencv_available", lambda: False)
+    assert H.resolve_hybrid("auto", cpu, net) is None                      # without OpenCV: the network alone
+
+
+def test_predict_api_default_is_the_gated_hybrid_on_a_cpu():
+    import frsnet
+
+    left, right = _textured_pair(5, h=48, w=96, shift=5)
+    l8 = (left[0].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+    r8 = (right[0].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+    net = _tiny_frsnet()  # random weights: unsure nearly everywhere, so SGBM overrules where it is sure
+    default = frsnet.predict(l8, r8, model=net, device="cpu")
+    gated = frsnet.predict(l8, r8, model=net, device="cpu", hybrid="gated")
+    alone = frsnet.predict(l8, r8, model=net, device="cpu", hybrid=None)
+    np.testing.assert_array_equal(default, gated)
+    assert np.abs(default - alone).max() > 1.0  # the hybrid changed the map
+    np.testing.assert_array_equal(frsnet.predict(l8, r8, model=net, device="cpu", hybrid="none"), alone)
+    d, conf = frsnet.predict(l8, r8, model=net, device="cpu", return_confidence=True)  # auto steps aside
+    np.testing.assert_array_equal(d, alone)
+    with pytest.raises(ValueError, match="unknown hybrid"):
+        frsnet.predict(l8, r8, model=net, hybrid="census")
+
+
+def test_gated_hybrid_above_max_pixels_returns_the_network_map():
+    from frsnet.models.hybrid import GatedSGBMHybrid
+
+    left, right = _textured_pair(6)  # 40 x 96 = 3840 pixels
+    net = _Ramp().eval()
+    with torch.no_grad():
+        own = net(left, right)
+        small = GatedSGBMHybrid(net, max_pixels=40 * 96 - 1)(left, right)
+        full = GatedSGBMHybrid(net, max_pixels=40 * 96)
+        gated = full(left, right)
+    torch.testing.assert_close(small, own, rtol=0, atol=0)
+    assert full.last_overruled.any() and not torch.equal(gated, own)  # at the limit the gate still runs

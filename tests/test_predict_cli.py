@@ -603,3 +603,27 @@ def test_api_max_disp_hint_matches_explicit_passes():
     for hint, passes in ((20.0, 1), (100.0, 2)):
         got = frsnet.predict(left, right, model=net, device="cpu", max_disp=hint)
         np.testing.assert_array_equal(got, frsnet.predict(left, right, model=net, device="cpu", passes=passes))
+
+
+def test_default_hybrid_is_gated_for_an_frsnet_on_a_cpu_and_steps_aside_for_a_confidence(tmp_path, monkeypatch,
+                                                                                         capsys):
+    """--hybrid auto (the default): the gated SGBM hybrid for an FRSNet on a CPU, said in the summary;
+    none with --confidence (which it does not combine with) or for other networks."""
+    pytest.importorskip("cv2", reason="the gated hybrid needs OpenCV")
+    from frsnet.registry import create_model
+
+    torch.manual_seed(0)
+    net = create_model("frsnet_aa_fast_tiny", weights=None).eval()
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
+    lp, rp = make_pair(tmp_path / "in", "scene", h=48, w=96)
+    maps = {}
+    for tag, extra in (("auto", []), ("none", ["--hybrid", "none"]), ("gated", ["--hybrid", "gated"])):
+        rc, so, se = run_cli([lp, rp, "-o", tmp_path / tag, "--npy", "--device", "cpu", *extra], capsys)
+        assert rc == 0, se
+        assert ("--hybrid gated" in so) == (tag != "none"), so
+        maps[tag] = np.load(tmp_path / tag / "scene_l_disp.npy")
+    np.testing.assert_array_equal(maps["auto"], maps["gated"])
+    assert np.abs(maps["auto"] - maps["none"]).max() > 1.0
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "conf", "--npy", "--confidence", "--device", "cpu"], capsys)
+    assert rc == 0 and "--hybrid" not in so, se
+    np.testing.assert_array_equal(np.load(tmp_path / "conf" / "scene_l_disp.npy"), maps["none"])

@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .models.confidence import WithConfidence
+from .models.hybrid import AUTO_MAX_PIXELS, HYBRIDS, resolve_hybrid
 from .models.passes import ONE_PASS_MAX_DISP  # noqa: F401  (re-exported: the --max-disp threshold)
 from .registry import DEFAULT_MODEL, DEFAULT_PASSES  # noqa: E402  (one definition for API, CLI and demo)
 
@@ -225,7 +226,7 @@ def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0
 
 
 def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 192.0,
-                lr_check: bool = False) -> nn.Module:
+                lr_check: bool = False, max_pixels: int | None = None) -> nn.Module:
     """``model`` combined with OpenCV SGBM (docs/predict.md, "Hybrids with SGBM").
 
     ``method``: ``"sgbm"`` — SGBM where SGBM is sure, ``model`` elsewhere
@@ -234,7 +235,8 @@ def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 1
     network's confidence is below 1/e (:class:`~frsnet.models.hybrid.GatedSGBMHybrid`; SGBM's range
     from the map, ``max_disparity`` unused). ``model`` is used as given (wrap it with
     :func:`with_passes` first); ``lr_check``: ``"gated"`` only, the left-right check for the map and
-    its confidence (:class:`~frsnet.models.left_right.LeftRightCheck`).
+    its confidence (:class:`~frsnet.models.left_right.LeftRightCheck`); ``max_pixels``: ``"gated"`` only,
+    larger pairs get ``model``'s own map (what ``hybrid="auto"`` uses, :data:`~frsnet.models.hybrid.AUTO_MAX_PIXELS`).
     """
     if method not in ("sgbm", "gated"):
         raise ValueError(f"unknown hybrid {method!r}; choose 'sgbm' or 'gated'")
@@ -245,7 +247,7 @@ def with_hybrid(model: nn.Module, method: str = "sgbm", max_disparity: float = 1
 
     _require_cv2()
     if method == "gated":
-        return GatedSGBMHybrid(model, lr_check=lr_check)
+        return GatedSGBMHybrid(model, lr_check=lr_check, max_pixels=max_pixels)
     return SGBMHybrid(model, SGBMMatcher(max_disparity=int(math.ceil(max_disparity)), fill=False))
 
 
@@ -380,7 +382,7 @@ def predict(
     lr_check: bool = False,
     sgbm_check: bool = False,
     max_memory: int | str | None = None,
-    hybrid: str | None = None,
+    hybrid: str | None = "auto",
     hybrid_max_disparity: float = 192.0,
     max_disp: float | None = None,
 ):
@@ -389,7 +391,8 @@ def predict(
     Args:
         left, right: numpy arrays ``(H, W)``, ``(H, W, 3)`` or ``(H, W, 4)`` (uint8, uint16, or float in
             [0, 1]; grey is replicated, alpha dropped), PIL images, or image file paths.
-        model: ``None`` (``"frsnet_aa"``), a registered model name, or an ``nn.Module`` (used as is;
+        model: ``None`` (:data:`frsnet.registry.DEFAULT_MODEL`, ``"frsnet_aa_fast"``), a registered model
+            name, or an ``nn.Module`` (used as is;
             ``weights`` is then ignored and its train/eval mode is restored afterwards).
         weights: for a model name: ``"default"`` (bundled; ``FileNotFoundError`` if there are none),
             ``None`` (random initialisation) or a ``.safetensors`` path.
@@ -422,12 +425,17 @@ def predict(
             predicted in tiles (:class:`~frsnet.models.tiling.Budgeted`; a
             :class:`~frsnet.models.tiling.TiledPredictionNotice` warning says so); a budget too small
             even for tiles raises :class:`InsufficientMemoryError`.
-        hybrid: ``"sgbm"``: OpenCV SGBM's disparity where SGBM passes its own checks, the network's
+        hybrid: ``"auto"`` (default): ``"gated"`` for an FRSNet on a CPU when OpenCV is importable and
+            neither ``seed`` nor ``return_confidence`` is given, for pairs up to
+            :data:`~frsnet.models.hybrid.AUTO_MAX_PIXELS` pixels; else ``None``
+            (:func:`~frsnet.models.hybrid.resolve_hybrid`); ``None`` / ``"none"``: the network's map;
+            ``"sgbm"``: OpenCV SGBM's disparity where SGBM passes its own checks, the network's
             elsewhere (SGBM searches ``hybrid_max_disparity`` px); ``"gated"``: the network's map,
             overruled by SGBM only where SGBM is sure, contradicts it and the network's confidence is
             low (the most accurate on devval; SGBM's range from the map; with ``lr_check`` its
             confidence uses the left-right check). :func:`with_hybrid`, docs/predict.md; needs OpenCV.
-            Not with ``seed`` or ``return_confidence``; ``"sgbm"`` not with ``lr_check``.
+            ``"sgbm"`` and ``"gated"`` not with ``seed`` or ``return_confidence``; ``"sgbm"`` not with
+            ``lr_check``.
         max_disp: the largest disparity you expect, px at the prediction resolution (after
             ``max_side``): with ``passes=None`` it picks the passes (:func:`passes_for_max_disp`: one
             up to 64 px, else the default three).
@@ -436,8 +444,11 @@ def predict(
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
         the pair ``(disparity, confidence)``, both float32 ``(H, W)``.
     """
-    if hybrid is not None and (seed is not None or return_confidence or (lr_check and hybrid != "gated")):
+    if hybrid not in (None, "auto", "none") and (seed is not None or return_confidence
+                                                 or (lr_check and hybrid != "gated")):
         raise ValueError("hybrid excludes seed and return_confidence, and hybrid='sgbm' lr_check")
+    if hybrid is not None and hybrid not in HYBRIDS:
+        raise ValueError(f"unknown hybrid {hybrid!r}; choose from {', '.join(HYBRIDS)} or None")
     if sgbm_check and not return_confidence:
         raise ValueError("sgbm_check ranks the confidence: it needs return_confidence=True")
     left_f = as_float_rgb(left, "left", compact=True)  # uint8 stays uint8 until the network needs floats
@@ -449,6 +460,8 @@ def predict(
     budget = check_memory(*left_f.shape[:2], max_side, dev, "left", limit)
     was_training = model.training if isinstance(model, nn.Module) else None
     net = load_model(model, weights, dev)
+    auto = hybrid == "auto"
+    hybrid = resolve_hybrid(hybrid, dev, net, excluded=seed is not None or return_confidence)
     try:
         if passes is None and seed is None and max_disp is not None:
             passes = passes_for_max_disp(net, max_disp)
@@ -464,7 +477,8 @@ def predict(
 
                 left_f, right_f = to_float_rgb(left_f, "left"), to_float_rgb(right_f, "right")
         if hybrid is not None:
-            wrapped = with_hybrid(wrapped, hybrid, hybrid_max_disparity, lr_check=lr_check)
+            wrapped = with_hybrid(wrapped, hybrid, hybrid_max_disparity, lr_check=lr_check,
+                                  max_pixels=AUTO_MAX_PIXELS if auto else None)
         elif return_confidence:
             wrapped = WithConfidence(wrapped, lr_check=lr_check, sgbm_check=sgbm_check)
         elif lr_check:

@@ -101,11 +101,15 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--seed", default="none", choices=["none", "sgbm"], dest="seed_method",
                    help="sgbm: start the network from an OpenCV SGBM map (holes filled) and let it "
                         "correct it; implies one network pass")
-    g.add_argument("--hybrid", default="none", choices=["none", "sgbm", "gated"],
-                   help="sgbm: keep OpenCV SGBM's disparity where SGBM passes its own uniqueness and "
-                        "left-right checks, the network's (the default passes) everywhere else; gated: keep "
-                        "the network's map, SGBM's only where SGBM passes its checks, differs by more than "
-                        "3 px and the network's confidence is below 1/e (docs/predict.md)")
+    g.add_argument("--hybrid", default="auto", choices=["auto", "none", "sgbm", "gated"],
+                   help="gated: keep the network's map, SGBM's only where SGBM passes its checks, differs by "
+                        "more than 3 px and the network's confidence is below 1/e (the most accurate map on "
+                        "real pairs, at most ~7%% more time on a CPU); auto (default): gated for FRSNet models "
+                        "on a CPU with OpenCV installed, pairs up to 4 M pixels and nothing that excludes it "
+                        "(--seed, --confidence, "
+                        "--sequence, another --backend), else none; none: the network's own map; sgbm: keep "
+                        "OpenCV SGBM's disparity where SGBM passes its own uniqueness and left-right checks, "
+                        "the network's everywhere else (docs/predict.md)")
     g.add_argument("--propagate", action="store_true",
                    help="candidate propagation instead of bilinear up-sampling at 1/6 and 1/3 (FRSNet-AA "
                         "models): sharper depth edges, about 1.15x the time (docs/foundation.md)")
@@ -151,12 +155,24 @@ def check_pass_options(args) -> None:
         raise CLIError("--passes 3 halves the pair twice: --pass-factor must stay 2")
     if args.seed_method != "none" and args.passes in (2, 3, "auto"):
         raise CLIError(f"--seed sgbm and --passes {args.passes} exclude each other (the seed replaces the first pass)")
-    if args.hybrid != "none" and args.seed_method != "none":
+    if args.hybrid not in ("none", "auto") and args.seed_method != "none":
         raise CLIError(f"--hybrid {args.hybrid} and --seed sgbm exclude each other (choose one way to use SGBM)")
     if args.init_scale is not None and args.passes == 1 and args.seed_method == "none":
         raise CLIError("--init-scale needs --passes 2 or --seed sgbm")
     if not (math.isfinite(args.seed_max_disp) and 1 <= args.seed_max_disp <= 4096):
         raise CLIError(f"--seed-max-disp must be a number in [1, 4096], got {args.seed_max_disp}")
+
+
+def resolve_hybrid_arg(args, device, model, excluded: bool = False) -> str:
+    """``args.hybrid`` with ``auto`` resolved (:func:`frsnet.models.hybrid.resolve_hybrid`): ``"none"``,
+    ``"sgbm"`` or ``"gated"``; ``excluded``: the run asked for something a hybrid does not combine with."""
+    from frsnet.models.hybrid import resolve_hybrid
+
+    from frsnet.models.hybrid import AUTO_MAX_PIXELS
+
+    excluded = excluded or getattr(args, "seed_method", "none") != "none"
+    args.hybrid_max_pixels = AUTO_MAX_PIXELS if args.hybrid == "auto" else None  # larger pairs: the network
+    return resolve_hybrid(args.hybrid, device, model, excluded=excluded) or "none"
 
 
 def wrap_passes(model, args):

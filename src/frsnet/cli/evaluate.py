@@ -24,6 +24,7 @@ from .common import (
     check_pass_options,
     load_options,
     resolve_device,
+    resolve_hybrid_arg,
     resolve_weights,
     wrap_passes,
 )
@@ -234,26 +235,30 @@ def _build_predictor(args):
     from frsnet.api import resolve_passes
 
     net = wrap_passes(model, args)
-    if args.hybrid != "none":
-        if args.confidence or (args.lr_check and args.hybrid == "sgbm"):
-            raise CLIError(f"--hybrid {args.hybrid} has no confidence"
-                           + (" or left-right check" if args.hybrid == "sgbm" else "")
-                           + " yet: drop --confidence" + (" / --lr-check" if args.hybrid == "sgbm" else ""))
-        from frsnet.api import with_hybrid
+    args.hybrid = resolve_hybrid_arg(args, device, model, excluded=args.confidence)
+    if args.hybrid != "none" and (args.confidence or (args.lr_check and args.hybrid == "sgbm")):
+        raise CLIError(f"--hybrid {args.hybrid} has no confidence"
+                       + (" or left-right check" if args.hybrid == "sgbm" else "")
+                       + " yet: drop --confidence" + (" / --lr-check" if args.hybrid == "sgbm" else ""))
 
-        try:
-            net = with_hybrid(net, args.hybrid, args.seed_max_disp, lr_check=args.lr_check)
-        except (ValueError, ImportError) as exc:
-            raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
     def predictor(n):
-        if args.confidence:
+        """``n`` (the network with its passes) with the hybrid, the confidence or the left-right check."""
+        if args.hybrid != "none":  # a gated hybrid has its left-right check inside
+            from frsnet.api import with_hybrid
+
+            try:
+                n = with_hybrid(n, args.hybrid, args.seed_max_disp, lr_check=args.lr_check,
+                                max_pixels=args.hybrid_max_pixels)
+            except (ValueError, ImportError) as exc:
+                raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
+        elif args.confidence:
             from frsnet.models.confidence import WithConfidence
 
             try:
                 n = WithConfidence(n, lr_check=args.lr_check, sgbm_check=args.sgbm_check)
             except ImportError as exc:
                 raise CLIError(f"--sgbm-check: {exc}") from None
-        elif args.lr_check and args.hybrid == "none":  # a gated hybrid has its check inside
+        elif args.lr_check:
             from frsnet.models.left_right import LeftRightCheck
 
             n = LeftRightCheck(n)
@@ -261,7 +266,7 @@ def _build_predictor(args):
 
     passes = 1 if args.seed_method != "none" else resolve_passes(model, args.passes, args.pass_factor)
     hinted = (args.max_disp is not None and args.passes is None and args.seed_method == "none"
-              and args.hybrid == "none" and hasattr(model, "reach"))
+              and hasattr(model, "reach"))
     if hinted:  # --max-disp picks one pass or the default passes per pair (frsnet.api.passes_for_max_disp)
         from frsnet.api import passes_for_max_disp, with_passes
         from frsnet.eval.evaluate import HintedPasses

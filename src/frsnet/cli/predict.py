@@ -54,6 +54,7 @@ from .common import (
     graph_passes,
     load_options,
     resolve_device,
+    resolve_hybrid_arg,
     resolve_weights,
     wrap_passes,
 )
@@ -358,8 +359,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     info = env_info()
     if args.min_confidence is not None:
         check_number("--min-confidence", args.min_confidence, low=0, high=1)
-    if args.hybrid != "none" and (args.sequence or args.confidence or args.min_confidence is not None
-                                  or args.backend != "torch" or (args.lr_check and args.hybrid == "sgbm")):
+    if args.hybrid not in ("none", "auto") and (args.sequence or args.confidence or args.min_confidence is not None
+                                                or args.backend != "torch" or (args.lr_check and args.hybrid == "sgbm")):
         raise CLIError(f"--hybrid {args.hybrid} runs with --backend torch, without --sequence"
                        + (", --lr-check" if args.hybrid == "sgbm" else "")
                        + " and a confidence (--confidence / --min-confidence)")
@@ -425,11 +426,14 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
 
             # tiles when a pair needs more than its budget (set per pair in _process)
             model = args.budgeted = Budgeted(model, 2**62, DEFAULT_HALO if args.halo is None else args.halo)
+        args.hybrid = resolve_hybrid_arg(args, device, base, excluded=args.backend != "torch" or args.sequence
+                                         or args.confidence or args.min_confidence is not None)
         if model is not None and args.hybrid != "none":  # SGBM over the whole pair, around the tiling
             from frsnet.api import with_hybrid
 
             try:
-                model = with_hybrid(model, args.hybrid, args.seed_max_disp, lr_check=args.lr_check)
+                model = with_hybrid(model, args.hybrid, args.seed_max_disp, lr_check=args.lr_check,
+                                    max_pixels=args.hybrid_max_pixels)
             except (ValueError, ImportError) as exc:
                 raise CLIError(f"--hybrid {args.hybrid}: {exc}") from None
         seq = None  # the SequencePredictor with --sequence (WithConfidence may wrap it below)
@@ -503,6 +507,8 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     if args.sequence:
         how = "seeded by" if args.sequence_seed else ("filtered with" if not args.no_temporal_filter else "after")
         summary += f"; {seeded} of {written} frames {how} the previous one"
+    if args.hybrid != "none":
+        summary += f"; --hybrid {args.hybrid}"
     if info.enabled:
         summary += f"; {info.world_size} ranks"
     if failures:

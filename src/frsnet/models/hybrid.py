@@ -19,6 +19,10 @@ network's own confidence (:class:`~frsnet.models.confidence.WithConfidence`) is 
 
 SGBM's range comes from the network's estimate (:func:`~frsnet.eval.sgbm.range_for`). On devval with
 the round-22 file it is the most accurate map on Middlebury, KITTI and ETH3D at once (docs/predict.md).
+
+``hybrid="auto"`` (the default of ``frsnet predict``, ``frsnet evaluate`` and ``frsnet.predict`` since
+session 23) is ``"gated"`` where it costs little and was measured — an FRSNet on a CPU device with
+OpenCV importable, and no option that excludes it — and no hybrid elsewhere (:func:`resolve_hybrid`).
 """
 from __future__ import annotations
 
@@ -33,6 +37,53 @@ cues at 1/e, i.e. every cue on average at its own 1/e scale (photometric error 0
 left-right or two-pass disagreement)."""
 TOLERANCE_PX = 3.0
 """``--hybrid gated``: SGBM contradicts the map where they differ by more than this (px, the bad-3 tolerance)."""
+
+
+AUTO_MAX_PIXELS = 4_000_000
+"""``hybrid="auto"``: pairs above this many pixels (about 2600×1500; 1080p is 2.1 M) get the network's map.
+The gate was measured on pairs up to 0.5 M pixels (devval, Motorcycle); SGBM's time grows with pixels ×
+range, so at 4K it would add a large share of the network's time, and its confidence cues run on the
+whole pair, outside the memory bound that tiling keeps (docs/scaling.md)."""
+
+HYBRIDS = ("auto", "none", "sgbm", "gated")
+"""The values of ``--hybrid`` / ``hybrid=`` (``None`` is ``"none"`` in the API)."""
+
+
+def opencv_available() -> bool:
+    """Whether ``cv2`` (opencv-python-headless, the ``eval`` extra) can be imported, without importing it."""
+    import importlib.util
+
+    return importlib.util.find_spec("cv2") is not None
+
+
+def resolve_hybrid(hybrid: str | None, device: torch.device, model: nn.Module, *, excluded: bool = False) -> str | None:
+    """The hybrid that runs: ``None`` (the network's map), ``"sgbm"`` or ``"gated"``.
+
+    ``"auto"`` is ``"gated"`` when all of these hold, else ``None``:
+
+    * ``device`` is a CPU: there SGBM and the confidence cues add at most ~7 % to the network's time
+      (Motorcycle, 500×741, one thread: 4.77 → 5.09 s and 4.65 → 4.44 s in two runs; docs/predict.md),
+      where on a GPU the CPU-bound SGBM would take several times the network's milliseconds;
+    * ``model`` is an FRSNet (``pad_multiple``; inside pass or tiling wrappers too): the gate's
+      threshold was measured with FRSNet's confidence cues only;
+    * OpenCV is importable (:func:`opencv_available`);
+    * nothing the caller asked for excludes it (``excluded``: a seed, a returned confidence, a video
+      sequence, an exported-graph backend).
+
+    Pairs above :data:`AUTO_MAX_PIXELS` then get the network's map: build the hybrid with
+    ``max_pixels=AUTO_MAX_PIXELS`` when ``hybrid`` was ``"auto"`` (:func:`frsnet.api.with_hybrid`).
+
+    Any other value is returned as given (``"none"`` as ``None``); unknown values raise ``ValueError``.
+    """
+    if hybrid is None or hybrid == "none":
+        return None
+    if hybrid not in HYBRIDS:
+        raise ValueError(f"unknown hybrid {hybrid!r}; choose from {', '.join(HYBRIDS)}")
+    if hybrid != "auto":
+        return hybrid
+    frsnet = any(hasattr(m, "pad_multiple") for m in model.modules()) if isinstance(model, nn.Module) else False
+    ok = device.type == "cpu" and frsnet and not excluded and opencv_available()
+    return "gated" if ok else None
 
 
 class SGBMHybrid(nn.Module):
@@ -83,13 +134,15 @@ class GatedSGBMHybrid(nn.Module):
             already), so the map uses the check and the confidence its left-right term.
         gate: confidence below which SGBM may overrule (:data:`GATE`).
         tolerance: px; SGBM contradicts where ``|d − sgbm|`` exceeds it (:data:`TOLERANCE_PX`).
+        max_pixels: pairs with more pixels (``H × W``) get the model's own map, without the cues or
+            SGBM (``None``: no limit; ``hybrid="auto"`` uses :data:`AUTO_MAX_PIXELS`).
 
     Forward: ``left, right (B, 3, H, W)`` in [0, 1] (or uint8) → ``(B, 1, H, W)`` px (eval mode only).
     ``last_overruled``: ``(B, 1, H, W)`` bool, where the last call took SGBM's value.
     """
 
     def __init__(self, model: nn.Module, lr_check: bool = False, gate: float = GATE,
-                 tolerance: float = TOLERANCE_PX) -> None:
+                 tolerance: float = TOLERANCE_PX, max_pixels: int | None = None) -> None:
         super().__init__()
         from frsnet.eval.sgbm import _require_cv2
 
@@ -100,6 +153,7 @@ class GatedSGBMHybrid(nn.Module):
             raise ValueError(f"gate must lie in [0, 1] and tolerance be >= 0 px, got {gate} and {tolerance}")
         self.confidence = WithConfidence(model, lr_check=lr_check)  # in eval mode
         self.gate, self.tolerance = float(gate), float(tolerance)
+        self.max_pixels = None if max_pixels is None else int(max_pixels)
         self.last_overruled: Tensor | None = None
         self.train(False)
 
@@ -119,6 +173,10 @@ class GatedSGBMHybrid(nn.Module):
 
         if left.dtype == torch.uint8:
             left, right = left.float() / 255.0, right.float() / 255.0
+        if self.max_pixels is not None and left.shape[-2] * left.shape[-1] > self.max_pixels:
+            disp = self.model(left, right).float()  # too large for the gate: the network's own map
+            self.last_overruled = torch.zeros_like(disp, dtype=torch.bool)
+            return disp
         disp, conf = self.confidence(left, right)
         other, accepted = sgbm_opinion(left, right, disp)
         overrule = accepted & ((disp - other).abs() > self.tolerance) & (conf < self.gate)
