@@ -115,6 +115,9 @@
 # 5.73 %), not bundled; the same batches with loss.ce_weight=0.2 (runs/r26_ce) were worse at step 500
 # (docs/model-card.md, session 22). Next round: data.seed 52 and a change to the recipe (train.accumulate=4,
 # or lr 1e-5): this rate has converged.
+# Round 27 (session 23, seed 52) ran both: runs/r27_a (train.accumulate=4, 297 steps) and runs/r27_b (lr 1e-5,
+# 800 steps); every snapshot and soup raised KITTI D1 (5.74-5.90 vs 5.73 %), the best Middlebury 15.25 %: not
+# bundled (docs/model-card.md, session 23). Next round: data.seed 53, and a change to the model or the data.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -124,7 +127,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 52             # a fresh seed per round: rounds 1-26 used 0-51 (round 24: 49, round 25: 50, round 26: 51)
+  seed: 53             # a fresh seed per round: rounds 1-27 used 0-52 (round 25: 50, round 26: 51, round 27: 52)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -161,5 +164,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r27
+out_dir: runs/campaign_r28
 resume: auto
