@@ -106,8 +106,8 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
                         "more than 3 px and the network's confidence is below 1/e (the most accurate map on "
                         "real pairs, at most ~7%% more time on a CPU); auto (default): gated for FRSNet models "
                         "on a CPU with OpenCV installed, pairs up to 4 M pixels and nothing that excludes it "
-                        "(--seed, --confidence, "
-                        "--sequence, another --backend), else none; none: the network's own map; sgbm: keep "
+                        "(--seed, --confidence, --sequence, another --backend), else none; none: the network's "
+                        "own map; sgbm: keep "
                         "OpenCV SGBM's disparity where SGBM passes its own uniqueness and left-right checks, "
                         "the network's everywhere else (docs/predict.md)")
     g.add_argument("--propagate", action="store_true",
@@ -166,9 +166,7 @@ def check_pass_options(args) -> None:
 def resolve_hybrid_arg(args, device, model, excluded: bool = False) -> str:
     """``args.hybrid`` with ``auto`` resolved (:func:`frsnet.models.hybrid.resolve_hybrid`): ``"none"``,
     ``"sgbm"`` or ``"gated"``; ``excluded``: the run asked for something a hybrid does not combine with."""
-    from frsnet.models.hybrid import resolve_hybrid
-
-    from frsnet.models.hybrid import AUTO_MAX_PIXELS
+    from frsnet.models.hybrid import AUTO_MAX_PIXELS, resolve_hybrid
 
     excluded = excluded or getattr(args, "seed_method", "none") != "none"
     args.hybrid_max_pixels = AUTO_MAX_PIXELS if args.hybrid == "auto" else None  # larger pairs: the network

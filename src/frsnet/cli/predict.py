@@ -359,8 +359,10 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     info = env_info()
     if args.min_confidence is not None:
         check_number("--min-confidence", args.min_confidence, low=0, high=1)
-    if args.hybrid not in ("none", "auto") and (args.sequence or args.confidence or args.min_confidence is not None
-                                                or args.backend != "torch" or (args.lr_check and args.hybrid == "sgbm")):
+    # what a hybrid does not combine with: an explicit --hybrid is refused, --hybrid auto steps aside
+    hybrid_excluded = (args.sequence or args.confidence or args.min_confidence is not None
+                       or args.backend != "torch")
+    if args.hybrid not in ("none", "auto") and (hybrid_excluded or (args.lr_check and args.hybrid == "sgbm")):
         raise CLIError(f"--hybrid {args.hybrid} runs with --backend torch, without --sequence"
                        + (", --lr-check" if args.hybrid == "sgbm" else "")
                        + " and a confidence (--confidence / --min-confidence)")
@@ -426,8 +428,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
 
             # tiles when a pair needs more than its budget (set per pair in _process)
             model = args.budgeted = Budgeted(model, 2**62, DEFAULT_HALO if args.halo is None else args.halo)
-        args.hybrid = resolve_hybrid_arg(args, device, base, excluded=args.backend != "torch" or args.sequence
-                                         or args.confidence or args.min_confidence is not None)
+        args.hybrid = resolve_hybrid_arg(args, device, base, excluded=hybrid_excluded)
         if model is not None and args.hybrid != "none":  # SGBM over the whole pair, around the tiling
             from frsnet.api import with_hybrid
 

@@ -50,13 +50,14 @@ HYBRIDS = ("auto", "none", "sgbm", "gated")
 
 
 def opencv_available() -> bool:
-    """Whether ``cv2`` (opencv-python-headless, the ``eval`` extra) can be imported, without importing it."""
+    """Whether ``cv2`` (opencv-python-headless, a dependency) can be imported, without importing it."""
     import importlib.util
 
     return importlib.util.find_spec("cv2") is not None
 
 
-def resolve_hybrid(hybrid: str | None, device: torch.device, model: nn.Module, *, excluded: bool = False) -> str | None:
+def resolve_hybrid(hybrid: str | None, device: torch.device, model: nn.Module | None, *,
+                   excluded: bool = False) -> str | None:
     """The hybrid that runs: ``None`` (the network's map), ``"sgbm"`` or ``"gated"``.
 
     ``"auto"`` is ``"gated"`` when all of these hold, else ``None``:
@@ -81,9 +82,10 @@ def resolve_hybrid(hybrid: str | None, device: torch.device, model: nn.Module, *
         raise ValueError(f"unknown hybrid {hybrid!r}; choose from {', '.join(HYBRIDS)}")
     if hybrid != "auto":
         return hybrid
-    frsnet = any(hasattr(m, "pad_multiple") for m in model.modules()) if isinstance(model, nn.Module) else False
-    ok = device.type == "cpu" and frsnet and not excluded and opencv_available()
-    return "gated" if ok else None
+    if excluded or device.type != "cpu" or model is None:  # None: no torch model (an exported graph)
+        return None
+    frsnet = any(hasattr(m, "pad_multiple") for m in model.modules())
+    return "gated" if frsnet and opencv_available() else None
 
 
 class SGBMHybrid(nn.Module):

@@ -70,7 +70,8 @@ def optimiser_step(model: torch.nn.Module, opt, scaler, grad_clip: float, ema=No
     dropped because it was not finite (with a grad scaler, ``scaler.step`` skips such an update itself).
     """
     scaler.unscale_(opt)
-    grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip if grad_clip > 0 else float("inf")))
+    limit = grad_clip if grad_clip > 0 else float("inf")
+    grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), limit))
     bad = False
     if scaler.is_enabled():
         scaler.step(opt)  # skips the update itself on inf/NaN gradients
