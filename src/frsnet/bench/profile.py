@@ -29,10 +29,8 @@ swap or the OOM killer.
 """
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import os
-import platform
 import resource
 import signal
 import statistics
@@ -48,6 +46,7 @@ import torch
 from frsnet.deploy.runtimes import BACKENDS  # the inference backends measure_case can time
 from frsnet.bench.report import KNOWN_PAIRS, _method, _one_line, compute_ratios  # noqa: F401  (KNOWN_PAIRS: public here too)
 from frsnet.models.fuse import fuse_batchnorm  # noqa: F401  (re-exported: --fuse-bn)
+from frsnet.bench.host import _load, _now, _proc_status_bytes, available_memory_bytes, environment
 
 #: Named input sizes ``(H, W)`` (paper Table 3 / growth figure).
 RESOLUTIONS: dict[str, tuple[int, int]] = {
@@ -127,43 +126,11 @@ def model_summary(model: torch.nn.Module) -> dict:
     }
 
 
-# ---------------------------------------------------------------------------------------------- memory
-def _proc_status_bytes(field: str) -> int | None:
-    """A ``kB`` field of ``/proc/self/status`` (``VmHWM``, ``VmRSS``, ``VmSize``) in bytes; None off Linux."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith(field + ":"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
-
-
-def available_memory_bytes() -> int | None:
-    """``MemAvailable`` of ``/proc/meminfo`` in bytes (None where unknown)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
-
-
 def is_oom_error(exc: BaseException) -> bool:
     """True for CUDA/CPU out-of-memory failures (typed or reported as an allocator RuntimeError)."""
     if isinstance(exc, (torch.OutOfMemoryError, MemoryError)):
         return True
     return isinstance(exc, RuntimeError) and any(m in str(exc).lower() for m in _OOM_MESSAGES)
-
-
-def _load() -> float | None:
-    try:
-        return round(os.getloadavg()[0], 2)
-    except OSError:
-        return None
 
 
 def _empty_record(spec: dict) -> dict:
@@ -473,37 +440,6 @@ def _export_graphs(models: Sequence[str], backends: Sequence[str], fuse_bn: bool
         except Exception as exc:  # noqa: BLE001 - a model the exporter refuses is reported, not fatal
             errors[name] = f"not exportable to ONNX: {type(exc).__name__}: {str(exc).strip()[:200]}"
     return graphs, errors
-
-
-def _now() -> str:
-    return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
-
-
-def cpu_name() -> str:
-    """The processor's model name (``lscpu``'s "Model name", from ``/proc/cpuinfo``)."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def environment(device: str, precision: str) -> dict:
-    meta = {
-        "started": _now(), "device": device, "precision": precision, "torch": torch.__version__,
-        "python": platform.python_version(), "host_cpu": cpu_name(), "cpu_count": os.cpu_count(),
-        "torch_threads": torch.get_num_threads(), "load_before": _load(),
-        "mem_available_bytes": available_memory_bytes(),
-        "flops_note": "FlopCounterMode: conv/matmul counted as 2 x MACs; elementwise, grid_sample, softmax not counted",
-    }
-    if device == "cuda" and torch.cuda.is_available():
-        meta["gpu"] = torch.cuda.get_device_name(0)
-        meta["gpu_memory_bytes"] = torch.cuda.get_device_properties(0).total_memory
-        meta["cuda"] = torch.version.cuda
-    return meta
 
 
 if __name__ == "__main__":

@@ -37,9 +37,9 @@ def run(args) -> int:
         raise CLIError("export needs the onnx package: pip install frsnet[onnx]") from None
     from frsnet.deploy.onnx_export import export_onnx, size_multiple
 
-    from .predict import _load_model
+    from .predict_models import load_torch_model
 
-    model = _load_model(args, "cpu")
+    model = load_torch_model(args, "cpu")
     if not hasattr(model, "pad_multiple"):
         raise CLIError(f"--model {args.model}: only FRSNet models can be exported (seeded iCFR, padding contract)")
     passes = graph_passes(args.passes)
