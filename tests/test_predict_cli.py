@@ -1,4 +1,6 @@
-"""``frsnet predict``: outputs, depth, batches, and every bad input (exit 2, one line, nothing written)."""
+"""``frsnet predict``: outputs, depth, batches, hybrids, confidence, the memory budget and every bad input
+(exit 2, one line, nothing written). Passes and seeds: ``test_predict_passes.py``; sharded batches:
+``test_predict_sharding.py``."""
 import os
 import struct
 import subprocess
@@ -10,45 +12,11 @@ import numpy as np
 import pytest
 import torch
 from PIL import Image
-from torch import nn
 
 import frsnet.api
-from frsnet.cli.main import main
 from frsnet.io.pfm import read_pfm
 from frsnet.io.png16 import read_depth_png, read_disparity_png
-
-SRC = Path(__file__).resolve().parents[1] / "src"
-
-
-class ConstModel(nn.Module):
-    """Stand-in network: ``value`` px everywhere, records the resolution it ran at."""
-
-    def __init__(self, value=4.0):
-        super().__init__()
-        self.value = value
-        self.w = nn.Parameter(torch.ones(()))
-        self.seen = []
-
-    def forward(self, left, right):
-        self.seen.append(tuple(left.shape[-2:]))
-        return self.w * torch.full((left.shape[0], 1, *left.shape[-2:]), self.value)
-
-
-@pytest.fixture
-def fake_model(monkeypatch):
-    m = ConstModel()
-    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: m.eval())
-    return m
-
-
-def make_pair(d: Path, name: str, h=40, w=60, ext="png"):
-    d.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng()
-    img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
-    lp, rp = d / f"{name}_l.{ext}", d / f"{name}_r.{ext}"
-    Image.fromarray(img).save(lp)
-    Image.fromarray(np.roll(img, -3, axis=1)).save(rp)
-    return lp, rp
+from predict_helpers import SRC, fake_model, make_pair, nothing_written, run_cli  # noqa: F401  (fake_model: a fixture)
 
 
 def truncate(path: Path):
@@ -62,16 +30,6 @@ def huge_png(path: Path, w=100_000, h=100_000):
         return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
     ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
     path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64)))
-
-
-def nothing_written(out: Path) -> bool:
-    return not out.exists() or list(out.iterdir()) == []
-
-
-def run_cli(args, capsys):
-    rc = main(["predict", *map(str, args)])
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
 
 
 # ------------------------------------------------------------------------------------ outputs
@@ -302,98 +260,6 @@ def test_end_to_end_directory_batch_subprocess(tmp_path):
     assert "2/2 pairs" in r.stdout
 
 
-def _recording_net(monkeypatch):
-    """``frsnet_aa_fast_tiny`` that records ``(input size, init_scale)`` per call, what ``load_model`` returns."""
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
-    calls = []
-    orig = net.forward
-
-    def forward(left, right, init_disp=None, init_scale=None):
-        calls.append((tuple(left.shape[-2:]), init_scale))
-        return orig(left, right, init_disp=init_disp, init_scale=init_scale)
-
-    net.forward = forward
-    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
-    return net, calls
-
-
-def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
-    """``--passes 2`` runs a half-size pass, then the full-size pass seeded at --init-scale."""
-    net, calls = _recording_net(monkeypatch)
-    lp, rp = make_pair(tmp_path / "in", "p")
-    out = tmp_path / "out"
-    rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 2, "--init-scale", 6], capsys)
-    assert rc == 0, se
-    # the first pass sees exactly half of the pair padded to twice the pad multiple (96 px here):
-    # 40x60 -> 192x192 -> 96x96, what FRSNet would pad the 20x30 half to anyway
-    m2 = 2 * net.pad_multiple
-    assert calls == [((-(-40 // m2) * m2 // 2, -(-60 // m2) * m2 // 2), None), ((40, 60), 6)]
-    assert np.isfinite(read_pfm(out / "p_l_disp.pfm")).all()
-    # a network that cannot be seeded gets a one-line error
-    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: ConstModel().eval())
-    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out2", "--passes", 2], capsys)
-    assert rc == 2 and se.count("\n") == 1 and "seeded iCFR" in se
-
-
-def test_three_passes_run_two_at_half_size_then_the_full_one(tmp_path, capsys, monkeypatch):
-    """``--passes 3``: quarter-size pass, the half-size pass seeded by it, the full-size pass seeded."""
-    net, calls = _recording_net(monkeypatch)
-    lp, rp = make_pair(tmp_path / "in", "p")
-    out = tmp_path / "out"
-    rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 3, "--init-scale", 6], capsys)
-    assert rc == 0, se
-    m4 = 4 * net.pad_multiple  # 40x60 -> 384x384 -> 192x192 (two passes there: 96x96, then 192x192)
-    half = (-(-40 // m4) * m4 // 2, -(-60 // m4) * m4 // 2)
-    assert calls == [((half[0] // 2, half[1] // 2), None), (half, 6), ((40, 60), 6)]
-    assert np.isfinite(read_pfm(out / "p_l_disp.pfm")).all()
-
-
-def test_passes_value_outside_1_2_3_auto_is_a_usage_error(tmp_path, capsys):
-    lp, rp = make_pair(tmp_path / "in", "p")
-    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", 4], capsys)
-    assert rc == 2 and se.count("\n") == 1 and "choose 1, 2, 3 or auto" in se
-    assert nothing_written(tmp_path / "out")
-
-
-@pytest.mark.parametrize("first, seeded", [(10.0, False), (50.0, True)])
-def test_auto_passes_let_the_half_size_pass_decide(tmp_path, capsys, monkeypatch, first, seeded):
-    """``--passes auto``: the half-size pass runs; the full-size pass starts from zero where that
-    pass (up-sampled: twice its values) stays within 64 px, else it is seeded."""
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
-    calls = []
-
-    def forward(left, right, init_disp=None, init_scale=None):
-        calls.append((tuple(left.shape[-2:]), init_scale))
-        return torch.full((left.shape[0], 1, *left.shape[-2:]), first)  # px of the input it saw
-
-    net.forward = forward
-    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
-    lp, rp = make_pair(tmp_path / "in", "p")
-    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", "auto"], capsys)
-    assert rc == 0, se
-    m2 = 2 * net.pad_multiple
-    assert len(calls) == 2 and calls[0] == ((-(-40 // m2) * m2 // 2, -(-60 // m2) * m2 // 2), None)
-    assert calls[1][0] == (40, 60) and (calls[1][1] is not None) == seeded
-
-
-def test_sgbm_seed_starts_the_network_at_the_init_scale(tmp_path, capsys, monkeypatch):
-    pytest.importorskip("cv2")
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
-    calls = []
-    orig = net.forward
-
-    def forward(left, right, init_disp=None, init_scale=None):
-        calls.append((init_disp is not None, init_scale))
-        return orig(left, right, init_disp=init_disp, init_scale=init_scale)
-
-    net.forward = forward
-    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
-    lp, rp = make_pair(tmp_path / "in", "s")
-    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--seed", "sgbm", "--seed-max-disp", 16], capsys)
-    assert rc == 0, se
-    assert calls == [(True, net.scales[-2])]
-
-
 def test_hybrid_keeps_sgbm_where_it_is_sure_and_the_network_elsewhere(tmp_path, fake_model, capsys):
     pytest.importorskip("cv2")
     from frsnet.eval.sgbm import SGBMMatcher
@@ -486,70 +352,6 @@ def test_sgbm_check_ranks_the_written_confidence(tmp_path, fake_model, capsys):
     assert np.array_equal(read_pfm(tmp_path / "a" / "scene_l_disp.pfm"), read_pfm(tmp_path / "b" / "scene_l_disp.pfm"))
 
 
-# ------------------------------------------------------------------------------------ batches at scale
-@pytest.mark.parametrize("count", [0, 1, 2, 5, 17])
-@pytest.mark.parametrize("world", [1, 2, 3, 8])
-def test_shards_are_disjoint_and_complete(count, world):
-    from frsnet.cli.predict import shard
-
-    items = list(range(count))
-    parts = [shard(items, r, world) for r in range(world)]
-    assert sorted(x for p in parts for x in p) == items
-    assert all(len(set(a) & set(b)) == 0 for i, a in enumerate(parts) for b in parts[i + 1:])
-    assert max(map(len, parts)) - min(map(len, parts)) <= 1
-    with pytest.raises(ValueError):
-        shard(items, world, world)
-
-
-def test_skip_existing_resumes_a_batch(tmp_path, fake_model, capsys):
-    (tmp_path / "L").mkdir(), (tmp_path / "R").mkdir()
-    for i in range(3):
-        lp, rp = make_pair(tmp_path / "in", f"p{i}")
-        Image.open(lp).save(tmp_path / "L" / f"{i}.png")
-        Image.open(rp).save(tmp_path / "R" / f"{i}.png")
-    out = tmp_path / "out"
-    rc, so, se = run_cli([tmp_path / "L", tmp_path / "R", "-o", out], capsys)
-    assert rc == 0 and len(fake_model.seen) == 3
-    (out / "1_disp.pfm").unlink()  # pair 1 was cut short
-    before = (out / "0_disp.png").stat().st_mtime_ns
-    rc, so, se = run_cli([tmp_path / "L", tmp_path / "R", "-o", out, "--skip-existing"], capsys)
-    assert rc == 0, se
-    assert len(fake_model.seen) == 4  # only pair 1 again
-    assert "1/3 pairs" in so and "2 skipped (outputs exist)" in so
-    assert (out / "1_disp.pfm").is_file() and (out / "0_disp.png").stat().st_mtime_ns == before
-
-
-def test_torchrun_two_processes_write_every_pair_once(tmp_path):
-    """gloo on the CPU: two ranks split a batch; the outputs equal a single process's."""
-    (tmp_path / "L").mkdir(), (tmp_path / "R").mkdir()
-    for i in range(5):
-        lp, rp = make_pair(tmp_path / "in", f"p{i}", h=48, w=96)
-        Image.open(lp).save(tmp_path / "L" / f"{i}.png")
-        Image.open(rp).save(tmp_path / "R" / f"{i}.png")
-    env = {**os.environ, "PYTHONPATH": str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", ""),
-           "OMP_NUM_THREADS": "1"}
-    from frsnet.registry import create_model
-    from frsnet.weights_io import save_weights
-
-    weights = tmp_path / "tiny.safetensors"  # the same weights in every process
-    save_weights(create_model("frsnet_aa_tiny"), weights)
-    common = ["predict", str(tmp_path / "L"), str(tmp_path / "R"), "--model", "frsnet_aa_tiny",
-              "--weights", str(weights), "--device", "cpu", "--passes", "1"]
-    one = subprocess.run([sys.executable, "-m", "frsnet.cli.main", *common, "-o", str(tmp_path / "one")],
-                         capture_output=True, text=True, env=env, timeout=300)
-    assert one.returncode == 0, one.stderr
-    two = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
-                          "--master_port", "29517", "-m", "frsnet.cli.main", *common, "-o", str(tmp_path / "two")],
-                         capture_output=True, text=True, env=env, timeout=300)
-    assert two.returncode == 0, two.stderr
-    assert two.stdout.count("frsnet predict: 5/5 pairs") == 1 and "2 ranks" in two.stdout  # rank 0 reports
-    names = sorted(p.name for p in (tmp_path / "one").iterdir())
-    assert names == sorted(p.name for p in (tmp_path / "two").iterdir()) and len(names) == 15
-    for n in names:
-        if n.endswith(".pfm"):
-            np.testing.assert_array_equal(read_pfm(tmp_path / "one" / n), read_pfm(tmp_path / "two" / n))
-
-
 # ------------------------------------------------------------------------------------ memory budget
 def test_max_memory_tiles_a_pair_that_does_not_fit_and_says_so(tmp_path, capsys, monkeypatch):
     from frsnet import memory
@@ -572,37 +374,6 @@ def test_max_memory_tiles_a_pair_that_does_not_fit_and_says_so(tmp_path, capsys,
     assert not (tmp_path / "none").exists()
     rc, _, se = run_cli([lp, rp, "-o", tmp_path / "bad", *common, "--max-memory", "lots"], capsys)
     assert rc == 2 and "--max-memory" in se and len(se.strip().splitlines()) == 1
-
-
-@pytest.mark.parametrize("hint, extra, calls_expected", [("30", [], 1), ("120", [], 3), ("120", ["--passes", "1"], 1),
-                                                         ("120", ["--passes", "2"], 2)])
-def test_max_disp_hint_picks_the_passes(tmp_path, capsys, monkeypatch, hint, extra, calls_expected):
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
-    calls = []
-    orig = net.forward
-
-    def forward(left, right, init_disp=None, init_scale=None):
-        calls.append(init_scale)
-        return orig(left, right, init_disp=init_disp, init_scale=init_scale)
-
-    net.forward = forward
-    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
-    lp, rp = make_pair(tmp_path / "in", "p")
-    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--max-disp", hint, *extra], capsys)
-    assert rc == 0, se
-    assert len(calls) == calls_expected  # one network call per pass (above 64 px: the default three)
-    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "bad", "--max-disp", "-4"], capsys)
-    assert rc == 2 and "--max-disp" in se and se.count("\n") == 1
-
-
-def test_api_max_disp_hint_matches_explicit_passes():
-    net = frsnet.create_model("frsnet_aa_fast_tiny").eval()
-    rng = np.random.default_rng(0)
-    left = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
-    right = np.roll(left, -3, axis=1)
-    for hint, passes in ((20.0, 1), (100.0, 2)):
-        got = frsnet.predict(left, right, model=net, device="cpu", max_disp=hint)
-        np.testing.assert_array_equal(got, frsnet.predict(left, right, model=net, device="cpu", passes=passes))
 
 
 def test_default_hybrid_is_gated_for_an_frsnet_on_a_cpu_and_steps_aside_for_a_confidence(tmp_path, monkeypatch,
