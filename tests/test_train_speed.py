@@ -4,10 +4,11 @@ import pytest
 from frsnet.bench import train_speed
 
 
-@pytest.mark.parametrize("channels_last", [False, True])
-def test_measure_reports_pairs_per_second_and_phases(channels_last):
+@pytest.mark.parametrize("channels_last, freeze_bn", [(False, False), (True, False), (True, True)])
+def test_measure_reports_pairs_per_second_and_phases(channels_last, freeze_bn):
     r = train_speed.measure("frsnet_aa_fast_tiny", (48, 96), batch=2, precision="fp32", steps=1, warmup=0,
-                            channels_last=channels_last, threads=1)
+                            channels_last=channels_last, threads=1, freeze_bn=freeze_bn)
+    assert r["channels_last"] is channels_last and r["freeze_bn"] is freeze_bn
     assert r["pairs_per_s"] > 0
     assert set(r["phase_s"]) == {"forward", "loss", "backward", "optimizer", "total"}
     assert r["phase_s"]["total"] >= r["phase_s"]["forward"]

@@ -352,3 +352,70 @@ def test_lr_mult_scales_the_steps_of_its_prefix(tmp_path):
 def test_trainable_refuses_what_matches_nothing(tmp_path, bad):
     with pytest.raises(ValueError, match="train.trainable"):
         T.train(_cfg(tmp_path, "train.steps=1", bad, "val.every=0"))
+
+
+def test_channels_last_gives_the_same_gradients_and_losses_and_resumes_exactly(tmp_path, monkeypatch):
+    """``train.channels_last``: one batch's loss as in the plain layout (1e-6 relative) and its gradients
+    within 1e-3 of their norm (measured 3e-4: float rounding through train-mode BatchNorm; the same pairs
+    rolled by 8 px give gradients 29 % apart); a short run logs the same losses (1e-6 on the first
+    step, from the same weights; 1e-3 on the later ones, which Adam's normalised steps make carry the
+    rounding on); and a run stopped at its time budget and resumed ends bit-identical to an
+    uninterrupted run in that layout."""
+    from frsnet.data.synthetic import SyntheticStereoDataset
+    from frsnet.registry import create_model
+    from frsnet.train.loss import MultiScaleLoss
+    from frsnet.weights_io import save_weights
+
+    torch.manual_seed(5)
+    net = create_model("frsnet_aa_tiny").train()
+    items = [SyntheticStereoDataset((48, 96), length=2, seed=3, mode="layers", max_disp=24)[i] for i in range(2)]
+    batch = {k: torch.stack([torch.as_tensor(it[k]) for it in items]) for k in ("left", "right", "disp", "valid")}
+    loss_fn = MultiScaleLoss({}, max_disp=float(net.max_disparity))
+    init = tmp_path / "init.safetensors"
+    save_weights(net, init, dtype=None)
+
+    def loss_and_grads(model, fmt, shift=0):
+        model.zero_grad(set_to_none=True)
+        b = {k: v.roll(shift, dims=-1) for k, v in batch.items()}  # shift > 0: the control, other pixels
+        left, right = (b[k].contiguous(memory_format=fmt) for k in ("left", "right"))
+        loss, _ = loss_fn(model(left, right), b["disp"], b["valid"])
+        loss.backward()
+        return loss.item(), {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
+
+    import copy
+
+    loss0, g0 = loss_and_grads(net, torch.contiguous_format)
+    loss1, g1 = loss_and_grads(copy.deepcopy(net).to(memory_format=torch.channels_last), torch.channels_last)
+    _, g2 = loss_and_grads(net, torch.contiguous_format, shift=8)
+    assert abs(loss1 - loss0) <= 1e-6 * abs(loss0) and g0.keys() == g1.keys() == g2.keys()
+    flat0, flat1, flat2 = (torch.cat([g[k].flatten() for k in g0]) for g in (g0, g1, g2))
+    gap, control = ((f - flat0).norm() / flat0.norm() for f in (flat1, flat2))
+    assert gap <= 1e-3 and control > 0.1, (gap, control)
+    # the trainer's switch
+    common = ["train.steps=4", f"init_weights={init}", "val.every=0", "export.dtype=float32",
+              "train.checkpoint_every=100"]
+    losses = {}
+    for name, extra in {"plain": [], "nhwc": ["train.channels_last=true"]}.items():
+        T.train(_cfg(tmp_path / name, *common, *extra, f"debug.checksum_file={tmp_path / name}/sum.txt"))
+        losses[name] = [float(r["loss"]) for r in _rows(tmp_path / name / "train.csv")]
+    assert len(losses["plain"]) == 4
+    assert abs(losses["plain"][0] - losses["nhwc"][0]) <= 1e-6 * losses["plain"][0]
+    for a, b in zip(losses["plain"], losses["nhwc"]):
+        assert abs(a - b) <= 1e-3 * abs(a), (losses["plain"], losses["nhwc"])
+    # stopped by the budget after a step or two, then the same command goes on to step 4
+    clock = {"t": 1000.0}
+
+    def fake_time():
+        clock["t"] += 1.0
+        return clock["t"]
+
+    run = tmp_path / "resumed"
+    args = [*common, "train.channels_last=true", "resume=auto", f"debug.checksum_file={run}/sum.txt"]
+    with monkeypatch.context() as mp:
+        mp.setattr(T.time, "time", fake_time)
+        first = T.train(_cfg(run, *args, "train.max_seconds=4"))
+    assert first["stopped_early"] and first["step"] < 4
+    assert T.train(_cfg(run, *args))["step"] == 4
+    assert (run / "sum.txt").read_text() == (tmp_path / "nhwc" / "sum.txt").read_text()
+    with pytest.raises(ValueError, match="train.channels_last"):
+        _cfg(tmp_path, "train.channels_last=1")

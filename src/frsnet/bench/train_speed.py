@@ -46,8 +46,10 @@ def data_rate(crop: tuple[int, int], pairs: int = 8, max_disp: float = 64.0) -> 
 
 def measure(model_name: str = "frsnet_aa_fast", crop: tuple[int, int] = (192, 384), batch: int = 4,
             precision: str = "fp32", device: str = "cpu", steps: int = 5, warmup: int = 2,
-            channels_last: bool = False, profile: bool = False, threads: int | None = None) -> dict:
-    """Median pairs/s over ``steps`` timed steps (after ``warmup``), phase times, optional profile."""
+            channels_last: bool = False, profile: bool = False, threads: int | None = None,
+            freeze_bn: bool = False) -> dict:
+    """Median pairs/s over ``steps`` timed steps (after ``warmup``), phase times, optional profile.
+    ``freeze_bn``: every BatchNorm on its fixed statistics, as ``train.freeze_bn`` (the campaign) runs."""
     import frsnet
     from frsnet.train.loss import MultiScaleLoss
 
@@ -56,6 +58,10 @@ def measure(model_name: str = "frsnet_aa_fast", crop: tuple[int, int] = (192, 38
     dev = torch.device(device)
     torch.manual_seed(0)
     model = frsnet.create_model(model_name).to(dev).train()
+    if freeze_bn:
+        from frsnet.train.batchnorm import freeze_batchnorm
+
+        freeze_batchnorm(model)
     if channels_last:
         model = model.to(memory_format=torch.channels_last)
     b = {k: v.to(dev) for k, v in make_batch(tuple(crop), batch).items()}
@@ -93,7 +99,7 @@ def measure(model_name: str = "frsnet_aa_fast", crop: tuple[int, int] = (192, 38
     times = [step() for _ in range(steps)]
     med = {k: statistics.median(t[k] for t in times) for k in times[0]}
     out = {"model": model_name, "crop": list(crop), "batch": batch, "precision": precision, "device": str(dev),
-           "channels_last": channels_last, "threads": torch.get_num_threads(), "steps": steps,
+           "channels_last": channels_last, "freeze_bn": freeze_bn, "threads": torch.get_num_threads(), "steps": steps,
            "pairs_per_s": batch / med["total"], "phase_s": med}
     if profile:
         from torch.profiler import ProfilerActivity, profile as tprofile
@@ -118,6 +124,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--channels-last", action="store_true")
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--freeze-bn", action="store_true", help="BatchNorm on fixed statistics (train.freeze_bn)")
     ap.add_argument("--data", action="store_true", help="also the generator's pairs/s at the crop")
     ap.add_argument("--tune-malloc", action="store_true",
                     help="glibc malloc kept from returning freed memory (frsnet/allocator.py; frsnet train's default)")
@@ -131,7 +138,7 @@ def main(argv: list[str] | None = None) -> None:
     results = []
     for prec in args.precision:  # side by side in one process
         r = measure(args.model, (h, w), args.batch, prec, args.device, args.steps, args.warmup,
-                    args.channels_last, args.profile, args.threads)
+                    args.channels_last, args.profile, args.threads, args.freeze_bn)
         ph = ", ".join(f"{k} {v:.2f} s" for k, v in r["phase_s"].items())
         print(f"{args.model} {h}x{w} batch {args.batch} {prec}: {r['pairs_per_s']:.3f} pairs/s ({ph})", flush=True)
         if args.profile:

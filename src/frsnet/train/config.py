@@ -76,6 +76,8 @@ DEFAULTS: dict = {
         "max_nonfinite": 20,       # stop after this many consecutive non-finite losses
         "num_threads": None,       # torch.set_num_threads
         "tune_malloc": True,       # glibc malloc keeps freed memory (frsnet/allocator.py): ~1.25x pairs/s on a CPU
+        "channels_last": False,    # model and images in channels_last memory (NHWC): 1.06-1.19x pairs/s of the
+                                   # campaign recipe on the AMD CPU (docs/training.md); same numbers up to rounding
         "num_workers": 0,
         "seed": 0,
         "device": "auto",          # auto | cpu | cuda
@@ -238,6 +240,8 @@ def validate(cfg: dict) -> None:
         raise ValueError(f"train.max_seconds must be a positive number of seconds or null, got {ms!r}")
     if not isinstance(t.get("freeze_bn"), bool):
         raise ValueError(f"train.freeze_bn must be true or false, got {t.get('freeze_bn')!r}")
+    if not isinstance(t.get("channels_last"), bool):
+        raise ValueError(f"train.channels_last must be true or false, got {t.get('channels_last')!r}")
     rb = t.get("recalibrate_bn")
     if isinstance(rb, bool) or not isinstance(rb, int) or rb < 0:
         raise ValueError(f"train.recalibrate_bn must be a number of batches >= 0 (0: off), got {rb!r}")

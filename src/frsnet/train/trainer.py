@@ -130,6 +130,9 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     model = create_model(m["name"], weights=None if init in (None, "none") else init, warm_start=True,
                          **(m.get("overrides") or {}))
     model.to(device).train()
+    memory_format = torch.channels_last if t["channels_last"] else torch.contiguous_format
+    if t["channels_last"]:  # every 4-D weight NHWC; the images below too, so oneDNN needs no reorders
+        model.to(memory_format=memory_format)
     if t["freeze_bn"]:  # before DDP wraps it; the statistics are the initial weights' (or the resumed ones)
         freeze_batchnorm(model)
     if t.get("trainable"):  # before DDP wraps it: DDP only reduces the gradients of trainable parameters
@@ -302,6 +305,7 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
                             pin_memory=device.type == "cuda", persistent_workers=False)
         for batch in loader:
             left, right = batch["left"].to(device, non_blocking=True), batch["right"].to(device, non_blocking=True)
+            left, right = left.contiguous(memory_format=memory_format), right.contiguous(memory_format=memory_format)
             gt, valid = batch["disp"].to(device), batch["valid"].to(device)
             if micro == 0:  # the first micro-batch of an optimiser step
                 step_lr = lr_at(state["step"], float(t["lr"]), milestones, float(t["gamma"]),
