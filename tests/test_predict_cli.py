@@ -172,13 +172,14 @@ def _bad_cases(tmp_path):
         "hybrid_confidence": ([lp, rp, "--hybrid", "sgbm", "--confidence"], "--hybrid sgbm runs with"),
         "sgbm_check_alone": ([lp, rp, "--sgbm-check"], "--sgbm-check ranks the confidence: add --confidence"),
         "gated_confidence": ([lp, rp, "--hybrid", "gated", "--confidence"], "--hybrid gated runs with --backend torch, without --sequence and"),
+        "one_image": ([lp], "a_l.png: one image is not a pair; give LEFT RIGHT images"),
     }
 
 
 CASES = ["missing", "corrupt", "truncated", "size", "count", "too_large", "pair_list", "calib",
          "focal_only", "ply_no_depth", "dir_and_file", "pass_factor", "pass_factor_nan", "init_scale_one_pass", "seed_and_passes", "seed_range_nan",
          "seed_and_auto", "auto_onnx", "min_conf_high", "min_conf_neg", "min_conf_nan", "lr_check_hybrid", "hybrid_and_seed", "hybrid_confidence",
-         "sgbm_check_alone", "gated_confidence"]
+         "sgbm_check_alone", "gated_confidence", "one_image"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -220,6 +221,10 @@ def test_missing_default_weights_is_a_clear_error(tmp_path, capsys, monkeypatch)
     monkeypatch.setattr(frsnet.api, "load_model", no_weights)
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out"], capsys)
     assert rc == 2 and "--weights none" in se and se.count("\n") == 1
+    assert nothing_written(tmp_path / "out")
+    # a name that is not registered says so, not that its weights are missing
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--model", "nope"], capsys)
+    assert rc == 2 and "unknown model 'nope'" in se and "frsnet models" in se and se.count("\n") == 1
     assert nothing_written(tmp_path / "out")
 
 

@@ -48,6 +48,11 @@ def collect_pairs(left: str, right: str | None) -> list[tuple[Path, Path]]:
             raise CLIError(f"{lp}: is a directory; give the RIGHT directory too")
         if not lp.exists():
             raise CLIError(f"{lp}: no such file")
+        from frsnet.io.images import IMAGE_EXTENSIONS
+
+        if lp.suffix.lower() in IMAGE_EXTENSIONS:
+            raise CLIError(f"{lp}: one image is not a pair; give LEFT RIGHT images, two folders, "
+                           "or a text file of 'left right' lines")
         return _read_pair_list(lp)
     rp = Path(right)
     if lp.is_dir() or rp.is_dir():

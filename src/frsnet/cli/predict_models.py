@@ -18,6 +18,10 @@ def load_torch_model(args, device):
     try:
         model = load_model(args.model, weights, device, **load_options(args))
     except FileNotFoundError as exc:
+        from frsnet.registry import list_models
+
+        if args.model not in list_models(include_test=True):  # checked first: "no weights" would mislead
+            raise CLIError(f"unknown model {args.model!r}; see `frsnet models` for the registered ones") from None
         if weights == "default":
             raise CLIError(
                 f"no bundled weights for {args.model} yet; pass --weights PATH.safetensors, or --weights none "
