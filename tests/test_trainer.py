@@ -166,6 +166,11 @@ def test_cli_errors(tmp_path, capsys):
 
     assert main(["train", "--config", str(tmp_path / "missing.yaml")]) == 2
     assert "config file not found" in capsys.readouterr().err
+    binary = tmp_path / "image.png"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe")
+    assert main(["train", "--config", str(binary)]) == 2
+    err = capsys.readouterr().err
+    assert "image.png: not a text file" in err and err.count("\n") == 1
     assert main(["train", "--config", str(TINY), "train.nope=1"]) == 2
     assert main(["train", "--config", str(TINY), f"out_dir={tmp_path}", "--resume"]) == 2
     assert "no checkpoint" in capsys.readouterr().err

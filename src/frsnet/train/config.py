@@ -196,11 +196,13 @@ def _read_yaml(path: Path, depth: int = 0) -> dict:
         raise ModuleNotFoundError("training configs need PyYAML: pip install pyyaml") from None
     if not path.is_file():
         raise FileNotFoundError(f"config file not found: {path}")
-    with open(path) as f:
+    with open(path, encoding="utf-8") as f:
         try:
             data = yaml.safe_load(f) or {}
         except yaml.YAMLError as exc:
             raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a text file (a config is YAML text)") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a config must be a mapping, got {type(data).__name__}")
     data = _numbers(data)
