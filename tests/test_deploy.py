@@ -3,6 +3,7 @@ shapes), the metadata contract, and one-line errors for bad files and missing ex
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -147,3 +148,19 @@ def test_backend_bad_cases_are_one_line(exported, tmp_path, capsys, monkeypatch)
     monkeypatch.setitem(sys.modules, "openvino", None)
     assert "frsnet[openvino]" in _one_line_error(capsys, base + ["--backend", "openvino", "--onnx", str(paths[2])])
     assert not (tmp_path / "o").exists()
+
+
+def test_export_refuses_an_output_it_cannot_write_before_tracing(tmp_path, capsys, monkeypatch):
+    import os
+
+    import frsnet.deploy.onnx_export as E
+
+    monkeypatch.setattr(E, "export_onnx", lambda *a, **k: pytest.fail("traced before checking the output"))
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real_access = os.access  # a read-only folder, as a user who is not root sees it (root writes anywhere)
+    monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == ro else real_access(p, mode))
+    base = ["export", "--model", "frsnet_aa_fast_tiny", "--weights", "none"]
+    assert "is not writable" in _one_line_error(capsys, base + ["-o", str(ro / "m.onnx")])
+    assert "does not exist" in _one_line_error(capsys, base + ["-o", str(tmp_path / "nope" / "m.onnx")])
+    assert "must end in .onnx" in _one_line_error(capsys, base + ["-o", str(tmp_path / "m.txt")])

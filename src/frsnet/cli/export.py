@@ -31,6 +31,10 @@ def run(args) -> int:
         raise CLIError(f"-o {out}: the output must end in .onnx")
     if not out.parent.is_dir():
         raise CLIError(f"-o {out}: the folder {out.parent} does not exist")
+    import os
+
+    if not os.access(out.parent, os.W_OK):  # before the tracing, which takes a while
+        raise CLIError(f"-o {out}: the folder {out.parent} is not writable")
     try:
         import onnx  # noqa: F401
     except ImportError:
