@@ -118,6 +118,11 @@
 # Round 27 (session 23, seed 52) ran both: runs/r27_a (train.accumulate=4, 297 steps) and runs/r27_b (lr 1e-5,
 # 800 steps); every snapshot and soup raised KITTI D1 (5.74-5.90 vs 5.73 %), the best Middlebury 15.25 %: not
 # bundled (docs/model-card.md, session 23). Next round: data.seed 53, and a change to the model or the data.
+# Round 28 (session 24, seed 53): runs/r28_a ("data.size=[288,576]" train.batch_size=2, 748 steps) and runs/r28_b
+# ("train.trainable=[heads,refinement]", 749 steps); every snapshot raised KITTI D1 again, but the mean of the
+# round-25 file, 28a step 450 and 28b's last step is bundled (15.15 / 5.68 / 1.30 %; docs/model-card.md,
+# session 24). Next round: data.seed 54, both legs again from the new file, longer, then a soup with it;
+# channels_last from now on (1.06-1.19x pairs/s on the AMD CPU, docs/training.md).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -127,7 +132,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 53             # a fresh seed per round: rounds 1-27 used 0-52 (round 25: 50, round 26: 51, round 27: 52)
+  seed: 54             # a fresh seed per round: rounds 1-28 used 0-53 (round 26: 51, round 27: 52, round 28: 53)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -152,6 +157,7 @@ train:
   max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
   precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
+  channels_last: true # NHWC: 1.06-1.19x pairs/s with frozen BatchNorm on the AMD CPU (session 24)
   grad_clip: 10.0
   num_threads: 1
   ema: 0.0            # the weight EMA never beat the best plain snapshot (rounds 7-8)
@@ -164,5 +170,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r28
+out_dir: runs/campaign_r29
 resume: auto
