@@ -366,6 +366,8 @@ def test_channels_last_gives_the_same_gradients_and_losses_and_resumes_exactly(t
     step, from the same weights; 1e-3 on the later ones, which Adam's normalised steps make carry the
     rounding on); and a run stopped at its time budget and resumed ends bit-identical to an
     uninterrupted run in that layout."""
+    import copy
+
     from frsnet.data.synthetic import SyntheticStereoDataset
     from frsnet.registry import create_model
     from frsnet.train.loss import MultiScaleLoss
@@ -386,8 +388,6 @@ def test_channels_last_gives_the_same_gradients_and_losses_and_resumes_exactly(t
         loss, _ = loss_fn(model(left, right), b["disp"], b["valid"])
         loss.backward()
         return loss.item(), {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
-
-    import copy
 
     loss0, g0 = loss_and_grads(net, torch.contiguous_format)
     loss1, g1 = loss_and_grads(copy.deepcopy(net).to(memory_format=torch.channels_last), torch.channels_last)

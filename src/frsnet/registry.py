@@ -87,6 +87,8 @@ def create_model(name: str | None = None, weights: str | None = None, warm_start
     from . import weights_io
 
     _load_presets()
+    if name is not None and name not in _BUILDERS:  # before any weights lookup: "no weights" would mislead
+        raise ValueError(f"unknown model {name!r}; registered: {', '.join(list_models(include_test=True))}")
     path = None
     meta: dict = {}
     if weights is not None:

@@ -11,10 +11,10 @@ import platform
 import torch
 
 
-def _proc_status_bytes(field: str) -> int | None:
-    """A ``kB`` field of ``/proc/self/status`` (``VmHWM``, ``VmRSS``, ``VmSize``) in bytes; None off Linux."""
+def _proc_kb_field(path: str, field: str) -> int | None:
+    """The ``field:  N kB`` line of a ``/proc`` file in bytes; None where unreadable or absent."""
     try:
-        with open("/proc/self/status") as f:
+        with open(path) as f:
             for line in f:
                 if line.startswith(field + ":"):
                     return int(line.split()[1]) * 1024
@@ -23,16 +23,14 @@ def _proc_status_bytes(field: str) -> int | None:
     return None
 
 
+def _proc_status_bytes(field: str) -> int | None:
+    """A ``kB`` field of ``/proc/self/status`` (``VmHWM``, ``VmRSS``, ``VmSize``) in bytes; None off Linux."""
+    return _proc_kb_field("/proc/self/status", field)
+
+
 def available_memory_bytes() -> int | None:
     """``MemAvailable`` of ``/proc/meminfo`` in bytes (None where unknown)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
+    return _proc_kb_field("/proc/meminfo", "MemAvailable")
 
 
 def _load() -> float | None:

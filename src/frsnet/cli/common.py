@@ -198,6 +198,14 @@ def autocast_dtype(precision: str) -> torch.dtype | None:
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
+def check_model_name(name: str) -> None:
+    """A one-line :class:`CLIError` for a ``--model`` that is not registered."""
+    from frsnet.registry import list_models
+
+    if name not in list_models(include_test=True):
+        raise CLIError(f"unknown model {name!r}; see `frsnet models`")
+
+
 def resolve_weights(value: str | None) -> str | None:
     if value is None or str(value).lower() in ("none", "random", ""):
         return None

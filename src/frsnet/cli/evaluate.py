@@ -21,6 +21,7 @@ from .common import (
     add_pass_options,
     add_resize_options,
     autocast_dtype,
+    check_model_name,
     check_pass_options,
     load_options,
     resolve_device,
@@ -213,14 +214,12 @@ def _build_predictor(args):
             speckle_range=args.speckle_range, mode=args.sgbm_mode,
         )
         return pred, {"method": "sgbm", "timed": "cv2 StereoSGBM.compute + hole filling (+ resizing)"}
-    import frsnet
     from frsnet import weights_io
     from frsnet.api import load_model
 
+    check_model_name(args.model)
     weights = resolve_weights(args.weights)
     if weights == "default" and weights_io.bundled_weights_path(args.model) is None:
-        if args.model not in frsnet.list_models(include_test=True):
-            raise CLIError(f"unknown model {args.model!r}; see `frsnet models`")
         raise CLIError(
             f"model {args.model!r} has no bundled weights yet: pass --weights PATH.safetensors "
             "(trained with `frsnet train`), or --weights none to score a randomly initialised network"

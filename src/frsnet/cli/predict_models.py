@@ -8,27 +8,24 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import CLIError, graph_passes, load_options, resolve_weights
+from .common import CLIError, check_model_name, graph_passes, load_options, resolve_weights
 
 
 def load_torch_model(args, device):
     from frsnet.api import load_model
 
+    check_model_name(args.model)
     weights = resolve_weights(args.weights)
     try:
         model = load_model(args.model, weights, device, **load_options(args))
     except FileNotFoundError as exc:
-        from frsnet.registry import list_models
-
-        if args.model not in list_models(include_test=True):  # checked first: "no weights" would mislead
-            raise CLIError(f"unknown model {args.model!r}; see `frsnet models` for the registered ones") from None
         if weights == "default":
             raise CLIError(
                 f"no bundled weights for {args.model} yet; pass --weights PATH.safetensors, or --weights none "
                 "for an untrained (random) model"
             ) from None
         raise CLIError(f"--weights {args.weights}: {exc}") from None
-    except Exception as exc:  # unknown name, unreadable or mismatched weights file, ...
+    except Exception as exc:  # unreadable or mismatched weights file, ...
         raise CLIError(f"cannot load model {args.model!r} with weights {args.weights!r}: {exc}") from None
     if weights is None:
         print(f"frsnet: note: {args.model} has random weights (--weights none): its disparity is meaningless",
