@@ -428,6 +428,7 @@ def test_cli_auto_passes_report_each_pairs_choice(index_root, tmp_path, monkeypa
     root, _ = index_root
     common = ("--dataset", "index", "--data-root", root, "--model", "frsnet_aa_tiny", "--weights", "none",
               "--device", "cpu", "--max-side", "32")
+    monkeypatch.setattr(P, "passes_that_fit", lambda model, h, w, passes, factor=2.0: passes)  # 32 px: all passes
     for half_px, want in ((40.0, "2"), (10.0, "1")):
         monkeypatch.setattr(P.TwoPass, "seed", lambda self, left, right, v=half_px: torch.full(
             (left.shape[0], 1, *left.shape[-2:]), 2 * v))  # the up-sampled first pass, full-size px

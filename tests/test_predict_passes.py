@@ -9,18 +9,20 @@ import frsnet.api
 from frsnet.io.pfm import read_pfm
 from predict_helpers import ConstModel, make_pair, nothing_written, recording_net, run_cli
 
+H, W = 100, 130  # a pair whose quarter (25 px) covers the coarsest iCFR scale (24 px): every pass runs
+
 
 def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
     """``--passes 2`` runs a half-size pass, then the full-size pass seeded at --init-scale."""
     net, calls = recording_net(monkeypatch)
-    lp, rp = make_pair(tmp_path / "in", "p")
+    lp, rp = make_pair(tmp_path / "in", "p", H, W)
     out = tmp_path / "out"
     rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 2, "--init-scale", 6], capsys)
     assert rc == 0, se
     # the first pass sees exactly half of the pair padded to twice the pad multiple (96 px here):
-    # 40x60 -> 192x192 -> 96x96, what FRSNet would pad the 20x30 half to anyway
+    # 100x130 -> 192x192 -> 96x192, what FRSNet would pad the 50x65 half to anyway
     m2 = 2 * net.pad_multiple
-    assert calls == [((-(-40 // m2) * m2 // 2, -(-60 // m2) * m2 // 2), None), ((40, 60), 6)]
+    assert calls == [((-(-H // m2) * m2 // 2, -(-W // m2) * m2 // 2), None), ((H, W), 6)]
     assert np.isfinite(read_pfm(out / "p_l_disp.pfm")).all()
     # a network that cannot be seeded gets a one-line error
     monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: ConstModel().eval())
@@ -31,13 +33,13 @@ def test_two_passes_run_the_seeded_model(tmp_path, capsys, monkeypatch):
 def test_three_passes_run_two_at_half_size_then_the_full_one(tmp_path, capsys, monkeypatch):
     """``--passes 3``: quarter-size pass, the half-size pass seeded by it, the full-size pass seeded."""
     net, calls = recording_net(monkeypatch)
-    lp, rp = make_pair(tmp_path / "in", "p")
+    lp, rp = make_pair(tmp_path / "in", "p", H, W)
     out = tmp_path / "out"
     rc, so, se = run_cli([lp, rp, "-o", out, "--passes", 3, "--init-scale", 6], capsys)
     assert rc == 0, se
-    m4 = 4 * net.pad_multiple  # 40x60 -> 384x384 -> 192x192 (two passes there: 96x96, then 192x192)
-    half = (-(-40 // m4) * m4 // 2, -(-60 // m4) * m4 // 2)
-    assert calls == [((half[0] // 2, half[1] // 2), None), (half, 6), ((40, 60), 6)]
+    m4 = 4 * net.pad_multiple  # 100x130 -> 384x384 -> 192x192 (two passes there: 96x96, then 192x192)
+    half = (-(-H // m4) * m4 // 2, -(-W // m4) * m4 // 2)
+    assert calls == [((half[0] // 2, half[1] // 2), None), (half, 6), ((H, W), 6)]
     assert np.isfinite(read_pfm(out / "p_l_disp.pfm")).all()
 
 
@@ -61,12 +63,12 @@ def test_auto_passes_let_the_half_size_pass_decide(tmp_path, capsys, monkeypatch
 
     net.forward = forward
     monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
-    lp, rp = make_pair(tmp_path / "in", "p")
+    lp, rp = make_pair(tmp_path / "in", "p", H, W)
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", "auto"], capsys)
     assert rc == 0, se
     m2 = 2 * net.pad_multiple
-    assert len(calls) == 2 and calls[0] == ((-(-40 // m2) * m2 // 2, -(-60 // m2) * m2 // 2), None)
-    assert calls[1][0] == (40, 60) and (calls[1][1] is not None) == seeded
+    assert len(calls) == 2 and calls[0] == ((-(-H // m2) * m2 // 2, -(-W // m2) * m2 // 2), None)
+    assert calls[1][0] == (H, W) and (calls[1][1] is not None) == seeded
 
 
 def test_sgbm_seed_starts_the_network_at_the_init_scale(tmp_path, capsys, monkeypatch):
@@ -100,7 +102,7 @@ def test_max_disp_hint_picks_the_passes(tmp_path, capsys, monkeypatch, hint, ext
 
     net.forward = forward
     monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
-    lp, rp = make_pair(tmp_path / "in", "p")
+    lp, rp = make_pair(tmp_path / "in", "p", H, W)
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--max-disp", hint, *extra], capsys)
     assert rc == 0, se
     assert len(calls) == calls_expected  # one network call per pass (above 64 px: the default three)

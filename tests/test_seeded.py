@@ -141,7 +141,7 @@ def test_three_passes_are_two_passes_at_half_size_seeding_the_full_one():
     model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
     with torch.no_grad():
         model.refinement.stages[-1].final.bias.add_(5.0)
-    left, right = torch.rand(1, 3, 70, 130), torch.rand(1, 3, 70, 130)
+    left, right = torch.rand(1, 3, 100, 130), torch.rand(1, 3, 100, 130)  # a quarter: 25 px >= the coarsest scale
     tp = ThreePass(model, init_scale=12)
     with torch.no_grad():
         out = tp(left, right)
@@ -209,6 +209,79 @@ def test_sgbm_seed_runs_end_to_end():
     with torch.no_grad():
         out = Seeded(model, SGBMMatcher(max_disparity=32))(torch.rand(1, 3, 64, 128), torch.rand(1, 3, 64, 128))
     assert out.shape == (1, 1, 64, 128) and torch.isfinite(out).all()
+
+
+class _Calls(torch.nn.Module):
+    """Stand-in FRSNet with FRSNet-AA's scales: records each call's (input size, seeded?); from zero it
+    returns 1 px, seeded the seed + 1 px."""
+
+    pad_multiple = 8
+    max_disparity = 100.0
+    scales = (24, 12, 6, 3)
+
+    def __init__(self):
+        super().__init__()
+        self.calls = []
+
+    def reach(self, init_scale=None):
+        return (-1.0, 1.0)
+
+    def forward(self, left, right, init_disp=None, init_scale=None):
+        self.calls.append((tuple(left.shape[-2:]), init_disp is not None))
+        b, _, h, w = left.shape
+        return torch.ones(b, 1, h, w) if init_disp is None else init_disp + 1.0
+
+
+@pytest.mark.parametrize("size,passes", [((40, 60), 1), ((47, 300), 1), ((48, 60), 2), ((95, 300), 2),
+                                         ((96, 100), 3), ((384, 96), 3)])
+def test_a_reduced_pass_runs_only_where_its_image_covers_the_coarsest_scale(size, passes):
+    """Three (or two) passes on a pair whose quarter (half) is narrower than the coarsest iCFR scale
+    (24 px) run fewer: 40 x 60 px of random texture with a uniform 3 px disparity came back at 46 px
+    from three passes for one texture in eight (its quarter-size pass is 10 x 15 px of image in a
+    96 x 96 canvas of padding; test_bundled_model_finds_a_small_uniform_shift)."""
+    from frsnet.models.passes import AutoPasses, ThreePass, passes_that_fit
+
+    assert passes_that_fit(_Calls(), *size, 3) == passes
+    assert passes_that_fit(_Calls(), *size, 2) == min(passes, 2)
+    left, right = torch.rand(1, 3, *size), torch.rand(1, 3, *size)
+    for wrapper, most in ((ThreePass, 3), (TwoPass, 2), (AutoPasses, 2)):
+        model = _Calls().eval()
+        net = wrapper(model)
+        disp, seed = net.forward_with_seed(left, right)
+        n = min(passes, most)
+        assert len(model.calls) == n, (wrapper.__name__, model.calls)
+        # the last pass: full size, seeded unless it is the only one (AutoPasses: its 2 px seed is within
+        # the one-pass range, so it runs from zero after the half-size pass)
+        assert model.calls[-1] == (size, n > 1 and wrapper is not AutoPasses)
+        assert not model.calls[0][1] and all(seeded for _, seeded in model.calls[1:-1])  # from zero, then seeded
+        assert (seed is None) == (n == 1) and disp.shape == (1, 1, *size)
+        if n == 1:
+            torch.testing.assert_close(disp, torch.ones(1, 1, *size))
+        if wrapper is AutoPasses:
+            assert net.last_passes == 1
+
+
+def test_an_exported_graph_keeps_every_pass(monkeypatch):
+    """While tracing (torch.export / ONNX) the wrapper does not branch on the size: all passes run."""
+    import frsnet.models.passes as passes_mod
+    from frsnet.models.passes import ThreePass
+
+    monkeypatch.setattr(passes_mod, "is_tracing", lambda: True)
+    model = _Calls().eval()
+    ThreePass(model)(torch.rand(1, 3, 40, 60), torch.rand(1, 3, 40, 60))
+    assert len(model.calls) == 3
+
+
+def test_bundled_model_finds_a_small_uniform_shift():
+    """End to end on the bundled weights: 40 x 60 random-texture pairs shifted by 3 px (the default
+    passes fall back to one). With three passes regardless of size, seed 2 came back at 45.9 px."""
+    import numpy as np
+
+    for seed in range(4):
+        src = (np.random.default_rng(seed).random((40, 76, 3)) * 255).astype(np.uint8)
+        left, right = src[:, 5:65], src[:, 8:68]  # left(x) = right(x - 3)
+        disp = np.asarray(frsnet.predict(left, right, hybrid="none"))
+        assert abs(float(np.median(disp)) - 3.0) < 0.5, seed
 
 
 class _Const(torch.nn.Module):

@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from frsnet.ops.resample import half_antialiased
+from frsnet.ops.tracing import is_tracing
 
 
 # px at the prediction resolution: the per-pair disparity range one pass is trained on (the campaign's
@@ -56,6 +57,25 @@ def resolve_init_scale(model: nn.Module, init_scale: int | None, default_index: 
     if init_scale not in scales:
         raise ValueError(f"init_scale must be one of the iCFR scales {scales}, got {init_scale}")
     return int(init_scale)
+
+
+def passes_that_fit(model: nn.Module, height: int, width: int, passes: int, factor: float = 2.0) -> int:
+    """How many of ``passes`` (each pass before the last at ``1/factor`` the size of the next) a
+    ``height x width`` pair can run: a reduced pass runs only where its shorter side is at least the
+    network's coarsest iCFR scale (``model.scales[0]``, 24 px for FRSNet-AA), so that its coarsest
+    features cover at least one pixel of the image rather than only the padding around it.
+
+    Why: the network pads to multiples of ``pad_multiple`` (96 px); a 40 x 60 pair's quarter-size pass is
+    10 x 15 px of image in a 96 x 96 canvas of replicated border, and seeded from it the full-size pass
+    of random-texture pairs with a uniform 3 px disparity came back at 45.9 px (median) for one texture
+    in eight (one pass: 3.0 px for all; docs/predict.md, "Small images"). From 200 x 300 px on, three
+    passes and one agreed on such pairs.
+    """
+    coarsest = float(max(getattr(model, "scales", (1,))))
+    side = min(height, width)
+    while passes > 1 and side / factor ** (passes - 1) < coarsest:
+        passes -= 1
+    return passes
 
 
 def half_view(x: Tensor, pad_multiple: int = 1) -> Tensor:
@@ -140,6 +160,26 @@ class TwoPass(Seeded):
     def max_disparity(self) -> float:
         return float(self.model.max_disparity) * self.factor
 
+    passes = 2  # what a call runs on a pair large enough (:func:`passes_that_fit`)
+
+    def passes_for(self, height: int, width: int) -> int:
+        """The passes a ``height x width`` pair runs: :attr:`passes`, fewer on a pair too small for
+        the reduced ones (:func:`passes_that_fit`; an exported graph always runs them all)."""
+        if is_tracing():
+            return self.passes
+        return passes_that_fit(self.model, height, width, self.passes, self.factor)
+
+    def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor | None]:
+        """``(disp, seed)`` as :meth:`Seeded.forward_with_seed`; on a pair too small for a reduced pass
+        (:meth:`passes_for` is 1) the network's single pass from zero and ``seed=None``."""
+        if self.passes_for(*left.shape[-2:]) > 1:
+            return super().forward_with_seed(left, right)
+        if self.training:
+            raise RuntimeError(f"{type(self).__name__} is an inference wrapper; train the wrapped model itself")
+        if left.dtype == torch.uint8:
+            left, right = left.float() / 255.0, right.float() / 255.0
+        return self.model(left, right), None
+
     def seed(self, left: Tensor, right: Tensor) -> Tensor:
         """``(B, 1, H, W)`` px at full resolution from the pass at ``1/factor`` resolution.
 
@@ -182,9 +222,14 @@ class ThreePass(TwoPass):
     def max_disparity(self) -> float:
         return float(self.model.max_disparity) * 4.0
 
+    passes = 3
+
     def seed(self, left: Tensor, right: Tensor) -> Tensor:
-        """``(B, 1, H, W)`` px at full resolution from two passes at half resolution."""
+        """``(B, 1, H, W)`` px at full resolution from two passes at half resolution (from one, as
+        :class:`TwoPass`, where the quarter-size pass would not fit: :meth:`passes_for`)."""
         h, w = left.shape[-2:]
+        if self.passes_for(h, w) < 3:
+            return super().seed(left, right)
         m = int(getattr(self.model, "pad_multiple", 1))
         views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
         half = TwoPass(self.model, 2.0, self.init_scale).eval()
@@ -213,6 +258,11 @@ class AutoPasses(TwoPass):
         super().__init__(model, factor=factor, init_scale=init_scale)
         self.one_pass_max = float(one_pass_max)
         self.last_passes: int | None = None
+
+    def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor | None]:
+        if self.passes_for(*left.shape[-2:]) == 1:
+            self.last_passes = 1
+        return super().forward_with_seed(left, right)
 
     def from_seed(self, left: Tensor, right: Tensor, seed: Tensor) -> Tensor:
         self.last_passes = 1 if float(seed.amax()) <= self.one_pass_max else 2
