@@ -115,3 +115,39 @@ def test_compact_read_keeps_8_bit_files_as_decoded(tmp_path):
     assert grey.dtype == np.uint8 and grey.shape == (5, 7, 3) and (grey == rgb[..., :1]).all()
     deep = read_image(tmp_path / "g16.png", compact=True)  # not 8-bit: float as usual
     assert deep.dtype == np.float32
+
+
+def _with_orientation(path, a, orientation, **save):
+    img = Image.fromarray(a)
+    exif = img.getexif()
+    exif[0x0112] = orientation
+    img.save(path, exif=exif.tobytes(), **save)
+
+
+@pytest.mark.parametrize("ext", ["png", "jpg", "tif"])
+@pytest.mark.parametrize("orientation", range(1, 9))
+def test_exif_orientation_is_applied_as_pillow_does(tmp_path, ext, orientation):
+    """A camera's portrait shot is stored as landscape data plus an EXIF tag: read as displayed
+    (the reference: Pillow's own ImageOps.exif_transpose of the same file)."""
+    from PIL import ImageOps
+
+    path = tmp_path / f"o.{ext}"
+    _with_orientation(path, _rgb(9, 14), orientation, **({"quality": 95} if ext == "jpg" else {}))
+    with Image.open(path) as img:
+        ref = np.asarray(ImageOps.exif_transpose(img).convert("RGB"))
+    assert ref.shape[:2] == ((14, 9) if orientation >= 5 else (9, 14))  # TIFF: Pillow's decoder turns it
+    np.testing.assert_allclose(read_image(path), ref / 255.0, atol=1e-7)
+    np.testing.assert_array_equal(read_image(path, compact=True), ref)
+    assert image_size(path) == ref.shape[:2]
+
+
+def test_a_pair_with_a_rotation_tag_is_predicted_as_displayed(tmp_path):
+    """Both views tagged 'turn a quarter clockwise': the disparity has the displayed shape."""
+    import frsnet
+
+    a = _rgb(40, 64)
+    _with_orientation(tmp_path / "l.png", a, 6)
+    _with_orientation(tmp_path / "r.png", np.roll(a, -3, axis=0), 6)  # rows: columns once turned
+    disp = np.asarray(frsnet.predict(tmp_path / "l.png", tmp_path / "r.png", model="frsnet_aa_fast_tiny",
+                                     weights=None, hybrid="none", device="cpu"))
+    assert disp.shape == (64, 40)

@@ -2,7 +2,9 @@
 
 Everything comes back as float32 ``(H, W, 3)`` in [0, 1]: grey is replicated to three channels,
 alpha is dropped, 16-bit data is divided by 65535. Pillow decodes; 16-bit *colour* PNG/TIFF (which
-Pillow reduces to 8 bits) are decoded with OpenCV when it is installed.
+Pillow reduces to 8 bits) are decoded with OpenCV when it is installed. An EXIF orientation tag
+(cameras and phones store portrait shots as rotated landscape data) is applied, as image viewers and
+OpenCV's ``imread`` do: the pair is matched, and its disparity written, the way it is displayed.
 """
 from __future__ import annotations
 
@@ -51,10 +53,46 @@ def _open(path: Path):
         raise ImageReadError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
+EXIF_ORIENTATION = 0x0112  # 1: as stored; 5-8 swap height and width (90 / 270 degree turns)
+
+
+def _orientation(img) -> int:
+    """The EXIF orientation tag of a PIL image (1, as stored, when absent or unreadable); nothing is
+    decoded (Pillow's PNG ``getexif`` decodes the pixels to look for a late eXIf chunk: only one
+    before them counts here)."""
+    if img.format == "TIFF":  # Pillow's TIFF decoder handles the tag itself (exif_transpose then does nothing)
+        return 1
+    if img.format == "PNG" and "exif" not in img.info:
+        return 1
+    try:
+        value = int(img.getexif().get(EXIF_ORIENTATION, 1))
+    except Exception:  # a malformed EXIF block: read the pixels as stored
+        return 1
+    return value if 1 <= value <= 8 else 1
+
+
+def upright(arr: np.ndarray, orientation: int) -> np.ndarray:
+    """``arr (H, W[, C])`` as stored → as displayed for EXIF ``orientation`` 1-8 (PIL's
+    ``ImageOps.exif_transpose``: 2 mirror, 3 half turn, 4 flip, 5 transpose, 6 quarter turn
+    clockwise, 7 transverse, 8 quarter turn counter-clockwise); contiguous, a copy unless 1."""
+    turned = {
+        1: lambda a: a,
+        2: lambda a: a[:, ::-1],
+        3: lambda a: a[::-1, ::-1],
+        4: lambda a: a[::-1],
+        5: lambda a: a.swapaxes(0, 1),
+        6: lambda a: np.rot90(a, -1),
+        7: lambda a: a[::-1, ::-1].swapaxes(0, 1),
+        8: lambda a: np.rot90(a, 1),
+    }[orientation](arr)
+    return np.ascontiguousarray(turned)
+
+
 def image_size(path: str | os.PathLike) -> tuple[int, int]:
-    """``(height, width)`` of an image from its header only (nothing is decoded)."""
+    """``(height, width)`` of an image as displayed (its EXIF orientation applied), from its header
+    only (nothing is decoded)."""
     with _open(Path(path)) as img:
-        return img.height, img.width
+        return (img.width, img.height) if _orientation(img) >= 5 else (img.height, img.width)
 
 
 def _is_16bit_colour(img) -> bool:
@@ -171,10 +209,11 @@ def read_image(path: str | os.PathLike, compact: bool = False) -> np.ndarray:
     img = _open(path)
     try:
         with img, _no_pixel_limit():
+            turn = _orientation(img)
             if _is_16bit_colour(img):
                 arr = _read_cv2_16bit(path)
                 if arr is not None:
-                    return to_float_rgb(arr, str(path))
+                    return upright(to_float_rgb(arr, str(path)), turn)
             try:
                 img.load()
             except (OSError, SyntaxError, ValueError) as exc:  # truncated / corrupt data
@@ -185,8 +224,8 @@ def read_image(path: str | os.PathLike, compact: bool = False) -> np.ndarray:
                     f"{path}: not enough memory to decode a {img.width}x{img.height} image"
                 ) from None
             if compact and img.mode in _COMPACT_MODES:
-                return np.asarray(img if img.mode == "RGB" else img.convert("RGB"))
-            return pil_to_float_rgb(img, str(path))
+                return upright(np.asarray(img if img.mode == "RGB" else img.convert("RGB")), turn)
+            return upright(pil_to_float_rgb(img, str(path)), turn)
     except ValueError as exc:
         if isinstance(exc, ImageReadError):
             raise
