@@ -142,3 +142,19 @@ def test_aa_head_starts_as_identity():
     head = AAHead(8, num_disp=8, pyramid_channels=(8, 8, 8), num_modules=2, num_deformable=1)
     outs = head(torch.randn(1, 8, 16, 32), torch.randn(1, 8, 16, 32))
     assert outs[-1].abs().max() < 0.1  # the level the iCFR chain adds (D = 8)
+
+
+def test_models_command_marks_the_default_and_says_which_weights_are_bundled(capsys):
+    from frsnet.cli import main as M
+    from frsnet.registry import DEFAULT_MODEL
+    from frsnet.weights_io import bundled_weights_path
+
+    assert M.main(["models"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = {line.split()[0]: line for line in lines if not line.startswith("*")}
+    assert set(rows) == set(frsnet.list_models())
+    for name, line in rows.items():
+        assert (" * " in f" {line.split()[1]} ") == (name == DEFAULT_MODEL)
+        assert ("none bundled" in line) == (bundled_weights_path(name) is None)
+    if bundled_weights_path(DEFAULT_MODEL) is not None:  # the shipped file carries its devval figures
+        assert "KITTI D1" in rows[DEFAULT_MODEL] and "training steps" in rows[DEFAULT_MODEL]
