@@ -123,6 +123,9 @@
 # round-25 file, 28a step 450 and 28b's last step is bundled (15.15 / 5.68 / 1.30 %; docs/model-card.md,
 # session 24). Next round: data.seed 54, both legs again from the new file, longer, then a soup with it;
 # channels_last from now on (1.06-1.19x pairs/s on the AMD CPU, docs/training.md).
+# Round 29 (session 25, seed 54): both legs again from the round-28 file, longer (runs/r29_a 923 steps, runs/r29_b
+# 1,426): every snapshot and soup raised KITTI D1 (5.76-5.91 vs 5.68 %; best Middlebury 14.99 %), not bundled
+# (docs/model-card.md, session 25). Next round: data.seed 55, a driving-like scene type as the data change.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -132,7 +135,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 54             # a fresh seed per round: rounds 1-28 used 0-53 (round 26: 51, round 27: 52, round 28: 53)
+  seed: 55             # a fresh seed per round: rounds 1-29 used 0-54 (round 27: 52, round 28: 53, round 29: 54)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
@@ -170,5 +173,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r29
+out_dir: runs/campaign_r30
 resume: auto
