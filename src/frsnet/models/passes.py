@@ -119,13 +119,21 @@ class Seeded(nn.Module):
         seed = torch.as_tensor(self.seeder(left, right), dtype=torch.float32, device=left.device)
         return seed.clamp(min=0.0)
 
-    def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor]:
+    def seeds(self, height: int, width: int) -> bool:
+        """Whether a ``height x width`` pair is seeded (always, here; :class:`TwoPass`: not on a pair
+        too small for its reduced pass)."""
+        return True
+
+    def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor | None]:
         """``(disp, seed)``, both ``(B, 1, H, W)`` px: the result and the seed it started from (the
-        confidence uses their disagreement)."""
+        confidence uses their disagreement); ``seed`` is None where :meth:`seeds` says no and the
+        network ran once from zero."""
         if self.training:
             raise RuntimeError(f"{type(self).__name__} is an inference wrapper; train the wrapped model itself")
         if left.dtype == torch.uint8:
             left, right = left.float() / 255.0, right.float() / 255.0
+        if not self.seeds(*left.shape[-2:]):
+            return self.model(left, right), None
         seed = self.seed(left, right)
         return self.from_seed(left, right, seed), seed
 
@@ -169,16 +177,9 @@ class TwoPass(Seeded):
             return self.passes
         return passes_that_fit(self.model, height, width, self.passes, self.factor)
 
-    def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor | None]:
-        """``(disp, seed)`` as :meth:`Seeded.forward_with_seed`; on a pair too small for a reduced pass
-        (:meth:`passes_for` is 1) the network's single pass from zero and ``seed=None``."""
-        if self.passes_for(*left.shape[-2:]) > 1:
-            return super().forward_with_seed(left, right)
-        if self.training:
-            raise RuntimeError(f"{type(self).__name__} is an inference wrapper; train the wrapped model itself")
-        if left.dtype == torch.uint8:
-            left, right = left.float() / 255.0, right.float() / 255.0
-        return self.model(left, right), None
+    def seeds(self, height: int, width: int) -> bool:
+        """Seeded unless :meth:`passes_for` leaves one pass (then the network runs once from zero)."""
+        return self.passes_for(height, width) > 1
 
     def seed(self, left: Tensor, right: Tensor) -> Tensor:
         """``(B, 1, H, W)`` px at full resolution from the pass at ``1/factor`` resolution.
@@ -260,9 +261,10 @@ class AutoPasses(TwoPass):
         self.last_passes: int | None = None
 
     def forward_with_seed(self, left: Tensor, right: Tensor) -> tuple[Tensor, Tensor | None]:
-        if self.passes_for(*left.shape[-2:]) == 1:
+        disp, seed = super().forward_with_seed(left, right)
+        if seed is None:  # too small for the half-size pass: one pass, and from_seed did not run
             self.last_passes = 1
-        return super().forward_with_seed(left, right)
+        return disp, seed
 
     def from_seed(self, left: Tensor, right: Tensor, seed: Tensor) -> Tensor:
         self.last_passes = 1 if float(seed.amax()) <= self.one_pass_max else 2
