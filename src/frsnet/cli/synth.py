@@ -49,6 +49,9 @@ def add_parser(sub) -> None:
     p.add_argument("--edge-contrast", type=float, default=0.0, metavar="T",
                    help="photo pairs: merge segments whose shared border has a colour contrast below T "
                         "(0-0.99) on most of it, so depth edges follow the photo's edges (default 0: off)")
+    p.add_argument("--street", type=float, default=0.0, metavar="P",
+                   help="photo pairs: the fraction (0-1) with a street-like layout: a ground plane to a horizon, "
+                        "walls along the road, obstacles standing on the ground (default 0: off)")
     p.add_argument("--objects", default="none", metavar="SRC",
                    help="photo pairs: paste photographed cut-out objects in front (docs/synthetic.md): none "
                         "(default), auto (the cache of scripts/fetch_objects.py if present) or a folder of RGBA PNGs")
@@ -66,6 +69,7 @@ def _check(args) -> None:
     check_number("--width", args.width, low=4, high=MAX_SIDE, integer=True)
     check_number("--supersample", args.supersample, low=1, high=8, integer=True)
     check_number("--edge-contrast", args.edge_contrast, low=0, high=0.99)
+    check_number("--street", args.street, low=0, high=1)
     check_number("--max-disp", args.max_disp, low=0, low_open=True, high=args.width)
     check_output_dir(args.out, "OUT")
 
@@ -106,7 +110,7 @@ def run(args) -> int:
                                     mode=args.mode, max_disp=args.max_disp, scene=args.scene,
                                     photometric=not args.no_photometric, photos=args.photos,
                                     camera=args.camera, supersample=args.supersample,
-                                    edge_contrast=args.edge_contrast, objects=args.objects)
+                                    edge_contrast=args.edge_contrast, objects=args.objects, street=args.street)
     except (ValueError, FileNotFoundError) as exc:
         msg = str(exc)
         if "objects" in msg.lower():
@@ -120,7 +124,8 @@ def run(args) -> int:
     meta = {"generator": "frsnet.data.synthetic", "seed": args.seed, "start": args.start, "count": args.count,
             "height": args.height, "width": args.width, "mode": args.mode, "scene": args.scene,
             "max_disp": ds.max_disp, "photometric": not args.no_photometric, "supersample": args.supersample,
-            "edge_contrast": args.edge_contrast, "objects": ds.objects, "disparity": "left view, px, x_right = x_left - d"}
+            "edge_contrast": args.edge_contrast, "objects": ds.objects, "street": args.street,
+            "disparity": "left view, px, x_right = x_left - d"}
     atomic_write_bytes(os.path.join(args.out, "meta.json"), (json.dumps(meta, indent=2) + "\n").encode())
     clipped = 0
     for i in tqdm(range(args.start, args.start + args.count), desc="synth", unit="pair"):

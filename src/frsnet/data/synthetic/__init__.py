@@ -18,6 +18,7 @@ The package, one idea per module: ``textures.py`` (bilinear sampling, value nois
 textures), ``photos.py`` (photo sources: scikit-image's photos, the fetched photo cache),
 ``sample.py`` (:class:`StereoSample`, visibility, photometric differences), ``scenes.py``
 (layers, the three scene types, rendering), ``single_photo.py`` (photo mode, forward warp),
+``street.py`` (the photo pairs' street-like layout, off by default),
 ``objects.py`` (cut-out objects in front of a photo pair's scene, off by default),
 ``camera.py`` (camera realism effects, off by default), ``dataset.py`` (:func:`generate`,
 :class:`SyntheticStereoDataset`).
@@ -38,6 +39,7 @@ from .sample import RenderedPair, StereoSample, default_max_disp, finish, photom
 from .scenes import (_SCENES, SCENES, Layer, _background, _objects, _random_plane, _random_shape,
                      generate_layers, render_layers, scene_driving, scene_indoor, scene_random)
 from .single_photo import _segments, forward_warp, generate_photo
+from .street import street_disparity
 from .textures import (_NOISE_BANK, Texture, _bilinear, _box_blur, _colour_mix, _random_affine,
                        _random_texture, _resize, noise_bank, value_noise)
 
@@ -45,5 +47,5 @@ __all__ = ["DEFAULT_CAMERA", "EFFECTS", "MODES", "OBJECTS_PER_PAIR", "SCENES", "
            "SyntheticStereoDataset", "Texture", "default_max_disp", "default_object_dir", "default_photo_dir", "forward_warp", "generate",
            "generate_layers", "generate_photo", "natural_images", "noise_bank", "object_source", "objects_for", "parse_camera", "paste_objects",
            "photo_source",
-           "photometric", "render_layers", "scene_driving", "scene_indoor", "scene_random", "value_noise",
+           "photometric", "render_layers", "scene_driving", "scene_indoor", "scene_random", "street_disparity", "value_noise",
            "visible_mask"]

@@ -22,7 +22,7 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
              max_disp: float | None = None, scene: str | None = None, photometric_noise: bool = True,
              photos: list[np.ndarray] | PhotoFolder | None = None, camera=None, camera_key=None,
              supersample: int = 1, edge_contrast: float = 0.0, objects: PhotoFolder | None = None,
-             objects_per_pair: int = OBJECTS_PER_PAIR) -> StereoSample:
+             objects_per_pair: int = OBJECTS_PER_PAIR, street: float = 0.0) -> StereoSample:
     """One pair: ``mode`` in ``layers|photo|mixed`` (mixed: 70 % layers, 30 % photo); ``scene``
     (layers only) in ``driving|indoor|random`` or ``None`` for a random choice.
 
@@ -33,7 +33,8 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
     render factor and ``edge_contrast`` their segment merging (:func:`~.single_photo.generate_photo`);
     ``objects`` (an RGBA :class:`~.photos.PhotoFolder`, :func:`~.objects.objects_for`): each photo pair
     pastes ``0 … objects_per_pair`` cut-outs drawn from it (:func:`~.objects.paste_objects`);
-    layered pairs ignore all three.
+    ``street``: the fraction of photo pairs with the street-like layout (:mod:`~.street`);
+    layered pairs ignore all four.
     """
     if mode not in MODES:
         raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
@@ -52,7 +53,8 @@ def generate(rng: np.random.Generator, height: int, width: int, mode: str = "lay
             n = int(rng.integers(0, objects_per_pair + 1))
             cutouts = objects.draw(rng, n) if n else []
         return generate_photo(rng, height, width, max_disp, photometric_noise, photos=photos, antialias=folder,
-                              camera=cam, supersample=supersample, edge_contrast=edge_contrast, cutouts=cutouts)
+                              camera=cam, supersample=supersample, edge_contrast=edge_contrast, cutouts=cutouts,
+                              street=street)
     if scene is None:
         scene = SCENES[rng.integers(len(SCENES))]
     return generate_layers(rng, height, width, max_disp, scene, photometric_noise, photos=photos, camera=cam)
@@ -111,13 +113,16 @@ class SyntheticStereoDataset(Dataset):
       ``$FRSNET_OBJECT_DIR`` or ``~/.cache/frsnet/objects``, when present, else none) or a folder of
       RGBA cut-outs; each photo pair pastes ``0 … objects_per_pair`` of them in front of its scene
       (:mod:`~.objects`). ``self.objects`` is the resolved source.
+    * ``street``: ``p`` in [0, 1]; that fraction of the photo pairs takes a street-like disparity
+      layout (a ground plane to a horizon, walls along the road, obstacles standing on the ground, a
+      far field; :mod:`~.street`) instead of the random per-segment planes (``0``: as always).
     """
 
     def __init__(self, size: tuple[int, int] = (256, 512), length: int = 10000, seed: int = 0,
                  mode: str = "layers", max_disp: float | None = None, scene: str | None = None,
                  photometric: bool = True, photos: str = "skimage", camera="none",
                  max_disp_dist: str = "uniform", supersample: int = 1, edge_contrast: float = 0.0,
-                 objects: str = "none", objects_per_pair: int = OBJECTS_PER_PAIR):
+                 objects: str = "none", objects_per_pair: int = OBJECTS_PER_PAIR, street: float = 0.0):
         if mode not in MODES:
             raise ValueError(f"unknown synthetic mode {mode!r}; choose one of {MODES}")
         if scene is not None and scene not in SCENES:
@@ -139,6 +144,9 @@ class SyntheticStereoDataset(Dataset):
         if not (isinstance(objects_per_pair, int) and objects_per_pair >= 1):
             raise ValueError(f"objects_per_pair must be an integer >= 1, got {objects_per_pair!r}")
         self.objects, self.objects_per_pair = object_source(objects), objects_per_pair
+        if isinstance(street, bool) or not (isinstance(street, (int, float)) and 0 <= street <= 1):
+            raise ValueError(f"street must be a fraction of the photo pairs in [0, 1] (0 = off), got {street!r}")
+        self.street = float(street)
         self.scene, self.photometric = scene, photometric
         self.photos = photo_source(photos)
         self.camera = parse_camera(camera)
@@ -164,7 +172,7 @@ class SyntheticStereoDataset(Dataset):
                         photometric_noise=self.photometric, photos=photos_for(self.photos),
                         camera=self.camera, camera_key=[self.seed, int(index)], supersample=self.supersample,
                         edge_contrast=self.edge_contrast, objects=objects_for(self.objects),
-                        objects_per_pair=self.objects_per_pair)
+                        objects_per_pair=self.objects_per_pair, street=self.street)
 
     def __getitem__(self, index: int) -> dict:
         s = self.sample(index)

@@ -14,6 +14,7 @@ from .objects import paste_objects
 from .photos import natural_images
 from .sample import (RenderedPair, StereoSample, check_supersample, default_max_disp, downsample_pair, finish,
                      visible_mask)
+from .street import street_disparity
 from .textures import _bilinear, _box_blur, _resize, noise_bank, value_noise
 
 
@@ -99,7 +100,7 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
                    photometric_noise: bool = True, image: np.ndarray | None = None,
                    photos: list[np.ndarray] | None = None, antialias: bool = False, camera=None,
                    supersample: int = 1, edge_contrast: float = 0.0,
-                   cutouts: list[np.ndarray] | None = None) -> StereoSample:
+                   cutouts: list[np.ndarray] | None = None, street: float = 0.0) -> StereoSample:
     """A pair from one photograph (Watson et al. 2020) with a random piecewise-planar disparity.
 
     The disparity is a smooth global plane (often growing towards the bottom) plus a random plane
@@ -119,6 +120,10 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     (:func:`merge_flat_borders`); ``0`` (the default) keeps every segment, as it always was.
     ``cutouts``: RGBA object photographs ``(h, w, 4)`` pasted in front of the scene before the warp
     (:func:`~.objects.paste_objects`); ``None``/empty (the default): none.
+    ``street`` ``p`` in [0, 1]: with probability ``p`` the disparity takes the street-like layout of
+    :func:`~.street.street_disparity` (ground plane to a horizon, walls, obstacles standing on the
+    ground, a far field) instead of the global plane with per-segment planes; ``0`` (the default)
+    draws nothing for it, so every pair is as it always was.
     """
     if height < 4 or width < 4:
         raise ValueError(f"image size must be at least 4x4, got {height}x{width}")
@@ -153,23 +158,26 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     if edge_contrast > 0:
         lab = merge_flat_borders(lab, left, float(edge_contrast), step=k)
     nseg = int(lab.max()) + 1
-    ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
-    # global plane: disparity grows towards the bottom (ground-like) with prob. 0.6
-    g_lo = rng.uniform(0.0, 0.3) * max_disp
-    g_hi = rng.uniform(0.4, 0.9) * max_disp
-    grad_y = (g_hi - g_lo) / height if rng.random() < 0.6 else 0.0
-    base = g_lo + grad_y * ys
-    # per-segment planes: the global plane plus, for some segments, an offset (a depth
-    # discontinuity along the segment's colour edges) and a small extra slant
-    cnt = np.bincount(lab.ravel(), minlength=nseg).astype(np.float32)
-    big = cnt > 0.005 * height * width  # small fragments stay on the global plane (no speckle)
-    off = rng.uniform(-0.15, 0.3, nseg) * max_disp * (rng.random(nseg) < 0.4) * big
-    sa = rng.uniform(-0.05, 0.05, nseg) * (rng.random(nseg) < 0.5) * big
-    sb = rng.uniform(-0.05, 0.05, nseg) * (rng.random(nseg) < 0.5) * big
-    mx = np.bincount(lab.ravel(), xs.ravel(), nseg) / np.maximum(cnt, 1)
-    my = np.bincount(lab.ravel(), ys.ravel(), nseg) / np.maximum(cnt, 1)
-    disp = base + off[lab] + sa[lab] * (xs - mx[lab]) + sb[lab] * (ys - my[lab])
-    disp = np.clip(disp, 0.0, max_disp).astype(np.float32)
+    if street > 0 and rng.random() < street:
+        disp = street_disparity(rng, lab, max_disp)
+    else:
+        ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
+        # global plane: disparity grows towards the bottom (ground-like) with prob. 0.6
+        g_lo = rng.uniform(0.0, 0.3) * max_disp
+        g_hi = rng.uniform(0.4, 0.9) * max_disp
+        grad_y = (g_hi - g_lo) / height if rng.random() < 0.6 else 0.0
+        base = g_lo + grad_y * ys
+        # per-segment planes: the global plane plus, for some segments, an offset (a depth
+        # discontinuity along the segment's colour edges) and a small extra slant
+        cnt = np.bincount(lab.ravel(), minlength=nseg).astype(np.float32)
+        big = cnt > 0.005 * height * width  # small fragments stay on the global plane (no speckle)
+        off = rng.uniform(-0.15, 0.3, nseg) * max_disp * (rng.random(nseg) < 0.4) * big
+        sa = rng.uniform(-0.05, 0.05, nseg) * (rng.random(nseg) < 0.5) * big
+        sb = rng.uniform(-0.05, 0.05, nseg) * (rng.random(nseg) < 0.5) * big
+        mx = np.bincount(lab.ravel(), xs.ravel(), nseg) / np.maximum(cnt, 1)
+        my = np.bincount(lab.ravel(), ys.ravel(), nseg) / np.maximum(cnt, 1)
+        disp = base + off[lab] + sa[lab] * (xs - mx[lab]) + sb[lab] * (ys - my[lab])
+        disp = np.clip(disp, 0.0, max_disp).astype(np.float32)
     if cutouts:
         left, disp, lab = paste_objects(rng, left, disp, lab, cutouts, max_disp)
     right, owner = forward_warp(left, disp, lab, fill_texture=noise_bank()[rng.integers(len(noise_bank()))],
