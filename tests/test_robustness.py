@@ -368,10 +368,17 @@ def test_sigterm_removes_temporaries_and_keeps_pairs_whole(tmp_path):
         noc = tmp_path / "s" / "noc"
         return sum(not p.name.startswith(".") for p in noc.glob("*.png")) if noc.is_dir() else 0
 
-    deadline = time.time() + 120
+    # 300 s: a child that starts beside two trainings and a scoring can take minutes to import torch;
+    # signalled before its second pair the test would fail on the pair count, not on what it checks
+    deadline = time.time() + 300
     while time.time() < deadline and finished_pairs() < 2 and proc.poll() is None:
         time.sleep(0.05)
     assert proc.poll() is None, f"synth ended (rc {proc.returncode}) before it was signalled"
+    if finished_pairs() < 2:
+        proc.kill()
+        proc.wait(timeout=30)
+        pytest.fail("synth wrote fewer than 2 pairs in 300 s (a starved machine?); its stderr:\n"
+                    + err_path.read_text()[-3000:])
     proc.send_signal(signal.SIGTERM)
     try:
         proc.wait(timeout=60)
