@@ -126,6 +126,11 @@
 # Round 29 (session 25, seed 54): both legs again from the round-28 file, longer (runs/r29_a 923 steps, runs/r29_b
 # 1,426): every snapshot and soup raised KITTI D1 (5.76-5.91 vs 5.68 %; best Middlebury 14.99 %), not bundled
 # (docs/model-card.md, session 25). Next round: data.seed 55, a driving-like scene type as the data change.
+# Round 30 (session 26, seed 55): runs/r30_a (plain, 1,063 steps) and runs/r30_b (data.options.street=0.3: 30 % of the
+# photo pairs street-like, docs/synthetic.md; 1,024 steps); no snapshot or soup beat the start on Middlebury or KITTI
+# (best 15.17 / 5.72 %), not bundled; beside the plain leg the street pairs did no harm (Middlebury 15.30 vs 15.74 %,
+# KITTI 5.75 vs 5.90 %; docs/model-card.md, session 26), so they stay. Next round: data.seed 56, wide low crops
+# ("data.size=[144,576]") beside the plain config.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -135,10 +140,11 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 55             # a fresh seed per round: rounds 1-29 used 0-54 (round 27: 52, round 28: 53, round 29: 54)
+  seed: 56             # a fresh seed per round: rounds 1-30 used 0-55 (round 28: 53, round 29: 54, round 30: 55)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
-  options: {photos: auto, camera: none, supersample: 2}  # camera off since round 12; supersampled since 16
+  options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
+                       # since 16; 30 % street-like photo pairs since round 30
   vflip: 0.0
 val:
   name: synthetic
@@ -173,5 +179,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r30
+out_dir: runs/campaign_r31
 resume: auto
