@@ -50,12 +50,15 @@ def main() -> None:
 
     from frsnet.data.synthetic import SyntheticStereoDataset
 
-    sets = {name: SyntheticStereoDataset((192, 384), length=max(args.count, args.stats), seed=3, mode="photo",
-                                         max_disp=[8, 128], photos="auto", supersample=2, street=p)
-            for name, p in (("default layout", 0.0), ("street layout", 1.0))}
+    n = max(args.count, args.stats)
+    sets = {}  # each layout's pairs, rendered once for the table and the figure
+    for name, p in (("default layout", 0.0), ("street layout", 1.0)):
+        ds = SyntheticStereoDataset((192, 384), length=n, seed=3, mode="photo", max_disp=[8, 128], photos="auto",
+                                    supersample=2, street=p)
+        sets[name] = [ds.sample(i) for i in range(n)]
     print("| pairs | corr(y, d) | bottom / top | corr(y, d), bottom half |\n|---|---|---|---|")
-    for name, ds in sets.items():
-        g = np.array([geometry(s.disp, np.ones_like(s.noc)) for s in map(ds.sample, range(args.stats))])
+    for name, pairs in sets.items():
+        g = np.array([geometry(s.disp, np.ones_like(s.noc)) for s in pairs[:args.stats]])
         print(f"| {name} ({args.stats}, synthetic 192x384) | {g[:, 0].mean():.2f} | {np.median(g[:, 1]):.1f} | {g[:, 2].mean():.2f} |")
     if args.devval:
         from frsnet.data.index import read_index_disparity, read_manifest
@@ -66,9 +69,8 @@ def main() -> None:
               f"{g[:, 2].mean():.2f} |")
 
     fig, ax = plt.subplots(args.count, 4, figsize=(16, 2.2 * args.count))
-    for c, (name, ds) in enumerate(sets.items()):
-        for r in range(args.count):
-            s = ds.sample(r)
+    for c, (name, pairs) in enumerate(sets.items()):
+        for r, s in enumerate(pairs[:args.count]):
             ax[r, 2 * c].imshow(s.left)
             ax[r, 2 * c + 1].imshow(s.disp, cmap="magma", vmin=0)
             if r == 0:

@@ -82,6 +82,19 @@ class RenderedPair:
     ids_right: np.ndarray
 
 
+def segment_stats(labels: np.ndarray, xs: np.ndarray, ys: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-segment ``(big, mean_x, mean_y)``, each ``(n,)``, of ``labels`` ``(H, W)`` int ``0 … n-1``
+    over the pixel coordinates ``xs``/``ys`` ``(H, W)``: ``big`` marks the segments above 0.5 % of the
+    image, the ones a photo layout moves off its base surface (smaller fragments stay on it: no speckle)."""
+    n = int(labels.max()) + 1
+    flat = labels.ravel()
+    cnt = np.bincount(flat, minlength=n).astype(np.float32)
+    mx = np.bincount(flat, xs.ravel(), n) / np.maximum(cnt, 1)
+    my = np.bincount(flat, ys.ravel(), n) / np.maximum(cnt, 1)
+    return cnt > 0.005 * labels.size, mx, my
+
+
 def check_supersample(factor) -> int:
     """``factor`` as an int, or ``ValueError`` unless it is an integer ``>= 1`` (bools refused)."""
     if isinstance(factor, bool) or int(factor) != factor or factor < 1:

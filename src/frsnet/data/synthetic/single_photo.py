@@ -13,7 +13,7 @@ import numpy as np
 from .objects import paste_objects
 from .photos import natural_images
 from .sample import (RenderedPair, StereoSample, check_supersample, default_max_disp, downsample_pair, finish,
-                     visible_mask)
+                     segment_stats, visible_mask)
 from .street import street_disparity
 from .textures import _bilinear, _box_blur, _resize, noise_bank, value_noise
 
@@ -157,7 +157,6 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
     lab = _segments(left, rng, int(rng.integers(8, 40)))
     if edge_contrast > 0:
         lab = merge_flat_borders(lab, left, float(edge_contrast), step=k)
-    nseg = int(lab.max()) + 1
     if street > 0 and rng.random() < street:
         disp = street_disparity(rng, lab, max_disp)
     else:
@@ -169,13 +168,11 @@ def generate_photo(rng: np.random.Generator, height: int, width: int, max_disp: 
         base = g_lo + grad_y * ys
         # per-segment planes: the global plane plus, for some segments, an offset (a depth
         # discontinuity along the segment's colour edges) and a small extra slant
-        cnt = np.bincount(lab.ravel(), minlength=nseg).astype(np.float32)
-        big = cnt > 0.005 * height * width  # small fragments stay on the global plane (no speckle)
+        big, mx, my = segment_stats(lab, xs, ys)  # small fragments stay on the global plane (no speckle)
+        nseg = big.shape[0]
         off = rng.uniform(-0.15, 0.3, nseg) * max_disp * (rng.random(nseg) < 0.4) * big
         sa = rng.uniform(-0.05, 0.05, nseg) * (rng.random(nseg) < 0.5) * big
         sb = rng.uniform(-0.05, 0.05, nseg) * (rng.random(nseg) < 0.5) * big
-        mx = np.bincount(lab.ravel(), xs.ravel(), nseg) / np.maximum(cnt, 1)
-        my = np.bincount(lab.ravel(), ys.ravel(), nseg) / np.maximum(cnt, 1)
         disp = base + off[lab] + sa[lab] * (xs - mx[lab]) + sb[lab] * (ys - my[lab])
         disp = np.clip(disp, 0.0, max_disp).astype(np.float32)
     if cutouts:

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .sample import segment_stats
+
 GROUND, OBSTACLE, WALL, FAR = 0, 1, 2, 3  # segment roles (``street_roles``)
 
 
@@ -63,7 +65,6 @@ def street_disparity(rng: np.random.Generator, labels: np.ndarray, max_disp: flo
     follows the ground there instead of opening a hole through it.
     """
     h, w = labels.shape
-    n = int(labels.max()) + 1
     ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
     y_h = rng.uniform(0.2, 0.5) * h
     d_far = rng.uniform(0.0, 0.03) * max_disp
@@ -73,13 +74,10 @@ def street_disparity(rng: np.random.Generator, labels: np.ndarray, max_disp: flo
     reach = rng.uniform(0.3, 1.0, 2) * max_disp - d_far
     slope = reach / np.array([x_v, w - x_v])  # px of disparity per column away from x_v
 
-    flat = labels.ravel()
-    cnt = np.bincount(flat, minlength=n).astype(np.float32)
-    mx = np.bincount(flat, xs.ravel(), n) / np.maximum(cnt, 1)
-    my = np.bincount(flat, ys.ravel(), n) / np.maximum(cnt, 1)
+    big, mx, my = segment_stats(labels, xs, ys)
+    n = big.shape[0]
     bottom = np.zeros(n, np.float32)
-    np.maximum.at(bottom, flat, ys.ravel())
-    big = cnt > 0.005 * h * w
+    np.maximum.at(bottom, labels.ravel(), ys.ravel())
     right_side = mx >= x_v
     role = street_roles(rng, my > y_h, big, np.where(right_side, walls[1], walls[0]))
     far = d_far * rng.uniform(0.5, 1.5, n)
