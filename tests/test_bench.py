@@ -3,6 +3,7 @@
 No test asserts a time; models are the tiny variants at tiny sizes.
 """
 import json
+import sys
 
 import pytest
 import torch
@@ -110,6 +111,13 @@ def test_run_benchmark_estimate_skips_and_writes_outputs(monkeypatch, tmp_path):
     md = (tmp_path / "bench-cpu-fp32.md").read_text()
     assert "| Method | Resolution |" in md and "OOM" in md and "frsnet_aa_tiny / aanet_tiny" in md
     assert paths["plot"].endswith(".png") and (tmp_path / "bench-cpu-fp32.png").stat().st_size > 0
+
+
+def test_growth_plot_without_matplotlib_says_why(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # ``import matplotlib`` now raises ImportError
+    assert bench_report.plot_growth({"meta": {}, "cases": []}, tmp_path / "growth.png") is False
+    assert not (tmp_path / "growth.png").exists()
+    assert "matplotlib is not installed" in capsys.readouterr().err
 
 
 def test_cli_bench_runs_and_rejects_bad_input(tmp_path, capsys):
