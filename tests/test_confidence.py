@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch
 
+from reference_helpers import sample_row
 from frsnet.models.confidence import (
     HeadDistribution,
     WithConfidence,
@@ -17,17 +18,6 @@ from frsnet.models.confidence import (
 )
 
 
-def _sample_row(row, x):
-    """Linear interpolation of a 1-D list at x, None outside [0, len-1] (the warp's convention)."""
-    w = len(row)
-    if x < 0 or x > w - 1:
-        return None
-    x0 = min(int(math.floor(x)), w - 1)
-    x1 = min(x0 + 1, w - 1)
-    t = x - x0
-    return row[x0] * (1 - t) + row[x1] * t
-
-
 def test_lr_difference_matches_loops():
     h, w = 5, 17
     dl = torch.rand(1, 1, h, w) * 6
@@ -35,7 +25,7 @@ def test_lr_difference_matches_loops():
     diff, inside = lr_difference(dl, dr)
     for y in range(h):
         for x in range(w):
-            seen = _sample_row(dr[0, 0, y].tolist(), x - float(dl[0, 0, y, x]))
+            seen = sample_row(dr[0, 0, y].tolist(), x - float(dl[0, 0, y, x]))
             if seen is None:
                 assert not inside[0, 0, y, x] and math.isinf(diff[0, 0, y, x])
             else:
@@ -70,7 +60,7 @@ def test_photometric_error_matches_loops():
             if xs < 0 or xs > w - 1:
                 per[y][x] = 1.0
                 continue
-            per[y][x] = sum(abs(float(left[0, c, y, x]) - _sample_row(right[0, c, y].tolist(), xs))
+            per[y][x] = sum(abs(float(left[0, c, y, x]) - sample_row(right[0, c, y].tolist(), xs))
                             for c in range(3)) / 3
     for y in range(h):
         for x in range(w):

@@ -1,14 +1,13 @@
 """Edge propagation on the full-resolution images (frsnet/models/edge_propagation.py) against explicit loops."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 import torch
 
 import frsnet
 from cli_helpers import check_full_size_pass_only, check_load_model_on_and_cli_off, spy_load_model, varied_tiny_net
+from reference_helpers import sample_row
 from frsnet.models.edge_propagation import (EdgePropagation, dilated_window, local_zscore, plane_residual,
                                             propagate_edges)
 from frsnet.models.propagation import INVALID
@@ -43,16 +42,6 @@ def _window_loops(disp, k, dil):
     return out
 
 
-def _sample_row(row, x):
-    w = row.shape[-1]
-    if x < 0 or x > w - 1:
-        return None
-    x0 = min(int(math.floor(x)), w - 1)
-    x1 = min(x0 + 1, w - 1)
-    t = x - x0
-    return row[:, x0] * (1 - t) + row[:, x1] * t
-
-
 def _propagate_loops(disp, left, right, k, dil, tau, box, radius, eps):
     """One iteration, pixel by pixel: the plane residual by least squares (numpy), the ZNCC-like
     scores by explicit sums over the box."""
@@ -68,7 +57,7 @@ def _propagate_loops(disp, left, right, k, dil, tau, box, radius, eps):
         for i in range(nc):
             for y in range(h):
                 for x in range(w):
-                    r = _sample_row(fr[n, :, y], x - float(cand[n, i, y, x]))
+                    r = sample_row(fr[n, :, y], x - float(cand[n, i, y, x]))
                     corr[n, i, y, x] = 0.0 if r is None else float((fl[n, :, y, x] * r).mean())
     out = disp.double().clone()
     rad = box // 2

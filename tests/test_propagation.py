@@ -1,27 +1,15 @@
 """Candidate propagation between iCFR scales (frsnet/models/propagation.py) against explicit loops."""
 from __future__ import annotations
 
-import math
-
 import pytest
 import torch
 
 import frsnet
 from cli_helpers import spy_load_model, write_pair
+from reference_helpers import sample_row
 from frsnet.models.propagation import (INVALID, Propagation, match_scores, match_scores_at, propagate,
                                        window_candidates)
 from frsnet.models.refinement import upsample_disparity
-
-
-def _sample_row(row, x):
-    """Linear interpolation of ``row (C, W)`` at ``x``; ``None`` outside ``[0, W-1]``."""
-    w = row.shape[-1]
-    if x < 0 or x > w - 1:
-        return None
-    x0 = min(int(math.floor(x)), w - 1)
-    x1 = min(x0 + 1, w - 1)
-    t = x - x0
-    return row[:, x0] * (1 - t) + row[:, x1] * t
 
 
 def _candidates_loops(disp, size, k):
@@ -52,7 +40,7 @@ def _scores_loops(left, right, cand, box):
         for i in range(cand.shape[1]):
             for y in range(h):
                 for x in range(w):
-                    r = _sample_row(right[n, :, y].double(), x - float(cand[n, i, y, x]))
+                    r = sample_row(right[n, :, y].double(), x - float(cand[n, i, y, x]))
                     if r is not None:
                         corr[n, i, y, x] = (left[n, :, y, x].double() * r).mean()
                         ok[n, i, y, x] = True
