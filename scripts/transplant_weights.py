@@ -25,7 +25,9 @@ are what hides them at the start).
     python scripts/transplant_weights.py --model frsnet_aa --donor src/frsnet/weights/frsnet_aa_fast.safetensors \\
         --prefixes extractor. heads. refinement. --zero offset_mask. --widen --out runs/aa_wide.safetensors
 
-The output keeps the base file's metadata and adds a ``transplant`` record (donor, prefixes, counts).
+The output's metadata record is the donor's — what the copied tensors learnt, and how: recipe, data,
+steps, history — with the receiver's model name and configuration and a ``transplant`` entry (base,
+donor, prefixes, counts).
 Weights are read with safetensors only (nothing is unpickled).
 """
 from __future__ import annotations
@@ -39,7 +41,7 @@ from safetensors import safe_open
 from safetensors.torch import save_file
 
 import frsnet
-from frsnet.weights_io import bundled_weights_path
+from frsnet.weights_io import META_KEY, bundled_weights_path
 
 
 def embed(name: str, base: torch.Tensor, donor: torch.Tensor, transposed: bool = False) -> torch.Tensor:
@@ -173,13 +175,17 @@ def main(argv=None) -> None:
     base, meta = _read(base_path)
     donor, donor_meta = _read(args.donor)
     receiver = frsnet.create_model(args.model)
-    donor_model = frsnet.create_model(json.loads(donor_meta.get("frsnet", "{}")).get("model") or args.model)
+    donor_model = frsnet.create_model(json.loads(donor_meta.get(META_KEY, "{}")).get("model") or args.model)
     fixed = plan_offsets(receiver, donor_model, donor, list(args.zero))
     tensors, counts = transplant(base, donor, list(args.prefixes), list(args.zero), args.widen,
                                  transposed_weights(receiver), fixed)
     counts["offsets_set"] = sum(bool(v.any()) for v in fixed.values())
-    meta["transplant"] = json.dumps({"base": str(base_path), "donor": str(args.donor), "prefixes": args.prefixes,
-                                     "zero": args.zero, "widen": args.widen, **counts})
+    record = json.loads(donor_meta.get(META_KEY, "{}"))
+    cfg = dict(getattr(receiver, "config", {}) or {})
+    record.update(model=cfg.pop("name", args.model), config=cfg, max_disparity=receiver.max_disparity,
+                  transplant={"base": str(base_path), "donor": str(args.donor), "prefixes": args.prefixes,
+                              "zero": args.zero, "widen": args.widen, **counts})
+    meta = {**meta, META_KEY: json.dumps(record)}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     save_file({k: v.contiguous() for k, v in tensors.items()}, args.out, metadata=meta)
     print(f"{args.out}: {counts}")

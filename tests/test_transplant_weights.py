@@ -2,16 +2,14 @@
 set to move dilated taps back, and a wider refinement embedded) computes what the fast model computes;
 tensors outside the prefixes stay the base's."""
 import importlib.util
-import json
 from pathlib import Path
 
 import pytest
 import torch
-from safetensors import safe_open
 from safetensors.torch import load_file
 
 import frsnet
-from frsnet.weights_io import save_weights
+from frsnet.weights_io import read_metadata, save_weights
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "transplant_weights.py"
 
@@ -36,8 +34,8 @@ def _randomised(name, seed):
 def test_deformable_model_with_the_fast_models_tensors_computes_the_same(tmp_path):
     mod = _load()
     fast, aa = _randomised("frsnet_aa_fast_tiny", 1), _randomised("frsnet_aa_tiny", 2)
-    save_weights(fast, tmp_path / "fast.safetensors", dtype=None)
-    save_weights(aa, tmp_path / "aa.safetensors", dtype=None)
+    save_weights(fast, tmp_path / "fast.safetensors", {"recipe": "how the donor was trained"}, dtype=None)
+    save_weights(aa, tmp_path / "aa.safetensors", {"recipe": "the base's old recipe"}, dtype=None)
     out = tmp_path / "aa_from_fast.safetensors"
     mod.main(["--model", "frsnet_aa_tiny", "--base", str(tmp_path / "aa.safetensors"), "--donor",
               str(tmp_path / "fast.safetensors"), "--prefixes", "extractor.", "heads.", "refinement.",
@@ -49,8 +47,9 @@ def test_deformable_model_with_the_fast_models_tensors_computes_the_same(tmp_pat
     assert torch.allclose(a, b, atol=1e-4), float((a - b).abs().max())
     with torch.no_grad():
         assert (aa(left, right) - a).abs().max() > 1e-2  # the base itself computes something else
-    with safe_open(str(out), "pt") as f:
-        record = json.loads(f.metadata()["transplant"])
+    meta = read_metadata(out)  # the donor's training record, the receiver's model
+    assert meta["model"] == "frsnet_aa_tiny" and meta["recipe"] == "how the donor was trained"
+    record = meta["transplant"]
     assert record["zeroed"] > 0 and record["copied"] > 0 and record["shape_differs"] == 0
 
 
