@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 import torch
@@ -171,7 +172,7 @@ def main(argv=None) -> None:
         base_path = bundled_weights_path(args.model)
         if base_path is None:
             raise SystemExit(f"no bundled weights for {args.model!r}: pass --base")
-        base_path = str(base_path)
+        base_path = os.path.relpath(base_path)
     base, meta = _read(base_path)
     donor, donor_meta = _read(args.donor)
     receiver = frsnet.create_model(args.model)
