@@ -131,6 +131,11 @@
 # (best 15.17 / 5.72 %), not bundled; beside the plain leg the street pairs did no harm (Middlebury 15.30 vs 15.74 %,
 # KITTI 5.75 vs 5.90 %; docs/model-card.md, session 26), so they stay. Next round: data.seed 56, wide low crops
 # ("data.size=[144,576]") beside the plain config.
+# Round 31 (session 27, seed 56): runs/r31_b (144x576 crops, 828 steps): Middlebury better (14.91 % at the last step)
+# but KITTI D1 worse (5.98-6.14 %); runs/r31_d trained frsnet_aa from the exact transplant of the bundle
+# (scripts/transplant_weights.py; 465 steps): KITTI up as always (best: step 200, 15.15 / 5.77 %). Not bundled; the transplant
+# itself now ships as frsnet_aa (docs/model-card.md, session 27). Next round: data.seed 57; a mix of 192x384 and 144x576
+# crops (not an option yet), or frsnet_aa with a larger rate on its hidden parts.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -140,7 +145,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 56             # a fresh seed per round: rounds 1-30 used 0-55 (round 28: 53, round 29: 54, round 30: 55)
+  seed: 57             # a fresh seed per round: rounds 1-31 used 0-56 (round 29: 54, round 30: 55, round 31: 56)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
@@ -179,5 +184,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r31
+out_dir: runs/campaign_r32
 resume: auto
