@@ -1,4 +1,4 @@
-"""Pieces of the explicit-loop references that several test files share."""
+"""Pieces that several test files share: of the explicit-loop references, and loading a script."""
 from __future__ import annotations
 
 import math
@@ -15,3 +15,15 @@ def sample_row(row, x):
     t = x - x0
     a, b = (row[x0], row[x1]) if isinstance(row, list) else (row[..., x0], row[..., x1])
     return a * (1 - t) + b * t
+
+
+def load_script(name: str):
+    """``scripts/<name>.py`` imported as a module (the scripts folder is not a package)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

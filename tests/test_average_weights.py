@@ -1,20 +1,11 @@
 """scripts/average_weights.py (how the bundled soup was made): the mean of the files, integers kept."""
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "average_weights.py"
-
-
-def _load():
-    spec = importlib.util.spec_from_file_location("average_weights", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from reference_helpers import load_script
 
 
 def _write(path, seed, steps):
@@ -26,7 +17,7 @@ def _write(path, seed, steps):
 
 
 def test_mean_matches_a_loop_reference_and_records_the_ingredients(tmp_path, monkeypatch):
-    mod = _load()
+    mod = load_script("average_weights")
     files = [tmp_path / f"s{i}.safetensors" for i in range(3)]
     tensors = [_write(p, i + 1, 100 * (i + 1)) for i, p in enumerate(files)]
     out = tmp_path / "soup.safetensors"
@@ -47,7 +38,7 @@ def test_mean_matches_a_loop_reference_and_records_the_ingredients(tmp_path, mon
 
 
 def test_refuses_files_with_different_keys(tmp_path):
-    mod = _load()
+    mod = load_script("average_weights")
     _write(tmp_path / "a.safetensors", 1, 1)
     save_file({"other": torch.zeros(2)}, str(tmp_path / "b.safetensors"))
     with pytest.raises(SystemExit, match="keys differ"):
@@ -55,7 +46,7 @@ def test_refuses_files_with_different_keys(tmp_path):
 
 
 def test_union_averages_each_key_over_the_files_that_hold_it(tmp_path):
-    mod = _load()
+    mod = load_script("average_weights")
     a = _write(tmp_path / "a.safetensors", 1, 1)
     b = {**_write(tmp_path / "b.safetensors", 2, 2), "new.weight": torch.full((2,), 3.0)}
     save_file(b, str(tmp_path / "b.safetensors"), metadata={"frsnet": json.dumps({"model": "x", "steps": 2})})

@@ -1,24 +1,13 @@
 """scripts/transplant_weights.py: an frsnet_aa given frsnet_aa_fast's tensors (deformable offsets zeroed, or
 set to move dilated taps back, and a wider refinement embedded) computes what the fast model computes;
 tensors outside the prefixes stay the base's."""
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
 from safetensors.torch import load_file
 
 import frsnet
 from frsnet.weights_io import read_metadata, save_weights
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "transplant_weights.py"
-
-
-def _load():
-    spec = importlib.util.spec_from_file_location("transplant_weights", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from reference_helpers import load_script
 
 
 def _randomised(name, seed):
@@ -32,7 +21,7 @@ def _randomised(name, seed):
 
 
 def test_deformable_model_with_the_fast_models_tensors_computes_the_same(tmp_path):
-    mod = _load()
+    mod = load_script("transplant_weights")
     fast, aa = _randomised("frsnet_aa_fast_tiny", 1), _randomised("frsnet_aa_tiny", 2)
     save_weights(fast, tmp_path / "fast.safetensors", {"recipe": "how the donor was trained"}, dtype=None)
     save_weights(aa, tmp_path / "aa.safetensors", {"recipe": "the base's old recipe"}, dtype=None)
@@ -54,7 +43,7 @@ def test_deformable_model_with_the_fast_models_tensors_computes_the_same(tmp_pat
 
 
 def test_tensors_outside_the_prefixes_stay_the_bases(tmp_path):
-    mod = _load()
+    mod = load_script("transplant_weights")
     fast, aa = _randomised("frsnet_aa_fast_tiny", 3), _randomised("frsnet_aa_tiny", 4)
     save_weights(fast, tmp_path / "fast.safetensors", dtype=None)
     save_weights(aa, tmp_path / "aa.safetensors", dtype=None)
@@ -79,7 +68,7 @@ def test_tensors_outside_the_prefixes_stay_the_bases(tmp_path):
 def test_a_wider_deformable_model_embeds_the_narrow_one(narrow, wide, overrides):
     """The receiver's refinement twice as wide (as ``frsnet_aa``'s is ``frsnet_aa_fast``'s) and its
     deformable layers of another dilation: after the transplant it computes the narrow model's map."""
-    mod = _load()
+    mod = load_script("transplant_weights")
     fast = _randomised(narrow, 5)
     torch.manual_seed(6)
     receiver = frsnet.create_model(wide, **overrides)
@@ -104,7 +93,7 @@ def test_a_wider_deformable_model_embeds_the_narrow_one(narrow, wide, overrides)
 def test_tap_offsets_turn_a_dilated_deformable_layer_into_the_plain_one():
     """Against an explicit convolution: a 3x3 deformable layer of dilation 2 (padding 2) with the offsets
     of :func:`tap_offsets` equals a 3x3 convolution of dilation 1 (padding 1) with its weights."""
-    mod = _load()
+    mod = load_script("transplant_weights")
     from frsnet.ops.deform_conv import ModulatedDeformConv2d
 
     torch.manual_seed(7)
