@@ -35,14 +35,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from pathlib import Path
 
 import torch
 from safetensors import safe_open
-from safetensors.torch import save_file
 
 import frsnet
-from frsnet.weights_io import META_KEY, bundled_weights_path
+from frsnet.ops.deform_conv import ModulatedDeformConv2d, _pair
+from frsnet.weights_io import META_KEY, bundled_weights_path, save_weights
 
 
 def embed(name: str, base: torch.Tensor, donor: torch.Tensor, transposed: bool = False) -> torch.Tensor:
@@ -82,11 +81,11 @@ def transplant(base: dict[str, torch.Tensor], donor: dict[str, torch.Tensor], pr
     transposed-convolution weights), then each tensor whose name contains one of ``zero`` (and was not
     copied) set to zeros — or to ``fixed[name]`` where given (:func:`tap_offsets`). Returns (tensors, counts of
     copied / widened / zeroed / kept / refused-by-shape)."""
-    out, fixed = {}, dict(fixed or {})
+    out, fixed, prefixes = {}, fixed or {}, tuple(prefixes)
     counts = {"copied": 0, "widened": 0, "zeroed": 0, "kept": 0, "shape_differs": 0}
     for k, t in base.items():
         src = donor.get(k)
-        if any(k.startswith(p) for p in prefixes) and src is not None:
+        if k.startswith(prefixes) and src is not None:
             if src.shape == t.shape:
                 out[k] = src.to(t.dtype).clone()
                 counts["copied"] += 1
@@ -125,17 +124,11 @@ def tap_offsets(receiver: torch.nn.Module, donor: torch.nn.Conv2d) -> torch.Tens
     return bias
 
 
-def _pair(v) -> tuple[int, int]:
-    return (v, v) if isinstance(v, int) else (int(v[0]), int(v[1]))
-
-
 def plan_offsets(receiver: torch.nn.Module, donor_model: torch.nn.Module, donor: dict[str, torch.Tensor],
                  zero: list[str]) -> dict[str, torch.Tensor]:
     """``{name: bias}`` for the ``offset_mask`` biases that :func:`transplant` zeroes: :func:`tap_offsets` of
     each deformable layer of ``receiver`` whose donor counterpart (same name in ``donor_model``, weight in
     ``donor``) is a plain convolution."""
-    from frsnet.ops.deform_conv import ModulatedDeformConv2d
-
     donor_modules = dict(donor_model.named_modules())
     fixed = {}
     for n, m in receiver.named_modules():
@@ -152,9 +145,10 @@ def transposed_weights(model: torch.nn.Module) -> set[str]:
     return {f"{n}.weight" for n, m in model.named_modules() if isinstance(m, torch.nn.ConvTranspose2d)}
 
 
-def _read(path: str) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
+def _read(path: str) -> tuple[dict[str, torch.Tensor], dict]:
+    """A weights file's tensors and its metadata record (``{}`` if it has none)."""
     with safe_open(path, "pt") as f:
-        return {k: f.get_tensor(k) for k in f.keys()}, dict(f.metadata() or {})
+        return {k: f.get_tensor(k) for k in f.keys()}, json.loads((f.metadata() or {}).get(META_KEY, "{}"))
 
 
 def main(argv=None) -> None:
@@ -173,22 +167,20 @@ def main(argv=None) -> None:
         if base_path is None:
             raise SystemExit(f"no bundled weights for {args.model!r}: pass --base")
         base_path = os.path.relpath(base_path)
-    base, meta = _read(base_path)
-    donor, donor_meta = _read(args.donor)
+    base, _ = _read(base_path)
+    donor, record = _read(args.donor)
     receiver = frsnet.create_model(args.model)
-    donor_model = frsnet.create_model(json.loads(donor_meta.get(META_KEY, "{}")).get("model") or args.model)
+    donor_model = frsnet.create_model(record.get("model") or args.model)
     fixed = plan_offsets(receiver, donor_model, donor, list(args.zero))
     tensors, counts = transplant(base, donor, list(args.prefixes), list(args.zero), args.widen,
                                  transposed_weights(receiver), fixed)
     counts["offsets_set"] = sum(bool(v.any()) for v in fixed.values())
-    record = json.loads(donor_meta.get(META_KEY, "{}"))
-    cfg = dict(getattr(receiver, "config", {}) or {})
-    record.update(model=cfg.pop("name", args.model), config=cfg, max_disparity=receiver.max_disparity,
-                  transplant={"base": str(base_path), "donor": str(args.donor), "prefixes": args.prefixes,
-                              "zero": args.zero, "widen": args.widen, **counts})
-    meta = {**meta, META_KEY: json.dumps(record)}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    save_file({k: v.contiguous() for k, v in tensors.items()}, args.out, metadata=meta)
+    receiver.load_state_dict(tensors)
+    # the donor's training record; save_weights writes the receiver's model name, config and range
+    record = {k: v for k, v in record.items() if k not in ("model", "config", "max_disparity")}
+    record["transplant"] = {"base": str(base_path), "donor": str(args.donor), "prefixes": args.prefixes,
+                            "zero": args.zero, "widen": args.widen, **counts}
+    save_weights(receiver, args.out, record, dtype=None)
     print(f"{args.out}: {counts}")
 
 

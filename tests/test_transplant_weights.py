@@ -10,9 +10,9 @@ from frsnet.weights_io import read_metadata, save_weights
 from reference_helpers import load_script
 
 
-def _randomised(name, seed):
+def _randomised(name, seed, **overrides):
     torch.manual_seed(seed)
-    model = frsnet.create_model(name)
+    model = frsnet.create_model(name, **overrides)
     with torch.no_grad():  # every tensor random (the offset convolutions start at zero otherwise)
         for t in model.state_dict().values():
             if t.is_floating_point():
@@ -69,13 +69,7 @@ def test_a_wider_deformable_model_embeds_the_narrow_one(narrow, wide, overrides)
     """The receiver's refinement twice as wide (as ``frsnet_aa``'s is ``frsnet_aa_fast``'s) and its
     deformable layers of another dilation: after the transplant it computes the narrow model's map."""
     mod = load_script("transplant_weights")
-    fast = _randomised(narrow, 5)
-    torch.manual_seed(6)
-    receiver = frsnet.create_model(wide, **overrides)
-    with torch.no_grad():
-        for t in receiver.state_dict().values():
-            if t.is_floating_point():
-                t.copy_(torch.randn_like(t) * 0.1 + (1.0 if t.dim() == 1 else 0.0))
+    fast, receiver = _randomised(narrow, 5), _randomised(wide, 6, **overrides)
     donor = fast.state_dict()
     fixed = mod.plan_offsets(receiver, fast, donor, ["offset_mask."])
     tensors, counts = mod.transplant(receiver.state_dict(), donor, ["extractor.", "heads.", "refinement."],
@@ -83,7 +77,6 @@ def test_a_wider_deformable_model_embeds_the_narrow_one(narrow, wide, overrides)
                                      fixed=fixed)
     assert counts["widened"] > 0 and counts["shape_differs"] == 0
     receiver.load_state_dict(tensors)
-    receiver.eval()
     left, right = torch.rand(1, 3, 48, 96), torch.rand(1, 3, 48, 96)
     with torch.no_grad():
         a, b = fast(left, right), receiver(left, right)
