@@ -28,6 +28,7 @@ DEFAULTS: dict = {
         "seed": 0,                 # synthetic: generator seed
         "max_disp": None,          # synthetic: px; None = the generator's default for the width
         "crop": None,              # [H, W] random crop (real data sets)
+        "crops": None,             # [[H, W], ...]: each batch cut to one of these shapes, drawn per batch (data.py)
         "color_jitter": None,      # asymmetric colour jitter; null: on for real data, off for synthetic
         "vflip": 0.0,              # probability of flipping both views vertically
         "limit": None,             # real data sets: use at most this many pairs (evenly spaced)
@@ -287,6 +288,19 @@ def validate(cfg: dict) -> None:
             if v is not None and (not isinstance(v, (list, tuple)) or len(v) != 2
                                   or not all(isinstance(x, int) and x > 0 for x in v)):
                 raise ValueError(f"{sect}.{key} must be [H, W] positive integers, got {v!r}")
+    crops = cfg["data"].get("crops")
+    if crops is not None:
+        if (not isinstance(crops, (list, tuple)) or not crops
+                or not all(isinstance(c, (list, tuple)) and len(c) == 2
+                           and all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in c) for c in crops)):
+            raise ValueError(f"data.crops must be a non-empty list of [H, W] positive integers, got {crops!r}")
+        d = cfg["data"]
+        bound = d.get("crop") or (d.get("size") if str(d.get("name")).lower() == "synthetic" else None)
+        if bound is None:
+            raise ValueError("data.crops needs items of one size to cut from: set data.crop=[H, W] "
+                             "(at least every shape of data.crops)")
+        if any(c[0] > bound[0] or c[1] > bound[1] for c in crops):
+            raise ValueError(f"every shape of data.crops must fit the items ({list(bound)}), got {crops!r}")
     vr = cfg.get("val_real")
     if vr is not None:
         if not isinstance(vr, dict):

@@ -101,8 +101,27 @@ def synthetic_sources(ds: Dataset) -> str:
 
 
 def describe_data(d: dict) -> dict:
-    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop", "limit", "options")
+    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop", "crops", "limit", "options")
     return {k: d.get(k) for k in keys if d.get(k) is not None}
+
+
+def batch_crop(batch: dict, crops, rng: np.random.Generator) -> dict:
+    """``batch`` (:func:`collate`'s ``[B, C, H, W]`` tensors) cut to one shape of ``crops`` (``[[h, w], ...]``,
+    each at most ``H x W``), drawn with ``rng``, at one random window shared by the batch's items.
+
+    ``data.crops`` (docs/training.md): the items of a batch must share a shape, so the mix of crop
+    shapes is drawn per batch, not per item; the trainer draws ``rng`` from ``(seed, rank, draw)`` so a
+    resumed run cuts the same windows.
+    """
+    h, w = batch["left"].shape[-2:]
+    ch, cw = (int(x) for x in crops[int(rng.integers(len(crops)))])
+    if ch > h or cw > w:
+        raise ValueError(f"data.crops shape {ch}x{cw} does not fit the {h}x{w} items")
+    y0, x0 = int(rng.integers(h - ch + 1)), int(rng.integers(w - cw + 1))
+    out = dict(batch)
+    for k in _ITEM_KEYS:
+        out[k] = batch[k][..., y0:y0 + ch, x0:x0 + cw].contiguous()
+    return out
 
 
 def collate(items: list[dict]) -> dict:

@@ -38,7 +38,7 @@ from . import distributed as D
 from .batchnorm import freeze_batchnorm, recalibrated_copy, recalibration_loader
 from .checkpoint import (CKPT_FORMAT, _rng_state, _set_rng_state, load_checkpoint,  # noqa: F401 (API)
                          param_checksum, save_checkpoint)
-from .data import Augmented, build_data, collate, describe_data, synthetic_sources  # noqa: F401 (API)
+from .data import Augmented, batch_crop, build_data, collate, describe_data, synthetic_sources  # noqa: F401 (API)
 from .ema import WeightEMA
 from .loss import MultiScaleLoss, valid_mask
 from .outputs import RunLogs, WeightExporter, write_config
@@ -167,6 +167,7 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     sources = synthetic_sources(train_set)
     if sources and info.is_main:  # "auto" falls back quietly when a cache is missing: say what is used
         print(f"frsnet train: synthetic {sources}", file=sys.stderr)
+    crops = cfg["data"].get("crops")  # [[H, W], ...] or None: one of them per batch (data.batch_crop)
     batch_size = int(t["batch_size"])
     accum = int(t["accumulate"])  # micro-batches of batch_size per optimiser step
     sampler = D.ResumableSampler(len(train_set), info.rank, info.world_size, seed=seed, shuffle=True)
@@ -304,6 +305,9 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
                             num_workers=int(t["num_workers"]), collate_fn=collate, worker_init_fn=ignore_sigterm,
                             pin_memory=device.type == "cuda", persistent_workers=False)
         for batch in loader:
+            if crops:  # one shape of data.crops per micro-batch, from (seed, rank, draw): resumable
+                batch = batch_crop(batch, crops, np.random.default_rng(
+                    [seed, info.rank, state["step"] * accum + micro, 0xC409]))
             left, right = batch["left"].to(device, non_blocking=True), batch["right"].to(device, non_blocking=True)
             left, right = left.contiguous(memory_format=memory_format), right.contiguous(memory_format=memory_format)
             gt, valid = batch["disp"].to(device), batch["valid"].to(device)
