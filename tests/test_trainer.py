@@ -331,6 +331,23 @@ def test_param_groups_split_by_prefix():
         param_groups(m, 1e-4, {"2.": 3})
 
 
+def test_a_key_with_a_wildcard_is_a_pattern_on_the_whole_name():
+    from frsnet.train.trainable import matches, param_groups, select_trainable
+
+    # against an explicit reading of the rule: a key with * ? [ is a shell pattern, any other a prefix
+    names = ["heads.0.agg.offset_mask.weight", "heads.0.agg.weight", "refinement.offset_mask.bias", "offset_mask.x"]
+    assert [matches(n, "*offset_mask*") for n in names] == [True, False, True, True]
+    assert [matches(n, "heads.?.agg.weight") for n in names] == [False, True, False, False]
+    assert [matches(n, "heads.") for n in names] == [True, True, False, False]
+    assert [matches(n, "offset_mask") for n in names] == [False, False, False, True]  # a prefix, not a part
+    m = torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Sequential(torch.nn.Linear(2, 2)))
+    groups = {g["lr_mult"]: g["params"] for g in param_groups(m, 1e-4, {"*.bias": 3})}
+    assert [id(p) for p in groups[3.0]] == [id(m[0].bias), id(m[1][0].bias)]
+    assert select_trainable(m, ["*.weight"]) == 2 and not m[0].bias.requires_grad and m[1][0].weight.requires_grad
+    with pytest.raises(ValueError, match="match no parameter"):
+        param_groups(m, 1e-4, {"*offset*": 3})
+
+
 def test_lr_mult_scales_the_steps_of_its_prefix(tmp_path):
     """Adam moves each parameter by about its lr: 1000x on the refinement, 1x elsewhere."""
     from safetensors.torch import load_file

@@ -90,8 +90,8 @@ DEFAULTS: dict = {
         "freeze_bn": False,        # BatchNorm in eval mode throughout (fixed statistics; affine still learns)
         "recalibrate_bn": 0,       # N > 0: validate and export a copy whose BatchNorm statistics are the mean
                                    # over N training batches (frsnet.train.batchnorm), not the running average
-        "trainable": None,         # parameter-name prefixes to train, e.g. [refinement]; the rest stays fixed
-        "lr_mult": {},             # {parameter-name prefix: factor} on lr, e.g. {upsamplers.: 10} (trainable.py)
+        "trainable": None,         # parameter-name prefixes (or patterns: *offset_mask*) to train, e.g. [refinement]
+        "lr_mult": {},             # {name prefix or pattern: factor} on lr, e.g. {upsamplers.: 10} (trainable.py)
         "ema": 0.0,                # decay of a weight EMA (frsnet.train.ema), e.g. 0.99; 0 disables it.
                                    # Every export also writes <stem>_ema[_step<N>].safetensors
     },

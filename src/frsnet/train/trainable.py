@@ -1,13 +1,26 @@
 """Train part of a model (``train.trainable``): e.g. only the refinement on top of fixed heads; and
 per-part learning rates (``train.lr_mult``): e.g. 10x for modules new to a warm-started file.
 
+A key is a parameter-name prefix (``heads.``), or, when it holds a wildcard (``*``, ``?``, ``[``), a
+shell-style pattern on the whole name (``*offset_mask*``: every deformable layer's offset convolution,
+wherever it sits; session 28).
+
 Why (session 10): fitting 8 fixed pairs from the bundled weights, the refinement alone at lr 1e-3
 cut its output's EPE from 1.64 to 1.00 px in 150 steps, where the whole model at the campaign's
 lr 1e-4 left the refinement adding nothing over its input (docs/model-card.md).
 """
 from __future__ import annotations
 
+from fnmatch import fnmatchcase
+
 import torch
+
+
+def matches(name: str, key: str) -> bool:
+    """``name`` (a parameter's dotted name) selected by ``key``: a prefix, or a pattern with a wildcard."""
+    if any(c in key for c in "*?["):
+        return fnmatchcase(name, key)
+    return name.startswith(key)
 
 
 def select_trainable(model: torch.nn.Module, prefixes) -> int:
@@ -16,7 +29,7 @@ def select_trainable(model: torch.nn.Module, prefixes) -> int:
     checkpoint resumes whatever ``train.trainable`` says next time."""
     keep = 0
     for name, p in model.named_parameters():
-        p.requires_grad_(any(name.startswith(x) for x in prefixes))
+        p.requires_grad_(any(matches(name, x) for x in prefixes))
         keep += int(p.requires_grad)
     if keep == 0:
         names = sorted({n.split(".")[0] for n, _ in model.named_parameters()})
@@ -25,8 +38,8 @@ def select_trainable(model: torch.nn.Module, prefixes) -> int:
 
 
 def param_groups(model: torch.nn.Module, lr: float, lr_mult: dict | None) -> list[dict]:
-    """Optimiser parameter groups: one per ``{prefix: factor}`` of ``lr_mult`` (its parameters at
-    ``lr * factor``, the first matching prefix wins) and one for the rest at ``lr``. Each group keeps
+    """Optimiser parameter groups: one per ``{prefix or pattern: factor}`` of ``lr_mult`` (its parameters
+    at ``lr * factor``, the first matching key wins) and one for the rest at ``lr``. Each group keeps
     its factor as ``"lr_mult"`` so a schedule can scale every group's rate.
 
     Why (session 13): the guided up-samplers added to the bundled file start at zero; at the campaign's
@@ -37,7 +50,7 @@ def param_groups(model: torch.nn.Module, lr: float, lr_mult: dict | None) -> lis
     groups: dict[str, list] = {prefix: [] for prefix in lr_mult}
     rest = []
     for name, p in model.named_parameters():
-        prefix = next((x for x in lr_mult if name.startswith(x)), None)
+        prefix = next((x for x in lr_mult if matches(name, x)), None)
         (groups[prefix] if prefix is not None else rest).append(p)
     empty = [x for x, ps in groups.items() if not ps]
     if empty:
