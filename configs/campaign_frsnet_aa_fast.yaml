@@ -136,6 +136,11 @@
 # (scripts/transplant_weights.py; 465 steps): KITTI up as always (best: step 200, 15.15 / 5.77 %). Not bundled; the transplant
 # itself now ships as frsnet_aa (docs/model-card.md, session 27). Next round: data.seed 57; a mix of 192x384 and 144x576
 # crops (not an option yet), or frsnet_aa with a larger rate on its hidden parts.
+# Round 32 (session 28, seeds 57-58): runs/r32_c (camera={textureless: 0.3}, 1,118 steps) and runs/r32_d (the new
+# data.crops: 192x384 and 144x576 mixed per batch, rendered at 192x576; 903 steps): every snapshot and soup within
+# 0.2 of the start on Middlebury and 0.1-0.3 worse on KITTI (best: the start + d 800, 15.13 / 5.78 %), not bundled
+# (docs/model-card.md, session 28). Next round: data.seed 59; frsnet_aa from its bundled transplant with
+# "train.lr_mult={'*offset_mask*': 10}" (wildcard keys, session 28), the capacity the synthetic legs have not used.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -145,7 +150,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 57             # a fresh seed per round: rounds 1-31 used 0-56 (round 29: 54, round 30: 55, round 31: 56)
+  seed: 59             # a fresh seed per round: rounds 1-32 used 0-58 (round 30: 55, round 31: 56, round 32: 57-58)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
@@ -184,5 +189,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r32
+out_dir: runs/campaign_r33
 resume: auto
