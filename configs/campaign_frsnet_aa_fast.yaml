@@ -139,8 +139,9 @@
 # Round 32 (session 28, seeds 57-58): runs/r32_c (camera={textureless: 0.3}, 1,118 steps) and runs/r32_d (the new
 # data.crops: 192x384 and 144x576 mixed per batch, rendered at 192x576; 903 steps): every snapshot and soup within
 # 0.2 of the start on Middlebury and 0.1-0.3 worse on KITTI (best: the start + d 800, 15.13 / 5.78 %), not bundled
-# (docs/model-card.md, session 28). Next round: data.seed 59; frsnet_aa from its bundled transplant with
-# "train.lr_mult={'*offset_mask*': 10}" (wildcard keys, session 28), the capacity the synthetic legs have not used.
+# (docs/model-card.md, session 28). runs/r32_e (frsnet_aa from its transplant, seed 59, "train.lr_mult={'*offset_mask*': 10}",
+# 201 steps): worse (step 200: 15.65 / 6.08 %). Next round: data.seed 60; a longer frsnet_aa leg at the plain rate
+# beside a plain frsnet_aa_fast leg.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -150,7 +151,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 59             # a fresh seed per round: rounds 1-32 used 0-58 (round 30: 55, round 31: 56, round 32: 57-58)
+  seed: 60             # a fresh seed per round: rounds 1-32 used 0-59 (round 30: 55, round 31: 56, round 32: 57-59)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
