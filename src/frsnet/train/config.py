@@ -288,13 +288,13 @@ def validate(cfg: dict) -> None:
             if v is not None and (not isinstance(v, (list, tuple)) or len(v) != 2
                                   or not all(isinstance(x, int) and x > 0 for x in v)):
                 raise ValueError(f"{sect}.{key} must be [H, W] positive integers, got {v!r}")
-    crops = cfg["data"].get("crops")
+    d = cfg["data"]
+    crops = d.get("crops")
     if crops is not None:
         if (not isinstance(crops, (list, tuple)) or not crops
                 or not all(isinstance(c, (list, tuple)) and len(c) == 2
                            and all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in c) for c in crops)):
             raise ValueError(f"data.crops must be a non-empty list of [H, W] positive integers, got {crops!r}")
-        d = cfg["data"]
         bound = d.get("crop") or (d.get("size") if str(d.get("name")).lower() == "synthetic" else None)
         if bound is None:
             raise ValueError("data.crops needs items of one size to cut from: set data.crop=[H, W] "

@@ -24,7 +24,7 @@ def matches(name: str, key: str) -> bool:
 
 
 def select_trainable(model: torch.nn.Module, prefixes) -> int:
-    """Only parameters whose name starts with one of ``prefixes`` keep ``requires_grad``; returns their
+    """Only parameters that one of ``prefixes`` selects (:func:`matches`) keep ``requires_grad``; returns their
     number. The optimiser still holds every parameter (Adam skips those without a gradient), so a
     checkpoint resumes whatever ``train.trainable`` says next time."""
     keep = 0
