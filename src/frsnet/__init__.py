@@ -21,4 +21,11 @@ def predict(*args, **kwargs):
     return _predict(*args, **kwargs)
 
 
-__all__ = ["create_model", "list_models", "register_model", "predict", "__version__"]
+def check_pair(left, right):
+    """Do the views look swapped or not rectified? See :func:`frsnet.pair_check.check_pair`."""
+    from .pair_check import check_pair as _check_pair
+
+    return _check_pair(left, right)
+
+
+__all__ = ["create_model", "list_models", "register_model", "predict", "check_pair", "__version__"]

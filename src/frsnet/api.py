@@ -385,6 +385,7 @@ def predict(
     hybrid: str | None = "auto",
     hybrid_max_disparity: float = 192.0,
     max_disp: float | None = None,
+    check_layout: bool = True,
 ):
     """Disparity of the left view of a rectified stereo pair.
 
@@ -439,6 +440,9 @@ def predict(
         max_disp: the largest disparity you expect, px at the prediction resolution (after
             ``max_side``): with ``passes=None`` it picks the passes (:func:`passes_for_max_disp`: one
             up to 64 px, else the default three).
+        check_layout: first match features between the views (:func:`frsnet.pair_check.check_pair`, tenths
+            of a second) and warn with a :class:`~frsnet.pair_check.PairLayoutWarning` when they look
+            swapped or not rectified; the disparity is computed all the same.
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
@@ -455,6 +459,14 @@ def predict(
     right_f = as_float_rgb(right, "right", compact=True)
     if left_f.shape != right_f.shape:
         raise ValueError(f"left and right images differ in size: {left_f.shape[:2]} vs {right_f.shape[:2]}")
+    if check_layout:
+        from .pair_check import PairLayoutWarning, check_pair
+
+        message = check_pair(left_f, right_f).message()
+        if message:
+            import warnings
+
+            warnings.warn(message, PairLayoutWarning, stacklevel=2)
     dev = resolve_device(device)
     limit = parse_size(max_memory) if max_memory is not None else None
     budget = check_memory(*left_f.shape[:2], max_side, dev, "left", limit)

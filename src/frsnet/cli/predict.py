@@ -24,6 +24,10 @@ frames' estimated pan (``frsnet.models.temporal``); ``--sequence-seed`` also see
 loop from it (one pass a frame); nothing is carried over the first frame, a scene change or a failed
 frame (``frsnet.models.sequence``); ``--no-temporal-filter`` turns the filter off.
 
+Before the first pair (every pair with ``--pair-check all``, none with ``none``) a feature-match check
+(:mod:`frsnet.pair_check`) warns when the views look swapped or not rectified; it never changes the
+output.
+
 ``--skip-existing`` leaves out the pairs whose outputs all exist already, so a stopped batch resumes.
 Launched by ``torchrun --nproc_per_node N -m frsnet.cli.main predict ...`` (one or several nodes, the
 standard rendezvous), the pairs are split across the ranks (pair ``i`` goes to rank ``i mod N``, one
@@ -94,6 +98,9 @@ def add_parser(sub) -> None:
                         "(docs/confidence.md)")
     c.add_argument("--min-confidence", type=float, default=None, metavar="T",
                    help="mark pixels with confidence below T (in [0, 1]) invalid (0) in every output")
+    p.add_argument("--pair-check", default="first", choices=["first", "all", "none"],
+                   help="warn when a pair looks swapped or not rectified (feature matches, tenths of a second a "
+                        "pair; frsnet/pair_check.py): for the first pair (default), every pair, or none")
     p.add_argument("--keep-going", action="store_true",
                    help="in a batch, skip pairs that fail, report them at the end, exit 1")
     p.add_argument("--skip-existing", action="store_true",
@@ -175,6 +182,15 @@ def _precheck(left: Path, right: Path, max_side, device, max_memory=None) -> int
         raise PairError(str(exc)) from None
 
 
+def _warn_layout(lim, rim, left: Path) -> None:
+    """A warning on stderr when the pair looks swapped or not rectified (:func:`frsnet.pair_check.check_pair`)."""
+    from frsnet.pair_check import check_pair
+
+    message = check_pair(lim, rim).message()
+    if message:
+        print(f"frsnet: warning: {left}: {message}", file=sys.stderr)
+
+
 def _process(model, left: Path, right: Path, out: Path, name: str, args, device, depth_src):
     import torch
 
@@ -200,6 +216,9 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
         raise PairError(str(exc)) from None
     if lim.shape != rim.shape:
         raise PairError(f"{right}: size differs from the left image {left}")
+    if args.pair_check == "all" or (args.pair_check == "first" and not getattr(args, "pair_checked", False)):
+        _warn_layout(lim, rim, left)
+        args.pair_checked = True
     import warnings
 
     from frsnet.api import DegenerateInputWarning, InsufficientMemoryError
