@@ -83,7 +83,11 @@ def add_parser(sub) -> None:
     g.add_argument("--doffs", type=float, default=0.0, metavar="PIX",
                    help="x-difference of the principal points, cx_right - cx_left (default 0)")
     g.add_argument("--calib", default=None, metavar="FILE",
-                   help="Middlebury calib.txt or KITTI calibration file (instead of --focal/--baseline)")
+                   help="Middlebury calib.txt, KITTI calibration file, the right camera's ROS camera_info YAML, or "
+                        "an OpenCV FileStorage file with P1/P2 or Q (instead of --focal/--baseline)")
+    g.add_argument("--calib-unit", default=None, choices=["m", "cm", "mm"],
+                   help="the baseline's unit in an OpenCV --calib file (that of the calibration target; required "
+                        "there, the other formats state theirs)")
     g.add_argument("--ply", action="store_true", help="also write a coloured point cloud NAME_cloud.ply")
     c = p.add_argument_group("confidence (docs/confidence.md)")
     c.add_argument("--confidence", action="store_true",

@@ -132,9 +132,11 @@ def _depth_source(args):
         if args.focal is not None or args.baseline is not None:
             raise CLIError("give either --calib or --focal/--baseline, not both")
         try:
-            return read_calib(args.calib)
+            return read_calib(args.calib, getattr(args, "calib_unit", None))
         except CalibError as exc:
             raise CLIError(str(exc)) from None
+    if getattr(args, "calib_unit", None) is not None:
+        raise CLIError("--calib-unit goes with an OpenCV --calib file")
     if (args.focal is None) != (args.baseline is None):
         raise CLIError("depth needs both --focal and --baseline (or --calib)")
     if args.focal is None:

@@ -17,8 +17,21 @@ Supported formats (detected from the content, not the file name):
 * KITTI stereo 2012/2015 per-frame calib files with ``P0:`` … ``P3:`` lines (P2/P3 = colour pair,
   used when present, else P0/P1 = the greyscale pair).
 
-For KITTI the baseline comes from the x-translation of the projection matrices:
-``P = K [I | t]`` so ``P[0, 3] = fx * t_x`` and ``baseline = (P_left[0, 3] - P_right[0, 3]) / fx``.
+* ROS ``camera_info`` YAML of the **right** camera (``camera_calibration``'s ``right.yaml``, with a
+  ``projection_matrix: {rows: 3, cols: 4, data: [...]}`` block, or a message dump's ``P: [...]`` line or
+  ``p:`` list):
+  ``P[0, 3] = Tx = −fx·B`` with ``B`` in metres (the ROS convention); the left camera's principal point is
+  taken as the right's (``doffs = 0``: stereo_image_proc's rectification makes them equal). The left
+  camera's file (``Tx = 0``) holds no baseline and is refused with a message that says so.
+* OpenCV ``cv2.FileStorage`` YAML or XML (``%YAML:1.0``, ``!!opencv-matrix`` / ``<opencv_storage>``) with the rectified
+  projection matrices ``P1`` and ``P2`` of ``cv2.stereoRectify`` (or, without them, its ``Q``): the
+  baseline is in the unit of the calibration target's squares, which the file does not record, so
+  ``unit`` (``"m"``, ``"cm"`` or ``"mm"``; ``frsnet predict --calib-unit``) must say which.
+
+For KITTI and OpenCV's ``P1``/``P2`` the baseline comes from the x-translation of the projection matrices:
+``P = K [I | t]`` so ``P[0, 3] = fx * t_x`` and ``baseline = (P_left[0, 3] - P_right[0, 3]) / fx``. From
+OpenCV's ``Q`` (``[X Y Z W]ᵀ = Q [x y d 1]ᵀ``): ``focal = Q[2, 3]``, ``baseline = 1 / Q[3, 2]``,
+``doffs = Q[3, 3] / Q[3, 2]``, ``cx = −Q[0, 3]``, ``cy = −Q[1, 3]``.
 """
 from __future__ import annotations
 
@@ -93,9 +106,94 @@ def _parse_kitti(path: Path, p_left: list[float], p_right: list[float], fmt: str
     }
 
 
-def parse_calib(text: str, path: str | os.PathLike = "<calib>") -> dict:
-    """Parse calibration text (see the module doc for the formats)."""
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+"""Metres per unit of an OpenCV calibration's translation (``unit=``)."""
+
+
+def _ros_projection(text: str) -> list[float] | None:
+    """The 12 numbers of a ROS camera_info's projection matrix, or ``None`` if the text has none."""
+    m = re.search(r"projection_matrix\s*:.*?data\s*:\s*\[([^\]]*)\]", text, re.S)
+    if m is None:
+        m = re.search(r"^\s*[Pp]\s*:\s*\[([^\]]*)\]", text, re.M)
+    if m is None:  # ros2 topic echo: "p:" then one "- value" line per number
+        m = re.search(r"^[Pp]:[ \t]*\n((?:[ \t]*-[ \t]*\S+[ \t]*\n?){12})", text, re.M)
+    return _numbers(m.group(1)) if m else None
+
+
+def _parse_ros(path: Path, p: list[float]) -> dict:
+    if len(p) != 12:
+        raise CalibError(f"{path}: a camera_info projection matrix must have 12 numbers, got {len(p)}")
+    pm = np.array(p).reshape(3, 4)
+    f = float(pm[0, 0])
+    if not (np.isfinite(pm).all() and f > 0):
+        raise CalibError(f"{path}: camera_info projection matrix needs a positive, finite focal length")
+    if pm[0, 3] == 0:
+        raise CalibError(f"{path}: this camera_info has Tx = 0 (the left camera's): give the right camera's "
+                         "file, whose projection matrix holds the baseline (Tx = -fx * B)")
+    baseline = -pm[0, 3] / f
+    if not baseline > 0:
+        raise CalibError(f"{path}: camera_info Tx = {pm[0, 3]:g} gives a non-positive baseline "
+                         "(expected the right camera of a horizontal pair, Tx < 0)")
+    return {"focal": f, "fy": float(pm[1, 1]), "baseline": float(baseline), "cx": float(pm[0, 2]),
+            "cy": float(pm[1, 2]), "doffs": 0.0, "format": "ros_camera_info"}
+
+
+def _parse_opencv(path: Path, text: str, unit: str | None) -> dict:
+    import cv2
+
+    try:
+        fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+    except (cv2.error, SystemError) as exc:  # OpenCV's parser errors surface as either
+        cause = exc if isinstance(exc, cv2.error) else exc.__cause__ or exc.__context__
+        reason = str(cause).strip().splitlines()[-1] if isinstance(cause, cv2.error) else "not valid OpenCV YAML/XML"
+        raise CalibError(f"{path}: unreadable OpenCV calibration ({reason})") from None
+    mats = {}
+    for key in ("P1", "P2", "Q"):
+        node = fs.getNode(key)
+        if not node.empty() and node.isMap():
+            mats[key] = np.asarray(node.mat(), np.float64)
+    fs.release()
+    if unit is None:
+        raise CalibError(f"{path}: an OpenCV calibration stores the baseline in the unit of its calibration target, "
+                         "which the file does not say: give it (frsnet predict --calib-unit m|cm|mm)")
+    if unit not in UNITS:
+        raise CalibError(f"{path}: unknown unit {unit!r}; choose from {', '.join(UNITS)}")
+    scale = UNITS[unit]
+    if "P1" in mats and "P2" in mats:
+        pl, pr = mats["P1"], mats["P2"]
+        if pl.shape != (3, 4) or pr.shape != (3, 4):
+            raise CalibError(f"{path}: P1 and P2 must be 3x4 matrices")
+        if abs(pr[1, 3]) > abs(pr[0, 3]):
+            raise CalibError(f"{path}: P2 is of a vertical stereo pair (its y-translation dominates); "
+                             "rotate the images a quarter turn and rectify them as a horizontal pair")
+        c = _parse_kitti(path, list(pl.ravel()), list(pr.ravel()), "opencv")
+        c["baseline"] *= scale
+        return c
+    if "Q" in mats:
+        q = mats["Q"]
+        if q.shape != (4, 4) or not np.isfinite(q).all():
+            raise CalibError(f"{path}: Q must be a finite 4x4 matrix")
+        f, inv_b = float(q[2, 3]), float(q[3, 2])
+        if not (f > 0 and inv_b > 0):
+            raise CalibError(f"{path}: Q gives a non-positive focal length or baseline (Q[2,3] = {f:g}, "
+                             f"Q[3,2] = {inv_b:g}; expected the left camera of a horizontal pair)")
+        return {"focal": f, "fy": f, "baseline": scale / inv_b, "cx": float(-q[0, 3]), "cy": float(-q[1, 3]),
+                "doffs": float(q[3, 3] / inv_b), "format": "opencv"}
+    raise CalibError(f"{path}: OpenCV calibration without P1/P2 or Q (the outputs of cv2.stereoRectify)")
+
+
+def parse_calib(text: str, path: str | os.PathLike = "<calib>", unit: str | None = None) -> dict:
+    """Parse calibration text (see the module doc for the formats); ``unit``: the baseline's unit of an
+    OpenCV file (``"m"``, ``"cm"``, ``"mm"``), refused for the formats that state their own."""
     path = Path(path)
+    head = text.lstrip()[:200]
+    if head.startswith("%YAML:1.0") or "<opencv_storage>" in head or "!!opencv-matrix" in text:
+        return _parse_opencv(path, text, unit)
+    if unit is not None:
+        raise CalibError(f"{path}: a unit is needed for OpenCV calibration files only; this format states its own")
+    ros = _ros_projection(text)
+    if ros is not None:
+        return _parse_ros(path, ros)
     eq: dict[str, str] = {}
     colon: dict[str, str] = {}
     for line in text.splitlines():
@@ -122,13 +220,13 @@ def parse_calib(text: str, path: str | os.PathLike = "<calib>") -> dict:
             raise
         raise CalibError(f"{path}: malformed calibration ({exc})") from None
     raise CalibError(
-        f"{path}: unknown calibration format (expected Middlebury cam0=/baseline= lines or KITTI "
-        "P_rect_02/P_rect_03 or P2/P3 lines)"
+        f"{path}: unknown calibration format (expected Middlebury cam0=/baseline= lines, KITTI "
+        "P_rect_02/P_rect_03 or P2/P3 lines, a ROS camera_info YAML or an OpenCV FileStorage file)"
     )
 
 
-def read_calib(path: str | os.PathLike) -> dict:
-    """Read a Middlebury or KITTI calibration file.
+def read_calib(path: str | os.PathLike, unit: str | None = None) -> dict:
+    """Read a Middlebury, KITTI, ROS camera_info or OpenCV calibration file (``unit``: see :func:`parse_calib`).
 
     Returns:
         dict with ``focal`` (px), ``fy`` (px), ``baseline`` (m), ``cx``, ``cy`` (px), ``doffs`` (px),
@@ -141,7 +239,7 @@ def read_calib(path: str | os.PathLike) -> dict:
         raise CalibError(f"{path}: no such file") from None
     except OSError as exc:
         raise CalibError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    return parse_calib(text, path)
+    return parse_calib(text, path, unit)
 
 
 def disparity_to_depth(disp: np.ndarray, focal: float, baseline: float, doffs: float = 0.0) -> np.ndarray:
