@@ -43,10 +43,23 @@ def test_three_passes_run_two_at_half_size_then_the_full_one(tmp_path, capsys, m
     assert np.isfinite(read_pfm(out / "p_l_disp.pfm")).all()
 
 
-def test_passes_value_outside_1_2_3_auto_is_a_usage_error(tmp_path, capsys):
+def test_four_passes_run_three_at_half_size_then_the_full_one(tmp_path, capsys, monkeypatch):
+    """``--passes 4``: an eighth-size pass from zero, then the quarter, half and full sizes, each seeded."""
+    net, calls = recording_net(monkeypatch)
+    lp, rp = make_pair(tmp_path / "in", "p", 2 * H, 2 * W)
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", 4, "--init-scale", 6], capsys)
+    assert rc == 0, se
+    m = net.pad_multiple
+    sizes = [(2 * H, 2 * W)]
+    for k in (4 * m, 4 * m, 2 * m):  # each level padded to a multiple of k, then halved
+        sizes.append(tuple(-(-v // k) * k // 2 for v in sizes[-1]))
+    assert calls == [(sizes[3], None), (sizes[2], 6), (sizes[1], 6), (sizes[0], 6)]
+
+
+def test_passes_value_outside_1_to_8_auto_is_a_usage_error(tmp_path, capsys):
     lp, rp = make_pair(tmp_path / "in", "p")
-    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", 4], capsys)
-    assert rc == 2 and se.count("\n") == 1 and "choose 1, 2, 3 or auto" in se
+    rc, so, se = run_cli([lp, rp, "-o", tmp_path / "out", "--passes", 9], capsys)
+    assert rc == 2 and se.count("\n") == 1 and "choose 1 ... 8 or auto" in se
     assert nothing_written(tmp_path / "out")
 
 

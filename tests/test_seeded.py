@@ -158,6 +158,66 @@ def test_three_passes_are_two_passes_at_half_size_seeding_the_full_one():
         frsnet.api.with_passes(model, 3, factor=3.0)
 
 
+def test_four_passes_are_three_passes_at_half_size_seeding_the_full_one():
+    from frsnet.models.passes import MultiPass, ThreePass
+
+    torch.manual_seed(0)
+    model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
+    with torch.no_grad():
+        model.refinement.stages[-1].final.bias.add_(5.0)
+    left, right = torch.rand(1, 3, 200, 260), torch.rand(1, 3, 200, 260)  # an eighth: 25 px >= the coarsest scale
+    mp = MultiPass(model, 4, grow_above=None, init_scale=12)
+    with torch.no_grad():
+        out = mp(left, right)
+        # the definition, one level down: three passes on the pair padded to multiples of 4x the pad
+        # multiple and halved, up-sampled exactly 2x (values x2), cropped; then the seeded full pass
+        small, seed_of = _halved((left, right), 4 * model.pad_multiple)
+        seed = seed_of(ThreePass(model, init_scale=12, grow_above=None)(*small))
+        ref = model(left, right, init_disp=seed, init_scale=12)
+    assert float(ref.abs().mean()) > 1.0
+    torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-5)
+    assert mp.max_disparity == 8 * model.max_disparity
+    assert isinstance(frsnet.api.with_passes(model, 4), MultiPass) and frsnet.api.with_passes(model, 4).passes == 4
+    for bad in (0, 9, 2.5, True, "three"):
+        with pytest.raises(ValueError, match="passes must be"):
+            frsnet.api.with_passes(model, bad)
+    with pytest.raises(ValueError, match="3 passes or more"):
+        MultiPass(model, 2)
+
+
+def test_passes_grow_by_one_per_doubling_beyond_1536_px():
+    from frsnet.models.passes import GROW_ABOVE_PX, passes_for_size
+
+    assert GROW_ABOVE_PX == 1536
+    for long, n in ((500, 3), (1536, 3), (1537, 4), (1920, 4), (3072, 4), (3073, 5), (3840, 5), (6144, 5),
+                    (7680, 6), (15360, 7)):
+        assert passes_for_size(long // 2, long) == n == passes_for_size(long, long // 3), long
+    assert passes_for_size(1000, 7680, passes=7) == 7  # never fewer than asked
+    assert passes_for_size(1000, 7680, grow_above=None) == 3
+
+
+@pytest.mark.parametrize("grow_above, expected", [(None, 3), (300, 4), (200, 5), (50, 5)])
+def test_three_passes_on_a_large_pair_run_more(grow_above, expected):
+    """The default three passes add one per doubling beyond ``grow_above`` (here small, on a 400 x 480 pair;
+    at 50 px it would be 7, but a first pass below the coarsest scale does not run: 5): the first pass at
+    about 1/2^(n-1) from zero, every later one seeded, the last at full size."""
+    from frsnet.models.passes import ThreePass
+
+    model = _Calls().eval()
+    net = ThreePass(model, grow_above=grow_above)
+    disp, seed = net.forward_with_seed(torch.rand(1, 3, 400, 480), torch.rand(1, 3, 400, 480))
+    assert net.passes_for(400, 480) == len(model.calls) == expected
+    sizes, m = [c[0] for c in model.calls], model.pad_multiple
+    expect = [(400, 480)]
+    for level in range(expected - 1):  # each level padded to 4x (the innermost: 2x) the pad multiple, halved
+        k = (2 if level == expected - 2 else 4) * m
+        expect.append(tuple(-(-v // k) * k // 2 for v in expect[-1]))
+    assert sizes == expect[::-1]
+    assert [seeded for _, seeded in model.calls] == [False] + [True] * (expected - 1)
+    # +1 px a pass, each seed twice the half-size result: 1, 3, 7, ... = 2^n - 1
+    torch.testing.assert_close(disp, torch.full((1, 1, 400, 480), float(2 ** expected - 1)))
+
+
 class _Ramp(torch.nn.Module):
     """Stand-in first pass: disparity = its own column index (px of the size it sees)."""
 
@@ -330,7 +390,7 @@ def test_auto_passes_runs_one_pass_where_the_half_pass_stays_within_range(c, pas
         model.calls.clear()
         torch.testing.assert_close(TwoPass(model)(left, right), out)  # what two passes give
     with pytest.raises(ValueError, match="passes"):
-        with_passes(model, 4)
+        with_passes(model, 9)
     with pytest.raises(ValueError, match="one_pass_max"):
         AutoPasses(model, one_pass_max=0.0)
     with pytest.raises(RuntimeError):

@@ -188,24 +188,30 @@ def default_passes(model: nn.Module) -> int | str:
 
 def with_passes(model: nn.Module, passes: int | str = 1, factor: float = 2.0,
                 init_scale: int | None = None) -> nn.Module:
-    """``model`` for ``passes == 1``; for 2, a :class:`~frsnet.models.passes.TwoPass` around it; for 3, a
-    :class:`~frsnet.models.passes.ThreePass` (``factor`` must be 2); for ``"auto"``, a :class:`~frsnet.models.passes.AutoPasses` (two passes, or one where the half-size
-    pass finds no disparity beyond :data:`ONE_PASS_MAX_DISP`)."""
+    """``model`` for ``passes == 1``; for 2, a :class:`~frsnet.models.passes.TwoPass` around it; for 3 or
+    more, a :class:`~frsnet.models.passes.MultiPass` (``factor`` must be 2; one more pass per doubling of
+    the pair's longer side beyond :data:`~frsnet.models.passes.GROW_ABOVE_PX`); for ``"auto"``, a
+    :class:`~frsnet.models.passes.AutoPasses` (two passes, or one where the half-size pass finds no
+    disparity beyond :data:`ONE_PASS_MAX_DISP`)."""
+    if passes != "auto" and not (isinstance(passes, int) and not isinstance(passes, bool) and 1 <= passes <= MAX_PASSES):
+        raise ValueError(f"passes must be 1 ... {MAX_PASSES} or 'auto', got {passes!r}")
     if passes == 1:
         return model
-    if passes not in (2, 3, "auto"):
-        raise ValueError(f"passes must be 1, 2, 3 or 'auto', got {passes!r}")
     if not hasattr(model, "reach"):
         raise ValueError(f"two passes need an FRSNet (seeded iCFR); {type(model).__name__} is not one")
-    from .models.passes import AutoPasses, ThreePass, TwoPass
+    from .models.passes import AutoPasses, MultiPass, ThreePass, TwoPass
 
     if passes == "auto":
         return AutoPasses(model, factor=factor, init_scale=init_scale)
-    if passes == 3:
+    if passes >= 3:
         if factor != 2.0:
-            raise ValueError(f"three passes halve the pair twice (factor 2), got factor {factor}")
-        return ThreePass(model, init_scale=init_scale)
+            raise ValueError(f"{passes} passes halve the pair {passes - 1} times (factor 2), got factor {factor}")
+        return ThreePass(model, init_scale=init_scale) if passes == 3 else MultiPass(model, passes, init_scale=init_scale)
     return TwoPass(model, factor=factor, init_scale=init_scale)
+
+
+MAX_PASSES = 8
+"""The most passes :func:`with_passes` builds (the first at 1/128 of the size)."""
 
 
 def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0,
@@ -267,7 +273,7 @@ def resolve_passes(model: nn.Module, passes: int | str | None, factor: float = 2
     if passes is not None:
         return passes
     passes = default_passes(model)
-    return 2 if passes == 3 and factor != 2.0 else passes
+    return 2 if isinstance(passes, int) and passes >= 3 and factor != 2.0 else passes
 
 
 def resolve_device(device: torch.device | str) -> torch.device:
@@ -403,7 +409,8 @@ def predict(
         passes: 1, or 2 for a half-resolution pass that seeds the full-resolution one
             (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass;
             3: two passes at half resolution seed the full one (:class:`~frsnet.models.passes.ThreePass`,
-            for disparities beyond about 128 px); ``"auto"``: the half-resolution pass decides — one full-resolution pass from zero where
+            for disparities beyond about 128 px), and on a pair longer than 1536 px one more pass per
+            doubling (:func:`~frsnet.models.passes.passes_for_size`); 4 ... 8: at least that many; ``"auto"``: the half-resolution pass decides — one full-resolution pass from zero where
             it finds nothing beyond 64 px, else the seeded one (:class:`~frsnet.models.passes.AutoPasses`;
             pairs predicted in tiles always run two).
             ``None``: :data:`frsnet.registry.DEFAULT_PASSES` for an FRSNet, 1 for other networks,

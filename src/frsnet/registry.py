@@ -9,14 +9,16 @@ from torch import nn
 #: The model that predict, evaluate and the demo use when none is named (docs/model-card.md says why).
 DEFAULT_MODEL = "frsnet_aa_fast"
 DEFAULT_PASSES = 3
-"""Network passes ``frsnet predict``/``evaluate`` and ``frsnet.predict`` use unless told (1, 2, 3 or
+"""Network passes ``frsnet predict``/``evaluate`` and ``frsnet.predict`` use unless told (1 ... 8 or
 ``"auto"``). Session 11 tried ``"auto"`` as the default (:class:`~frsnet.models.passes.AutoPasses`):
 better on devval ETH3D, equal on Middlebury and KITTI, worse on Middlebury 2001 and on Motorcycle
 (EPE 2.37 -> 2.85 px at 640 px, where disparities stay below 64 px): two passes stayed the default.
 Session 18 made it three (:class:`~frsnet.models.passes.ThreePass`): devval Middlebury bad-3 16.67 ->
 15.80 %, KITTI D1 6.09 -> 6.11, ETH3D 1.39 -> 1.42, Middlebury 2001 1.14 -> 0.99; Motorcycle EPE
 1.65 -> 1.66 px; synthetic pairs beyond ``max_disparity`` 0.60x -> 0.46x the one-pass EPE
-(docs/predict.md). Exported graphs run two (:func:`frsnet.cli.common.graph_passes`)."""
+(docs/predict.md). Session 29: three grow by one per doubling of the longer side beyond 1536 px
+(:func:`~frsnet.models.passes.passes_for_size`; Motorcycle up-sampled to 2964 px: EPE 11.2 -> 7.8 px
+with a fourth). Exported graphs run two (:func:`frsnet.cli.common.graph_passes`)."""
 
 _BUILDERS: dict[str, Callable[..., nn.Module]] = {}
 _TEST_ONLY: set[str] = set()

@@ -58,13 +58,13 @@ def add_resize_options(parser: argparse.ArgumentParser) -> None:
 
 
 def passes_arg(value: str) -> int | str:
-    """``--passes`` values: ``1``, ``2``, ``3`` or ``auto`` (argparse type)."""
+    """``--passes`` values: ``1`` ... ``8`` or ``auto`` (argparse type)."""
     v = str(value).strip().lower()
-    if v in ("1", "2", "3"):
+    if v in tuple(str(i) for i in range(1, 9)):
         return int(v)
     if v == "auto":
         return "auto"
-    raise argparse.ArgumentTypeError(f"invalid choice: {value!r} (choose 1, 2, 3 or auto)")
+    raise argparse.ArgumentTypeError(f"invalid choice: {value!r} (choose 1 ... 8 or auto)")
 
 
 def graph_passes(passes: int | str | None) -> int:
@@ -76,8 +76,8 @@ def graph_passes(passes: int | str | None) -> int:
     if passes == "auto":
         raise CLIError("--passes auto decides per pair and needs --backend torch; an exported graph "
                        "runs a fixed 1 or 2")
-    if passes == 3:
-        raise CLIError("--passes 3 needs --backend torch; an exported graph runs a fixed 1 or 2")
+    if isinstance(passes, int) and passes >= 3:
+        raise CLIError(f"--passes {passes} needs --backend torch; an exported graph runs a fixed 1 or 2")
     if passes is None:  # a graph runs at most two: a default of 3 or auto becomes 2
         return 2 if DEFAULT_PASSES in ("auto", 3) else int(DEFAULT_PASSES)
     return int(passes)
@@ -87,10 +87,11 @@ def add_pass_options(parser: argparse.ArgumentParser) -> None:
     from frsnet.registry import DEFAULT_PASSES
 
     g = parser.add_argument_group("passes and seeds (seeded iCFR)")
-    g.add_argument("--passes", type=passes_arg, default=None, metavar="{1,2,3,auto}",
+    g.add_argument("--passes", type=passes_arg, default=None, metavar="{1..8,auto}",
                    help="2: a pass at 1/--pass-factor resolution seeds the full-resolution pass, for "
                         "disparities beyond what one pass reaches; 3: two passes at half size seed it "
-                        "(disparities beyond ~128 px); auto: that first pass decides, one "
+                        "(disparities beyond ~128 px), one more per doubling of a side beyond 1536 px; "
+                        "4-8: at least that many; auto: that first pass decides, one "
                         "full-size pass from zero where it finds nothing beyond 64 px, else the seeded "
                         f"one (default {DEFAULT_PASSES} for FRSNet models, 1 for the single-scale baselines)")
     g.add_argument("--pass-factor", type=float, default=2.0, metavar="F",
@@ -151,9 +152,9 @@ def check_pass_options(args) -> None:
     """CLIError for bad ``--passes`` / ``--seed`` values, before any work."""
     if not (math.isfinite(args.pass_factor) and args.pass_factor > 1):
         raise CLIError(f"--pass-factor must be a number > 1, got {args.pass_factor}")
-    if args.passes == 3 and args.pass_factor != 2.0:
-        raise CLIError("--passes 3 halves the pair twice: --pass-factor must stay 2")
-    if args.seed_method != "none" and args.passes in (2, 3, "auto"):
+    if isinstance(args.passes, int) and args.passes >= 3 and args.pass_factor != 2.0:
+        raise CLIError(f"--passes {args.passes} halves the pair {args.passes - 1} times: --pass-factor must stay 2")
+    if args.seed_method != "none" and args.passes not in (None, 1):
         raise CLIError(f"--seed sgbm and --passes {args.passes} exclude each other (the seed replaces the first pass)")
     if args.hybrid not in ("none", "auto") and args.seed_method != "none":
         raise CLIError(f"--hybrid {args.hybrid} and --seed sgbm exclude each other (choose one way to use SGBM)")

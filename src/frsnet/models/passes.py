@@ -13,6 +13,7 @@ most ``model.reach(init_scale)`` px.
 """
 from __future__ import annotations
 
+import math
 from contextlib import contextmanager
 
 import torch
@@ -204,39 +205,84 @@ class TwoPass(Seeded):
         return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
 
 
-class ThreePass(TwoPass):
-    """Three passes: two passes (:class:`TwoPass`) on the pair at half size seed the full-size pass.
+GROW_ABOVE_PX = 1536
+"""Longer side (px at the prediction resolution) beyond which :class:`MultiPass` adds a pass per doubling."""
+
+
+def passes_for_size(height: int, width: int, passes: int = 3, grow_above: float | None = GROW_ABOVE_PX) -> int:
+    """``passes``, plus one for every doubling of the longer side beyond ``grow_above`` px (none if
+    ``None``): ``3 + ceil(log2(long / 1536))`` for the default, i.e. 3 up to 1536 px, 4 up to 3072, 5 up
+    to 6144 — so the first pass always sees the scene at most ~384 px across, near the scale the network
+    was trained at, whatever the camera's resolution."""
+    long = max(height, width)
+    if grow_above is None or long <= grow_above:
+        return int(passes)
+    return max(int(passes), 3 + math.ceil(math.log2(long / grow_above)))
+
+
+class MultiPass(TwoPass):
+    """``N ≥ 3`` passes: ``N − 1`` passes on the pair at half size seed the full-size pass (recursively,
+    down to a first pass at ``1/2^(N−1)`` of the size).
 
     For scenes beyond what the half-size pass of two was trained to follow (the campaign trains the
-    half-size pass up to 64 px, i.e. 128 px at full resolution): the quarter-size pass sees a quarter
-    of the disparities. The views are padded (bottom/right, replicated) to multiples of four times the
-    pad multiple, so every halving is exact. About 1.1× the time of two passes (the extra pass runs
-    on a sixteenth of the pixels). Same arguments as :class:`TwoPass` at factor 2.
+    half-size pass up to 64 px, i.e. 128 px at full resolution), and for large images: each extra pass
+    halves the disparities and the texture scale the first pass sees. Each level pads its views
+    (bottom/right, replicated) to multiples of four times the pad multiple before halving them (the
+    innermost two passes: twice), so every halving is exact and the padding stays within one such
+    multiple at every level. Three passes cost about 1.1× two (the extra pass runs on a sixteenth of
+    the pixels), each further one a few per cent more.
+
+    Args:
+        model: an FRSNet. passes: the passes of a pair up to ``grow_above`` px on its longer side.
+        grow_above: beyond it, one more pass per doubling (:func:`passes_for_size`); ``None``: exactly
+            ``passes``. A pair too small for its reduced passes runs fewer (:func:`passes_that_fit`).
+        init_scale: as :class:`TwoPass`.
 
     Forward: ``left, right (B, 3, H, W)`` in [0, 1] → ``(B, 1, H, W)`` px (eval mode only).
     """
 
-    def __init__(self, model: nn.Module, init_scale: int | None = None) -> None:
+    def __init__(self, model: nn.Module, passes: int = 3, grow_above: float | None = GROW_ABOVE_PX,
+                 init_scale: int | None = None) -> None:
+        if int(passes) != passes or passes < 3:
+            raise ValueError(f"MultiPass runs 3 passes or more, got {passes!r} (TwoPass runs 2)")
+        if grow_above is not None and not grow_above > 0:
+            raise ValueError(f"grow_above must be > 0 px or None, got {grow_above!r}")
         super().__init__(model, factor=2.0, init_scale=init_scale)
+        self.passes, self.grow_above = int(passes), grow_above
 
     @property
     def max_disparity(self) -> float:
-        return float(self.model.max_disparity) * 4.0
+        return float(self.model.max_disparity) * 2.0 ** (self.passes - 1)
 
-    passes = 3
+    def passes_for(self, height: int, width: int) -> int:
+        if is_tracing():
+            return self.passes
+        n = passes_for_size(height, width, self.passes, self.grow_above)
+        return passes_that_fit(self.model, height, width, n, self.factor)
 
     def seed(self, left: Tensor, right: Tensor) -> Tensor:
-        """``(B, 1, H, W)`` px at full resolution from two passes at half resolution (from one, as
-        :class:`TwoPass`, where the quarter-size pass would not fit: :meth:`passes_for`)."""
+        """``(B, 1, H, W)`` px at full resolution from ``n − 1`` passes at half resolution (``n`` =
+        :meth:`passes_for`; from one, as :class:`TwoPass`, where only two fit)."""
         h, w = left.shape[-2:]
-        if self.passes_for(h, w) < 3:
+        n = self.passes_for(h, w)
+        if n < 3:
             return super().seed(left, right)
         m = int(getattr(self.model, "pad_multiple", 1))
         views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
-        half = TwoPass(self.model, 2.0, self.init_scale).eval()
+        # the half-size pair runs exactly n - 1 passes (it is what decided them)
+        half = (MultiPass(self.model, n - 1, None, self.init_scale) if n > 3 else
+                TwoPass(self.model, 2.0, self.init_scale)).eval()
         with without_postprocessing(self.model):  # the seed is resized to a coarse grid anyway
             d = half(*(half_view(x, 2 * m) for x in views)).float()
         return upsample_half_seed(d, h, w)
+
+
+class ThreePass(MultiPass):
+    """Three passes (more on large pairs, :func:`passes_for_size`): :class:`MultiPass` with ``passes=3``."""
+
+    def __init__(self, model: nn.Module, init_scale: int | None = None,
+                 grow_above: float | None = GROW_ABOVE_PX) -> None:
+        super().__init__(model, 3, grow_above, init_scale)
 
 
 class AutoPasses(TwoPass):
