@@ -277,6 +277,24 @@ class MultiPass(TwoPass):
         return upsample_half_seed(d, h, w)
 
 
+    def reduced_seed(self, left: Tensor, right: Tensor, factor: float) -> Tensor:
+        """``(B, 1, H, W)`` px at full resolution from the pair reduced by ``factor`` (> 2: tiled prediction
+        of a pair whose half-size pass would not fit in memory, :class:`~frsnet.models.tiling.Tiled`).
+        The reduced pair runs as many passes as keep the first one where :meth:`passes_for` would have
+        it (``ceil(n − log2 factor)``, at least two), and its result is up-sampled (values × ``W / w``)."""
+        h, w = left.shape[-2:]
+        n = self.passes_for(h, w)
+        hs, ws = max(1, round(h / factor)), max(1, round(w / factor))
+        k = max(2, math.ceil(n - math.log2(factor) - 1e-9))
+        small = (MultiPass(self.model, k, None, self.init_scale) if k >= 3 else
+                 TwoPass(self.model, 2.0, self.init_scale)).eval()
+        views = [F.interpolate(x.float() / 255.0 if x.dtype == torch.uint8 else x.float(), size=(hs, ws),
+                               mode="bilinear", align_corners=False, antialias=True).clamp_(0, 1) for x in (left, right)]
+        with without_postprocessing(self.model):
+            d = small(*views).float()
+        return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
+
+
 class ThreePass(MultiPass):
     """Three passes (more on large pairs, :func:`passes_for_size`): :class:`MultiPass` with ``passes=3``."""
 
