@@ -127,13 +127,19 @@ def _tiny_net(monkeypatch):
 def test_predict_warns_on_swapped_views_and_not_otherwise(moto, monkeypatch):
     _tiny_net(monkeypatch)
     left, right = (x[:192, :288] for x in moto)
+    monkeypatch.setattr(frsnet.api, "_LAYOUT_CHECKED", False)  # a fresh process
     with pytest.warns(PairLayoutWarning, match="swapped"):
         disp = frsnet.predict(right, left, passes=1, hybrid=None)
     assert disp.shape == (192, 288)
     with warnings.catch_warnings():
         warnings.simplefilter("error", PairLayoutWarning)
-        frsnet.predict(left, right, passes=1, hybrid=None)
+        frsnet.predict(left, right, passes=1, hybrid=None, check_layout=True)
         frsnet.predict(right, left, passes=1, hybrid=None, check_layout=False)
+        frsnet.predict(right, left, passes=1, hybrid=None)  # "first": this process has checked already
+    with pytest.warns(PairLayoutWarning, match="swapped"):
+        frsnet.predict(right, left, passes=1, hybrid=None, check_layout=True)
+    with pytest.raises(ValueError, match="check_layout"):
+        frsnet.predict(left, right, passes=1, hybrid=None, check_layout="always")
 
 
 def test_cli_warns_for_the_first_pair_every_pair_or_none(moto, tmp_path, monkeypatch, capsys):

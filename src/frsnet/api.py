@@ -291,6 +291,9 @@ def _autocast(device: torch.device, precision: str):
     return torch.autocast(device_type=device.type, dtype=dtypes[precision])
 
 
+_LAYOUT_CHECKED = False
+"""Whether :func:`predict` has checked a pair's layout in this process (``check_layout="first"``)."""
+
 MIN_MATCH_SIDE = 8
 """A pair narrower or lower than this (px) has nothing to match: :func:`predict_arrays` returns zeros."""
 
@@ -391,7 +394,7 @@ def predict(
     hybrid: str | None = "auto",
     hybrid_max_disparity: float = 192.0,
     max_disp: float | None = None,
-    check_layout: bool = True,
+    check_layout: bool | str = "first",
 ):
     """Disparity of the left view of a rectified stereo pair.
 
@@ -447,9 +450,11 @@ def predict(
         max_disp: the largest disparity you expect, px at the prediction resolution (after
             ``max_side``): with ``passes=None`` it picks the passes (:func:`passes_for_max_disp`: one
             up to 64 px, else the default three).
-        check_layout: first match features between the views (:func:`frsnet.pair_check.check_pair`, tenths
+        check_layout: match features between the views first (:func:`frsnet.pair_check.check_pair`, tenths
             of a second) and warn with a :class:`~frsnet.pair_check.PairLayoutWarning` when they look
-            swapped or not rectified; the disparity is computed all the same.
+            swapped or not rectified; the disparity is computed all the same. ``"first"`` (default): on
+            the first call of the process only (a loop over a video pays it once); ``True``: every call;
+            ``False``: never.
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
@@ -466,9 +471,13 @@ def predict(
     right_f = as_float_rgb(right, "right", compact=True)
     if left_f.shape != right_f.shape:
         raise ValueError(f"left and right images differ in size: {left_f.shape[:2]} vs {right_f.shape[:2]}")
-    if check_layout:
+    if check_layout not in (True, False, "first"):
+        raise ValueError(f"check_layout must be True, False or 'first', got {check_layout!r}")
+    global _LAYOUT_CHECKED
+    if check_layout is True or (check_layout == "first" and not _LAYOUT_CHECKED):
         from .pair_check import PairLayoutWarning, check_pair
 
+        _LAYOUT_CHECKED = True
         message = check_pair(left_f, right_f).message()
         if message:
             import warnings
