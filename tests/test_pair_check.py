@@ -116,7 +116,9 @@ def test_inputs_float_grey_and_large_give_the_same_verdict(moto):
     with pytest.raises(ValueError, match="differ in size"):
         check_pair(left, right[:-1])
     flat = np.full_like(left, 128)
-    assert check_pair(flat, flat).inconclusive
+    assert check_pair(flat, flat + 1).inconclusive
+    same = check_pair(left, left.copy())
+    assert same.identical and not same.ok and "same image" in same.message()
 
 
 def _tiny_net(monkeypatch):
@@ -165,6 +167,7 @@ def test_cli_warns_for_the_first_pair_every_pair_or_none(moto, tmp_path, monkeyp
 
 @pytest.mark.parametrize("shape", [(40, 1, 3), (1, 1, 3), (63, 500, 3), (70, 70)])
 def test_tiny_images_are_inconclusive_not_an_error(shape):
-    a = np.random.default_rng(0).integers(0, 256, shape, dtype=np.uint8)
-    c = check_pair(a, a)
+    rng = np.random.default_rng(0)
+    a, b = (rng.integers(0, 256, shape, dtype=np.uint8) for _ in range(2))
+    c = check_pair(a, b)
     assert c.inconclusive and c.ok

@@ -6,7 +6,8 @@ commonest mistakes with one's own images break that silently — the map comes o
 error:
 
 * **swapped views**: the right image passed as the left; the matches move the other way, ``d < 0``;
-* **not rectified**: raw camera images (or views cropped differently); a point changes row, ``dy ≠ 0``.
+* **not rectified**: raw camera images (or views cropped differently); a point changes row, ``dy ≠ 0``;
+* **the same image twice** (checked first, exactly): every disparity is 0.
 
 :func:`check_pair` finds ORB corners in both images (grey, the longer side brought to at most
 ``work_side`` px), keeps the matches that pass Lowe's ratio test and are each other's best match, and
@@ -70,6 +71,7 @@ class PairCheck:
     negative_share: float
     swapped: bool
     unrectified: bool
+    identical: bool = False
 
     @property
     def inconclusive(self) -> bool:
@@ -79,10 +81,12 @@ class PairCheck:
     @property
     def ok(self) -> bool:
         """Nothing wrong was found (also when inconclusive)."""
-        return not (self.swapped or self.unrectified)
+        return not (self.swapped or self.unrectified or self.identical)
 
     def message(self) -> str | None:
         """One line for a warning, or ``None`` when the layout looks right (or nothing can be said)."""
+        if self.identical:
+            return "the two views are the same image: every disparity is 0; pass the right view second"
         if self.unrectified:
             return (f"the pair does not look rectified: the right view's rows are offset by {self.dy_median:+.1f} px "
                     f"(median of {self.matches} feature matches), {self.dy_tilt:.1f} px more on one side of the "
@@ -183,5 +187,7 @@ def check_pair(left: np.ndarray, right: np.ndarray, work_side: int = WORK_SIDE) 
     (module doc). Needs OpenCV (a core dependency)."""
     if np.shape(left)[:2] != np.shape(right)[:2]:
         raise ValueError(f"left and right images differ in size: {np.shape(left)[:2]} vs {np.shape(right)[:2]}")
+    if np.array_equal(left, right):  # the same file twice: no matcher can tell
+        return PairCheck(0, 0, 0.0, 0.0, 0.0, 0.0, False, False, identical=True)
     pl, pr, s = match_points(left, right, work_side)
     return layout(pl, pr, s)
