@@ -187,7 +187,7 @@ def check_pair(left: np.ndarray, right: np.ndarray, work_side: int = WORK_SIDE) 
     (module doc). Needs OpenCV (a core dependency)."""
     if np.shape(left)[:2] != np.shape(right)[:2]:
         raise ValueError(f"left and right images differ in size: {np.shape(left)[:2]} vs {np.shape(right)[:2]}")
-    if np.array_equal(left, right):  # the same file twice: no matcher can tell
+    if min(np.shape(left)[:2]) >= MIN_SIDE and np.array_equal(left, right):  # the same file twice
         return PairCheck(0, 0, 0.0, 0.0, 0.0, 0.0, False, False, identical=True)
     pl, pr, s = match_points(left, right, work_side)
     return layout(pl, pr, s)
