@@ -367,6 +367,9 @@ def test_max_disp_hint_picks_one_pass_up_to_the_trained_range():
     assert passes_for_max_disp(net, ONE_PASS_MAX_DISP) == 1 and passes_for_max_disp(net, 10.0) == 1
     assert passes_for_max_disp(net, ONE_PASS_MAX_DISP + 0.5) == DEFAULT_PASSES
     assert passes_for_max_disp(net, None) == DEFAULT_PASSES
+    # far beyond: enough passes that the first sees at most 64 px (4 up to 512, 5 up to 1024, at most 8)
+    for px, n in ((256.0, 3), (256.5, 4), (512.0, 4), (513.0, 5), (1024.0, 5), (1e6, 8)):
+        assert passes_for_max_disp(net, px) == max(n, DEFAULT_PASSES), px
     assert passes_for_max_disp(torch.nn.Conv2d(3, 1, 1), 500.0) == 1  # cannot be seeded: always one
     for bad in (0.0, -3.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="max_disp"):

@@ -171,14 +171,21 @@ def passes_for_max_disp(model: nn.Module, max_disp: float | None) -> int:
 
     One pass where ``max_disp <= ONE_PASS_MAX_DISP`` (within what one pass was trained to follow; on
     such scenes it is also the more accurate: devval ETH3D bad-3 2.2 % vs 3.2 % with two passes,
-    docs/predict.md), :func:`default_passes` above it (three since session 18), and when ``max_disp``
-    is None or the model cannot be seeded.
+    docs/predict.md), :func:`default_passes` above it (three since session 18) — or, beyond
+    ``4 × ONE_PASS_MAX_DISP``, as many as bring the first pass's disparities within it
+    (``1 + ceil(log2(max_disp / 64))``: 4 passes up to 512 px, 5 up to 1024) — and the default when
+    ``max_disp`` is None or the model cannot be seeded.
     """
     if max_disp is None or not hasattr(model, "reach"):
         return default_passes(model)
     if not (math.isfinite(max_disp) and max_disp > 0):
         raise ValueError(f"max_disp must be a positive number of px, got {max_disp}")
-    return 1 if max_disp <= ONE_PASS_MAX_DISP else default_passes(model)
+    if max_disp <= ONE_PASS_MAX_DISP:
+        return 1
+    default = default_passes(model)
+    if not isinstance(default, int):
+        return default
+    return min(MAX_PASSES, max(default, 1 + math.ceil(math.log2(max_disp / ONE_PASS_MAX_DISP) - 1e-9)))
 
 
 def default_passes(model: nn.Module) -> int | str:
