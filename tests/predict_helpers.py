@@ -1,6 +1,6 @@
 """What the ``frsnet predict`` tests share: a constant stand-in network and the fixture that puts it
-behind ``frsnet.api.load_model``, a random pair on disk, the in-process CLI call, and a tiny FRSNet that
-records what each of its calls was given."""
+behind ``frsnet.api.load_model``, a random pair on disk, the in-process CLI call, a tiny FRSNet that
+records what each of its calls was given, and a stand-in FRSNet that records the passes run on it."""
 from pathlib import Path
 
 import numpy as np
@@ -69,3 +69,24 @@ def recording_net(monkeypatch):
     net.forward = forward
     monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: net)
     return net, calls
+
+
+class PassRecorder(nn.Module):
+    """Stand-in FRSNet with FRSNet-AA's scales: records each call's (input size, seeded?); from zero it
+    returns 1 px, seeded the seed + 1 px."""
+
+    pad_multiple = 8
+    max_disparity = 100.0
+    scales = (24, 12, 6, 3)
+
+    def __init__(self):
+        super().__init__()
+        self.calls = []
+
+    def reach(self, init_scale=None):
+        return (-1.0, 1.0)
+
+    def forward(self, left, right, init_disp=None, init_scale=None):
+        self.calls.append((tuple(left.shape[-2:]), init_disp is not None))
+        b, _, h, w = left.shape
+        return torch.ones(b, 1, h, w) if init_disp is None else init_disp + 1.0

@@ -6,6 +6,7 @@ import torch.nn.functional as F
 import frsnet
 import frsnet.api  # the submodule by name: frsnet/__init__ does not import it
 from frsnet.models.passes import TwoPass
+from predict_helpers import PassRecorder
 from frsnet.models.presets import _TINY, build_frsnet_aa
 from frsnet.ops.cost_volume import hypotheses
 
@@ -134,50 +135,32 @@ def test_two_pass_is_the_two_calls():
         TwoPass(model, init_scale=7)
 
 
-def test_three_passes_are_two_passes_at_half_size_seeding_the_full_one():
-    from frsnet.models.passes import ThreePass
-
-    torch.manual_seed(0)
-    model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
-    with torch.no_grad():
-        model.refinement.stages[-1].final.bias.add_(5.0)
-    left, right = torch.rand(1, 3, 100, 130), torch.rand(1, 3, 100, 130)  # a quarter: 25 px >= the coarsest scale
-    tp = ThreePass(model, init_scale=12)
-    with torch.no_grad():
-        out = tp(left, right)
-        # the definition: pad to multiples of four times the pad multiple, halve, two passes there,
-        # up-sample exactly 2x (values x2), crop; then the seeded full-resolution pass
-        small, seed_of = _halved((left, right), 4 * model.pad_multiple)
-        seed = seed_of(TwoPass(model, factor=2, init_scale=12)(*small))
-        ref = model(left, right, init_disp=seed, init_scale=12)
-    assert float(ref.abs().mean()) > 1.0
-    torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-5)
-    assert tp.max_disparity == 4 * model.max_disparity
-    assert isinstance(frsnet.api.with_passes(model, 3), ThreePass)
-    with pytest.raises(ValueError, match="factor 2"):
-        frsnet.api.with_passes(model, 3, factor=3.0)
-
-
-def test_four_passes_are_three_passes_at_half_size_seeding_the_full_one():
+@pytest.mark.parametrize("n", [3, 4])
+def test_n_passes_are_n_minus_one_at_half_size_seeding_the_full_one(n):
     from frsnet.models.passes import MultiPass, ThreePass
 
     torch.manual_seed(0)
     model = frsnet.create_model("frsnet_aa_fast_tiny").eval()
     with torch.no_grad():
         model.refinement.stages[-1].final.bias.add_(5.0)
-    left, right = torch.rand(1, 3, 200, 260), torch.rand(1, 3, 200, 260)  # an eighth: 25 px >= the coarsest scale
-    mp = MultiPass(model, 4, grow_above=None, init_scale=12)
+    size = (100, 130) if n == 3 else (200, 260)  # the first pass at 1/2^(n-1): 25 px >= the coarsest scale
+    left, right = torch.rand(1, 3, *size), torch.rand(1, 3, *size)
+    net = ThreePass(model, init_scale=12) if n == 3 else MultiPass(model, n, grow_above=None, init_scale=12)
     with torch.no_grad():
-        out = mp(left, right)
-        # the definition, one level down: three passes on the pair padded to multiples of 4x the pad
-        # multiple and halved, up-sampled exactly 2x (values x2), cropped; then the seeded full pass
+        out = net(left, right)
+        # the definition: pad to multiples of four times the pad multiple, halve, n - 1 passes there,
+        # up-sample exactly 2x (values x2), crop; then the seeded full-resolution pass
         small, seed_of = _halved((left, right), 4 * model.pad_multiple)
-        seed = seed_of(ThreePass(model, init_scale=12, grow_above=None)(*small))
+        inner = TwoPass(model, factor=2, init_scale=12) if n == 3 else ThreePass(model, init_scale=12, grow_above=None)
+        seed = seed_of(inner(*small))
         ref = model(left, right, init_disp=seed, init_scale=12)
     assert float(ref.abs().mean()) > 1.0
     torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-5)
-    assert mp.max_disparity == 8 * model.max_disparity
-    assert isinstance(frsnet.api.with_passes(model, 4), MultiPass) and frsnet.api.with_passes(model, 4).passes == 4
+    assert net.max_disparity == 2 ** (n - 1) * model.max_disparity
+    built = frsnet.api.with_passes(model, n)
+    assert isinstance(built, ThreePass if n == 3 else MultiPass) and built.passes == n
+    with pytest.raises(ValueError, match="factor 2"):
+        frsnet.api.with_passes(model, n, factor=3.0)
     for bad in (0, 9, 2.5, True, "three"):
         with pytest.raises(ValueError, match="passes must be"):
             frsnet.api.with_passes(model, bad)
@@ -203,7 +186,7 @@ def test_three_passes_on_a_large_pair_run_more(grow_above, expected):
     about 1/2^(n-1) from zero, every later one seeded, the last at full size."""
     from frsnet.models.passes import ThreePass
 
-    model = _Calls().eval()
+    model = PassRecorder().eval()
     net = ThreePass(model, grow_above=grow_above)
     disp, seed = net.forward_with_seed(torch.rand(1, 3, 400, 480), torch.rand(1, 3, 400, 480))
     assert net.passes_for(400, 480) == len(model.calls) == expected
@@ -271,27 +254,6 @@ def test_sgbm_seed_runs_end_to_end():
     assert out.shape == (1, 1, 64, 128) and torch.isfinite(out).all()
 
 
-class _Calls(torch.nn.Module):
-    """Stand-in FRSNet with FRSNet-AA's scales: records each call's (input size, seeded?); from zero it
-    returns 1 px, seeded the seed + 1 px."""
-
-    pad_multiple = 8
-    max_disparity = 100.0
-    scales = (24, 12, 6, 3)
-
-    def __init__(self):
-        super().__init__()
-        self.calls = []
-
-    def reach(self, init_scale=None):
-        return (-1.0, 1.0)
-
-    def forward(self, left, right, init_disp=None, init_scale=None):
-        self.calls.append((tuple(left.shape[-2:]), init_disp is not None))
-        b, _, h, w = left.shape
-        return torch.ones(b, 1, h, w) if init_disp is None else init_disp + 1.0
-
-
 @pytest.mark.parametrize("size,passes", [((40, 60), 1), ((47, 300), 1), ((48, 60), 2), ((95, 300), 2),
                                          ((96, 100), 3), ((384, 96), 3)])
 def test_a_reduced_pass_runs_only_where_its_image_covers_the_coarsest_scale(size, passes):
@@ -301,11 +263,11 @@ def test_a_reduced_pass_runs_only_where_its_image_covers_the_coarsest_scale(size
     96 x 96 canvas of padding; test_bundled_model_finds_a_small_uniform_shift)."""
     from frsnet.models.passes import AutoPasses, ThreePass, passes_that_fit
 
-    assert passes_that_fit(_Calls(), *size, 3) == passes
-    assert passes_that_fit(_Calls(), *size, 2) == min(passes, 2)
+    assert passes_that_fit(PassRecorder(), *size, 3) == passes
+    assert passes_that_fit(PassRecorder(), *size, 2) == min(passes, 2)
     left, right = torch.rand(1, 3, *size), torch.rand(1, 3, *size)
     for wrapper, most in ((ThreePass, 3), (TwoPass, 2), (AutoPasses, 2)):
-        model = _Calls().eval()
+        model = PassRecorder().eval()
         net = wrapper(model)
         disp, seed = net.forward_with_seed(left, right)
         n = min(passes, most)
@@ -327,7 +289,7 @@ def test_an_exported_graph_keeps_every_pass(monkeypatch):
     from frsnet.models.passes import ThreePass
 
     monkeypatch.setattr(passes_mod, "is_tracing", lambda: True)
-    model = _Calls().eval()
+    model = PassRecorder().eval()
     ThreePass(model)(torch.rand(1, 3, 40, 60), torch.rand(1, 3, 40, 60))
     assert len(model.calls) == 3
 

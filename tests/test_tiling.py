@@ -15,6 +15,7 @@ from frsnet.models.passes import Seeded
 from frsnet.models.tiling import (DEFAULT_HALO, Budgeted, Tiled, TiledPredictionNotice, gradient_extent, plan_tiles,
                                   tile_size_for)
 from frsnet.ops.warp import warp
+from predict_helpers import PassRecorder
 
 
 class SmallFieldStereo(nn.Module):
@@ -191,34 +192,13 @@ def test_parse_size():
             memory.parse_size(bad)
 
 
-class _Recorder(nn.Module):
-    """Stand-in FRSNet (FRSNet-AA's scales): records each call's input size; from zero 1 px, seeded the
-    seed + 1 px (so the seed's history shows in its value)."""
-
-    pad_multiple = 8
-    max_disparity = 100.0
-    scales = (24, 12, 6, 3)
-
-    def __init__(self):
-        super().__init__()
-        self.calls = []
-
-    def reach(self, init_scale=None):
-        return (-1.0, 1.0)
-
-    def forward(self, left, right, init_disp=None, init_scale=None):
-        self.calls.append(tuple(left.shape[-2:]))
-        b, _, h, w = left.shape
-        return torch.ones(b, 1, h, w) if init_disp is None else init_disp + 1.0
-
-
 @pytest.mark.parametrize("grow_above, factor, k", [(None, 3.0, 2), (100, 3.0, 4), (100, 5.0, 3)])
 def test_a_reduced_first_pass_of_three_or_more_runs_its_own_passes(grow_above, factor, k):
     """Tiled with a first pass reduced by more than 2 (the half-size one would not fit): the reduced pair
     runs ceil(n - log2 factor) passes (at least two), as if the pyramid had started there."""
     from frsnet.models.passes import MultiPass, ThreePass, TwoPass
 
-    model = _Recorder().eval()
+    model = PassRecorder().eval()
     inner = ThreePass(model, grow_above=grow_above)
     left, right = torch.rand(1, 3, 400, 600), torch.rand(1, 3, 400, 600)
     n = inner.passes_for(400, 600)
@@ -231,5 +211,5 @@ def test_a_reduced_first_pass_of_three_or_more_runs_its_own_passes(grow_above, f
              for x in (left, right)]
     ref_net = MultiPass(model, k, None) if k >= 3 else TwoPass(model, 2.0)
     ref = F.interpolate(ref_net(*small), size=(400, 600), mode="bilinear", align_corners=False) * (600 / ws)
-    assert got_calls == model.calls and got_calls[-1] == (hs, ws)
+    assert got_calls == model.calls and got_calls[-1] == ((hs, ws), True)
     torch.testing.assert_close(seed, ref)
