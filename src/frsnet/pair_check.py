@@ -22,10 +22,11 @@ reads the layout from their displacements, in px of the input images:
     swapped:      among the rows, the share with dx < −1 px > swap_share   and   median(dx) < −1 px
 
 With fewer than ``min_matches`` matches (a textureless or tiny pair) nothing is claimed. The check
-costs tens of milliseconds (ORB at ≤ 1024 px) and never changes the prediction: ``frsnet predict``
-prints its verdict as a warning (``--no-pair-check`` skips it), :func:`frsnet.predict` raises a
-:class:`PairLayoutWarning` (``check_layout=False`` skips it). The thresholds were set once for every
-pair and validated on the 30 real devval pairs in order (no warning) and swapped (docs/predict.md).
+costs a few tenths of a second on one CPU core (ORB at ≤ 1024 px) and never changes the prediction:
+``frsnet predict`` prints its verdict for the first pair as a warning (``--pair-check all`` for every
+pair, ``none`` for none), :func:`frsnet.predict` raises a :class:`PairLayoutWarning` on the first call
+of a process (``check_layout``). The thresholds were set once for every pair and checked on the 30 real
+devval pairs as given (no warning), swapped, shifted and rotated (docs/predict.md).
 """
 from __future__ import annotations
 
