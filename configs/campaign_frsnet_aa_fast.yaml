@@ -142,6 +142,11 @@
 # (docs/model-card.md, session 28). runs/r32_e (frsnet_aa from its transplant, seed 59, "train.lr_mult={'*offset_mask*': 10}",
 # 201 steps): worse (step 200: 15.65 / 6.08 %). Next round: data.seed 60; a longer frsnet_aa leg at the plain rate
 # beside a plain frsnet_aa_fast leg.
+# Round 33 (session 29, seeds 60-61): runs/r33_a (frsnet_aa from its transplant at the plain rate, 400 steps: 15.25 /
+# 5.91 %) and runs/r33_b (street: 0.7, 838 steps: 15.44-15.97 / 5.80-6.04 %); every file worse than the start on both,
+# not bundled (docs/model-card.md, session 29). Eleven scored legs since round 29 have not moved Middlebury and KITTI
+# together: the synthetic fine-tuning has converged here. Next round: data.seed 62; only a change of signal (real
+# pairs without ground truth, a GPU's longer legs) is left to try.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -151,7 +156,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 60             # a fresh seed per round: rounds 1-32 used 0-59 (round 30: 55, round 31: 56, round 32: 57-59)
+  seed: 62             # a fresh seed per round: rounds 1-33 used 0-61 (round 31: 56, round 32: 57-59, round 33: 60-61)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
@@ -190,5 +195,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r33
+out_dir: runs/campaign_r34
 resume: auto
