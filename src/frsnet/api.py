@@ -18,7 +18,7 @@ from torch import nn
 from .models.confidence import WithConfidence
 from .models.hybrid import AUTO_MAX_PIXELS, HYBRIDS, resolve_hybrid
 from .models.passes import ONE_PASS_MAX_DISP  # noqa: F401  (re-exported: the --max-disp threshold)
-from .registry import DEFAULT_MODEL, DEFAULT_PASSES  # noqa: E402  (one definition for API, CLI and demo)
+from .registry import DEFAULT_MODEL, DEFAULT_PASSES, MAX_PASSES  # noqa: E402  (one definition for API, CLI and demo)
 
 from . import memory
 from .memory import (FIXED_BYTES, FULL_RES_BYTES_PER_PIXEL, MIN_TILE_PIXELS,  # noqa: F401 (re-exported)
@@ -216,9 +216,6 @@ def with_passes(model: nn.Module, passes: int | str = 1, factor: float = 2.0,
         return ThreePass(model, init_scale=init_scale) if passes == 3 else MultiPass(model, passes, init_scale=init_scale)
     return TwoPass(model, factor=factor, init_scale=init_scale)
 
-
-MAX_PASSES = 8
-"""The most passes :func:`with_passes` builds (the first at 1/128 of the size)."""
 
 
 def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0,

@@ -20,6 +20,9 @@ Session 18 made it three (:class:`~frsnet.models.passes.ThreePass`): devval Midd
 (:func:`~frsnet.models.passes.passes_for_size`; Motorcycle up-sampled to 2964 px: EPE 11.2 -> 7.8 px
 with a fourth). Exported graphs run two (:func:`frsnet.cli.common.graph_passes`)."""
 
+MAX_PASSES = 8
+"""The most passes ``--passes`` and :func:`frsnet.api.with_passes` take (the first at 1/128 of the size)."""
+
 _BUILDERS: dict[str, Callable[..., nn.Module]] = {}
 _TEST_ONLY: set[str] = set()
 

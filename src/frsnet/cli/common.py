@@ -58,13 +58,15 @@ def add_resize_options(parser: argparse.ArgumentParser) -> None:
 
 
 def passes_arg(value: str) -> int | str:
-    """``--passes`` values: ``1`` ... ``8`` or ``auto`` (argparse type)."""
+    """``--passes`` values: ``1`` ... :data:`~frsnet.registry.MAX_PASSES` or ``auto`` (argparse type)."""
+    from frsnet.registry import MAX_PASSES
+
     v = str(value).strip().lower()
-    if v in tuple(str(i) for i in range(1, 9)):
+    if v in tuple(str(i) for i in range(1, MAX_PASSES + 1)):
         return int(v)
     if v == "auto":
         return "auto"
-    raise argparse.ArgumentTypeError(f"invalid choice: {value!r} (choose 1 ... 8 or auto)")
+    raise argparse.ArgumentTypeError(f"invalid choice: {value!r} (choose 1 ... {MAX_PASSES} or auto)")
 
 
 def graph_passes(passes: int | str | None) -> int:

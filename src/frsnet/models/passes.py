@@ -190,19 +190,40 @@ class TwoPass(Seeded):
         up-sampled exactly 2x: no sub-pixel stretch of the seed for odd sizes, and the same
         computation in convolutions that an exported graph runs (docs/deploy.md).
         """
+        if self.factor != 2.0:
+            return reduced_pass(self.model, self.model, left, right, self.factor)
         h, w = left.shape[-2:]
         # one view at a time: a uint8 view's float copy (tiled prediction of huge images) is transient
         views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
         with without_postprocessing(self.model):  # the seed is resized to a coarse grid anyway
-            if self.factor == 2.0:
-                m = int(getattr(self.model, "pad_multiple", 1))
-                d = self.model(*(half_view(x, m) for x in views)).float()
-                return upsample_half_seed(d, h, w)
-            hs, ws = max(1, round(h / self.factor)), max(1, round(w / self.factor))
-            small = [F.interpolate(x, size=(hs, ws), mode="bilinear", align_corners=False,
-                                   antialias=True).clamp_(0, 1) for x in views]
-            d = self.model(*small).float()
-        return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
+            m = int(getattr(self.model, "pad_multiple", 1))
+            d = self.model(*(half_view(x, m) for x in views)).float()
+        return upsample_half_seed(d, h, w)
+
+    def reduced_seed(self, left: Tensor, right: Tensor, factor: float) -> Tensor:
+        """``(B, 1, H, W)`` px at full resolution from one pass on the pair reduced by ``factor`` (tiled
+        prediction of a pair whose own first pass would not fit in memory, :class:`~frsnet.models.tiling.Tiled`)."""
+        return TwoPass(self.model, factor, self.init_scale).seed(left, right)
+
+
+def reduced_pass(net: nn.Module, model: nn.Module, left: Tensor, right: Tensor, factor: float) -> Tensor:
+    """``net`` (the FRSNet ``model`` or a passes wrapper around it) on ``left, right (B, 3, H, W)`` reduced
+    by ``factor`` (antialiased bilinear), ``model``'s final steps off → ``(B, 1, H, W)`` px at full
+    resolution (bilinear, values × ``W / w``)."""
+    h, w = left.shape[-2:]
+    hs, ws = max(1, round(h / factor)), max(1, round(w / factor))
+    small = [F.interpolate(x.float() / 255.0 if x.dtype == torch.uint8 else x.float(), size=(hs, ws),
+                           mode="bilinear", align_corners=False, antialias=True).clamp_(0, 1) for x in (left, right)]
+    with without_postprocessing(model):  # the seed is resized to a coarse grid anyway
+        d = net(*small).float()
+    return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
+
+
+def passes_wrapper(model: nn.Module, passes: int, init_scale: int | None = None) -> nn.Module:
+    """Exactly ``passes`` (≥ 2) passes of ``model`` at factor 2: a :class:`MultiPass` without growth, or
+    a :class:`TwoPass` for two (eval mode)."""
+    net = MultiPass(model, passes, None, init_scale) if passes >= 3 else TwoPass(model, 2.0, init_scale)
+    return net.eval()
 
 
 GROW_ABOVE_PX = 1536
@@ -269,30 +290,18 @@ class MultiPass(TwoPass):
             return super().seed(left, right)
         m = int(getattr(self.model, "pad_multiple", 1))
         views = (x.float() / 255.0 if x.dtype == torch.uint8 else x.float() for x in (left, right))
-        # the half-size pair runs exactly n - 1 passes (it is what decided them)
-        half = (MultiPass(self.model, n - 1, None, self.init_scale) if n > 3 else
-                TwoPass(self.model, 2.0, self.init_scale)).eval()
+        half = passes_wrapper(self.model, n - 1, self.init_scale)  # exactly n - 1: this pair decided them
         with without_postprocessing(self.model):  # the seed is resized to a coarse grid anyway
             d = half(*(half_view(x, 2 * m) for x in views)).float()
         return upsample_half_seed(d, h, w)
 
-
     def reduced_seed(self, left: Tensor, right: Tensor, factor: float) -> Tensor:
-        """``(B, 1, H, W)`` px at full resolution from the pair reduced by ``factor`` (> 2: tiled prediction
-        of a pair whose half-size pass would not fit in memory, :class:`~frsnet.models.tiling.Tiled`).
-        The reduced pair runs as many passes as keep the first one where :meth:`passes_for` would have
-        it (``ceil(n − log2 factor)``, at least two), and its result is up-sampled (values × ``W / w``)."""
-        h, w = left.shape[-2:]
-        n = self.passes_for(h, w)
-        hs, ws = max(1, round(h / factor)), max(1, round(w / factor))
-        k = max(2, math.ceil(n - math.log2(factor) - 1e-9))
-        small = (MultiPass(self.model, k, None, self.init_scale) if k >= 3 else
-                 TwoPass(self.model, 2.0, self.init_scale)).eval()
-        views = [F.interpolate(x.float() / 255.0 if x.dtype == torch.uint8 else x.float(), size=(hs, ws),
-                               mode="bilinear", align_corners=False, antialias=True).clamp_(0, 1) for x in (left, right)]
-        with without_postprocessing(self.model):
-            d = small(*views).float()
-        return F.interpolate(d, size=(h, w), mode="bilinear", align_corners=False).mul_(w / ws)
+        """As :meth:`TwoPass.reduced_seed`, but for ``factor`` > 2 the reduced pair runs as many passes as
+        keep the first one where :meth:`passes_for` would have it (``ceil(n − log2 factor)``, at least two)."""
+        if factor <= self.factor:
+            return super().reduced_seed(left, right, factor)
+        k = max(2, math.ceil(self.passes_for(*left.shape[-2:]) - math.log2(factor) - 1e-9))
+        return reduced_pass(passes_wrapper(self.model, k, self.init_scale), self.model, left, right, factor)
 
 
 class ThreePass(MultiPass):

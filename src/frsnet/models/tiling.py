@@ -39,7 +39,7 @@ from torch import Tensor, nn
 
 from frsnet import memory
 
-from .passes import MultiPass, Seeded, TwoPass
+from .passes import Seeded, TwoPass
 
 DEFAULT_HALO = 256
 """Rows/columns (px of the prediction resolution) each tile's window adds around its core: the
@@ -134,8 +134,8 @@ class Tiled(nn.Module):
         halo: px around each core (default :data:`DEFAULT_HALO`).
         window_pixels: the largest window (px) when ``tile`` is None.
         seed_factor: for a TwoPass, the down-scaling of the whole-image first pass (default its own);
-            larger when the first pass alone would not fit (three passes or more then run on the pair
-            reduced by it, :meth:`~frsnet.models.passes.MultiPass.reduced_seed`).
+            larger when the first pass alone would not fit (the wrapper's ``reduced_seed``: three passes
+            or more then run their own passes on the reduced pair).
 
     Forward: ``left, right (B, 3, H, W)`` (uint8, or float in [0, 1]) → ``(B, 1, H, W)`` px.
     ``last_tiles`` holds the plan of the last call.
@@ -164,10 +164,8 @@ class Tiled(nn.Module):
         """Whole-image seed ``(B, 1, H, W)`` px (None for one pass)."""
         if not isinstance(self.inner, Seeded):
             return None
-        if isinstance(self.inner, MultiPass) and self.seed_factor and self.seed_factor > self.inner.factor:
-            return self.inner.reduced_seed(left, right, self.seed_factor)  # the reduced pair's own passes
         if isinstance(self.inner, TwoPass) and self.seed_factor and self.seed_factor != self.inner.factor:
-            return TwoPass(self.model, self.seed_factor, self.init_scale).seed(left, right)
+            return self.inner.reduced_seed(left, right, self.seed_factor)
         return self.inner.seed(left, right)
 
     def reach(self) -> float:
