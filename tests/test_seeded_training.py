@@ -161,6 +161,101 @@ def test_two_pass_loss_halves_supervises_and_seeds_like_inference():
     assert torch.allclose(preds[-1].disp, 20.0 * left.mean(1, keepdim=True) + 0.5 * ref_seed, atol=1e-5)
 
 
+class _ScaledSpy(_SpyNet):
+    """The spy with what the inference wrappers ask of an FRSNet: its scales, and in eval mode the
+    final map only (as the FRSNet returns)."""
+
+    scales = (4, 1)
+    max_disparity = 64.0
+
+    def reach(self, init_scale=None):
+        return (-1.0, 1.0)
+
+    def forward(self, left, right, init_disp=None, init_scale=None):
+        preds = super().forward(left, right, init_disp, init_scale)
+        return preds if self.training else preds[-1].disp
+
+
+@pytest.mark.parametrize("passes", [3, 4])
+def test_multi_pass_loss_runs_the_passes_inference_runs(passes):
+    """The batch's passes see the views and seeds MultiPass gives them at inference, and their
+    result is MultiPass's."""
+    from frsnet.models.passes import MultiPass
+    from frsnet.train.seeding import multi_pass_loss
+
+    torch.manual_seed(5)
+    b, h, w = 2, 44, 60  # not a multiple of the padding at any level
+    left, right = torch.rand(b, 3, h, w), torch.rand(b, 3, h, w)
+    gt = torch.rand(b, 1, h, w) * 30.0
+    net, loss_fn = _ScaledSpy().train(), MultiScaleLoss({}, max_disp=64.0, gt_resize="area")
+    _, preds = multi_pass_loss(net, left, right, gt, None, loss_fn, init_scale=4, passes=passes,
+                               pad_multiple=net.pad_multiple)
+    train_calls, net.calls = net.calls, []
+    ref = MultiPass(net.eval(), passes, grow_above=None, init_scale=4)(left, right)
+    assert len(train_calls) == len(net.calls) == passes
+    for (l1, r1, s1, c1), (l2, r2, s2, c2) in zip(train_calls, net.calls):
+        assert torch.equal(l1, l2) and torch.equal(r1, r2) and c1 == c2
+        assert (s1 is None and s2 is None) or torch.allclose(s1, s2, atol=1e-5)
+    assert torch.allclose(preds[-1].disp, ref, atol=1e-5)
+
+
+def test_multi_pass_loss_weights_every_pass_at_its_own_size():
+    """Three passes: the loss is ``full + w * (half + w * quarter)``, each against the ground truth
+    halved as often as its views (explicit 2x2 block means); two passes equal two_pass_loss."""
+    from frsnet.models.frsnet import Prediction
+    from frsnet.train.seeding import multi_pass_loss, two_pass_loss
+
+    torch.manual_seed(6)
+    b, h, w = 1, 32, 48  # multiples of 4 * pad_multiple = 16: no padding at any level
+    left, right = torch.rand(b, 3, h, w), torch.rand(b, 3, h, w)
+    gt = torch.rand(b, 1, h, w) * 30.0
+    net, loss_fn = _SpyNet(), MultiScaleLoss({}, max_disp=64.0, gt_resize="area")
+    total, _ = multi_pass_loss(net, left, right, gt, None, loss_fn, init_scale=4, passes=3, pass1_weight=0.6,
+                               pad_multiple=net.pad_multiple)
+    calls = net.calls
+
+    def halve(x):
+        out = torch.zeros(b, 1, x.shape[-2] // 2, x.shape[-1] // 2)
+        for y in range(out.shape[-2]):
+            for xx in range(out.shape[-1]):
+                out[..., y, xx] = x[..., 2 * y : 2 * y + 2, 2 * xx : 2 * xx + 2].flatten(2).mean(2) / 2.0
+        return out
+
+    gts = [halve(halve(gt)), halve(gt), gt]
+    losses = []
+    for (l, _, s, _), g in zip(calls, gts):
+        d = 20.0 * l.mean(1, keepdim=True) + (0.0 if s is None else 0.5 * s)
+        p = [Prediction(torch.nn.functional.avg_pool2d(d, 4, 4, ceil_mode=True) / 4.0, 4, "head", "head@4"),
+             Prediction(d, 1, "refine", "refine@1")]
+        losses.append(loss_fn(p, g, None)[0])
+    assert [tuple(c[0].shape[-2:]) for c in calls] == [(8, 12), (16, 24), (32, 48)]
+    assert torch.allclose(total, losses[2] + 0.6 * (losses[1] + 0.6 * losses[0]), rtol=1e-5)
+    net.calls = []
+    a, _ = multi_pass_loss(net, left, right, gt, None, loss_fn, 4, passes=2, pass1_weight=0.6, pad_multiple=4)
+    c, _ = two_pass_loss(net, left, right, gt, None, loss_fn, 4, pass1_weight=0.6, pad_multiple=4)
+    assert torch.equal(a, c)
+
+
+def test_trainer_runs_multi_pass_batches(tmp_path, monkeypatch):
+    import frsnet.train.seeding as S
+
+    seen = []
+    real = S.multi_pass_loss
+
+    def spy(*a, **k):
+        seen.append(a[7] if len(a) > 7 else k["passes"])
+        return real(*a, **k)
+
+    monkeypatch.setattr(S, "multi_pass_loss", spy)
+    cfg = load_config(TINY, [f"out_dir={tmp_path}", "train.steps=2", "train.checkpoint_every=100", "data.length=8",
+                             "val.every=0", "seeding.prob=1", "seeding.source=multi_pass", "seeding.passes=3",
+                             "data.size=[96,192]"])
+    summary = T.train(cfg)
+    assert summary["step"] == 2 and seen == [3, 2, 1] * 2  # each batch: 3 passes, recursively
+    losses = [float(r["loss"]) for r in _rows(tmp_path / "train.csv")]
+    assert len(losses) == 2 and all(torch.isfinite(torch.tensor(losses)))
+
+
 def test_trainer_runs_two_pass_batches(tmp_path, monkeypatch):
     import frsnet.train.seeding as S
 
@@ -181,7 +276,7 @@ def test_trainer_runs_two_pass_batches(tmp_path, monkeypatch):
     assert len(losses) == 3 and all(torch.isfinite(torch.tensor(losses)))
 
 
-@pytest.mark.parametrize("bad", ["seeding.source=sgbm", "seeding.pass1_weight=-1"])
+@pytest.mark.parametrize("bad", ["seeding.source=sgbm", "seeding.pass1_weight=-1", "seeding.passes=1"])
 def test_bad_two_pass_seeding_config_is_refused(tmp_path, bad):
     with pytest.raises(ValueError, match="seeding"):
         load_config(TINY, [f"out_dir={tmp_path}", bad])

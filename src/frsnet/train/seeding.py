@@ -31,6 +31,13 @@ the network predicts it from zero and is supervised there against the halved gro
 ``init_scale`` (:func:`two_pass_loss`). The first pass sees disparities half as large, so pairs up to
 twice the one-pass reach train both passes without pushing the heads to their positive end (the
 campaign's round-9 finding: one-pass pairs beyond ~64 px teach a positive bias).
+
+``source: multi_pass`` trains inference's default three passes (``passes: 3``; any number ≥ 2) the
+same way, recursively (:func:`multi_pass_loss`): the batch at half size runs ``passes − 1`` passes,
+every one supervised at its own size, and the last of them seeds the full-size pass. Its views are
+padded and halved exactly as :class:`~frsnet.models.passes.MultiPass` does (multiples of four times
+the pad multiple at the outer levels, twice at the innermost two), so with ``passes: 2`` it is
+``two_pass`` exactly.
 """
 from __future__ import annotations
 
@@ -48,9 +55,10 @@ DEFAULTS = {
     "holes": 3,           # largest number of rectangles with a constant random disparity
     "source": "corrupt",  # "corrupt": the corrupted ground truth above; "two_pass": the network's own
                           # half-size pass, as inference's two passes (two_pass_loss)
-    "pass1_weight": 1.0,  # two_pass: weight of the half-size pass's loss beside the full-size one's
+    "pass1_weight": 1.0,  # two_pass / multi_pass: weight of the reduced passes' loss beside the full-size one's
+    "passes": 3,          # multi_pass: the passes of a batch (two_pass: always 2)
 }
-SOURCES = ("corrupt", "two_pass")
+SOURCES = ("corrupt", "two_pass", "multi_pass")
 
 
 def seeded_draw(seed: int, step: int, prob: float) -> torch.Generator | None:
@@ -137,19 +145,39 @@ def two_pass_loss(model, left: Tensor, right: Tensor, gt: Tensor, valid: Tensor 
         (:func:`~frsnet.train.loss.resize_ground_truth`), i.e. in px of the half-size views; its
         result seeds the second pass without a gradient (inference's seed is a constant too).
     """
+    return multi_pass_loss(model, left, right, gt, valid, loss_fn, init_scale, 2, pass1_weight, pad_multiple)
+
+
+def multi_pass_loss(model, left: Tensor, right: Tensor, gt: Tensor, valid: Tensor | None, loss_fn,
+                    init_scale: int, passes: int = 3, pass1_weight: float = 1.0, pad_multiple: int = 1):
+    """The training loss of inference's ``passes`` passes (factor 2 each; :class:`~frsnet.models.passes.MultiPass`).
+
+    Args: as :func:`two_pass_loss`; ``passes`` ≥ 1 (1: the network once from zero).
+
+    Returns:
+        ``(loss, preds)``: ``loss_full + pass1_weight * loss_half`` where ``loss_half`` is this same loss
+        of ``passes − 1`` passes on the halved batch (ground truth padded invalid and halved, px of
+        the half-size views), and the full-size pass's Predictions; each seed is detached.
+    """
     from frsnet.models.passes import half_view, upsample_half_seed
     from frsnet.train.loss import resize_ground_truth, valid_mask
 
+    if int(passes) != passes or passes < 1:
+        raise ValueError(f"passes must be a positive integer, got {passes!r}")
+    if passes == 1:
+        preds = model(left, right)
+        return loss_fn(preds, gt, valid)[0], preds
     h, w = left.shape[-2:]
-    small_l, small_r = half_view(left, pad_multiple), half_view(right, pad_multiple)
-    preds1 = model(small_l, small_r)
+    m = int(pad_multiple) * (2 if passes >= 3 else 1)  # as MultiPass.seed / TwoPass.seed pad
+    small_l, small_r = half_view(left, m), half_view(right, m)
     mask = valid_mask(gt, valid, loss_fn.max_disp)
     mode = loss_fn.resize_mode(mask)
     ph, pw = 2 * small_l.shape[-2] - h, 2 * small_l.shape[-1] - w
     gt_p = F.pad(gt.float(), (0, pw, 0, ph))
     mask_p = F.pad(mask, (0, pw, 0, ph), value=False)
     gt_half, mask_half = resize_ground_truth(gt_p, mask_p, 2, mode)
-    loss1, _ = loss_fn(preds1, gt_half, mask_half)
+    loss1, preds1 = multi_pass_loss(model, small_l, small_r, gt_half, mask_half, loss_fn, init_scale,
+                                    passes - 1, pass1_weight, pad_multiple)
     seed = upsample_half_seed(preds1[-1].disp.detach().float(), h, w).clamp_(min=0.0)
     preds2 = model(left, right, init_disp=seed, init_scale=init_scale)
     loss2, _ = loss_fn(preds2, gt, valid, allow_missing=True)
@@ -177,6 +205,9 @@ def check_config(sec: dict) -> None:
     pw = sec.get("pass1_weight")
     if isinstance(pw, bool) or not isinstance(pw, (int, float)) or not pw >= 0:
         raise ValueError(f"seeding.pass1_weight must be a number >= 0, got {pw!r}")
+    n = sec.get("passes")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+        raise ValueError(f"seeding.passes must be an integer >= 2, got {n!r}")
     s = sec.get("init_scale")
     if s is not None and (isinstance(s, bool) or not isinstance(s, int) or s < 1):
         raise ValueError(f"seeding.init_scale must be an iCFR scale (a positive integer) or null, got {s!r}")

@@ -148,7 +148,11 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
     seeding = dict(cfg["seeding"])
     seed_prob = float(seeding.pop("prob"))
     seed_scale = seeding.pop("init_scale")
-    two_pass = seeding.pop("source") == "two_pass"  # else corrupted-GT seeds drawn with `seeding`
+    source = seeding.pop("source")
+    n_passes = int(seeding.pop("passes"))  # multi_pass only: two_pass always runs 2
+    if source == "two_pass":
+        n_passes = 2
+    two_pass = source in ("two_pass", "multi_pass")  # else corrupted-GT seeds drawn with `seeding`
     pass1_weight = float(seeding.pop("pass1_weight"))
     if seed_prob > 0:
         if not hasattr(model, "reach"):
@@ -327,9 +331,12 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
             sync = contextlib.nullcontext() if last_micro or not hasattr(ddp_model, "no_sync") else ddp_model.no_sync()
             with sync:
                 with _autocast(device, amp_dtype):
-                    if seeded and two_pass:  # the loss of both passes (frsnet.train.seeding.two_pass_loss)
+                    if seeded and two_pass and n_passes == 2:  # both passes' loss (S.two_pass_loss)
                         loss, preds = S.two_pass_loss(ddp_model, left, right, gt, valid, loss_fn, seed_scale,
                                                       pass1_weight, int(getattr(model, "pad_multiple", 1)))
+                    elif seeded and two_pass:  # every pass's loss (S.multi_pass_loss)
+                        loss, preds = S.multi_pass_loss(ddp_model, left, right, gt, valid, loss_fn, seed_scale,
+                                                        n_passes, pass1_weight, int(getattr(model, "pad_multiple", 1)))
                     elif seeded:
                         init = S.corrupt_seed(gt, valid, gen, max_disp, **seeding)
                         preds = ddp_model(left, right, init_disp=init, init_scale=seed_scale)
