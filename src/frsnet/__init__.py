@@ -28,4 +28,12 @@ def check_pair(left, right):
     return _check_pair(left, right)
 
 
-__all__ = ["create_model", "list_models", "register_model", "predict", "check_pair", "__version__"]
+def rectifier(calibration, unit: str | None = None, alpha: float = 0.0):
+    """Rectify raw views of a calibrated rig: ``frsnet.rectifier("stereo.yml", unit="mm")(left, right)``;
+    see :class:`frsnet.rectify.Rectifier` (OpenCV stereoCalibrate files, ROS camera_info pairs)."""
+    from .rectify import Rectifier
+
+    return Rectifier(calibration, unit, alpha)
+
+
+__all__ = ["create_model", "list_models", "register_model", "predict", "check_pair", "rectifier", "__version__"]

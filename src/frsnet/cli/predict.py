@@ -68,8 +68,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "predict",
         help="disparity / depth / point cloud for stereo pairs",
-        description="Predict disparity for rectified stereo pairs: LEFT RIGHT image files, two "
-        "directories paired by sorted file name, or one text file of 'left right' lines.",
+        description="Predict disparity for rectified stereo pairs (or raw ones with --rectify): LEFT RIGHT "
+        "image files, two directories paired by sorted file name, or one text file of 'left right' lines.",
     )
     p.add_argument("left", metavar="LEFT", help="left image, directory of left images, or a pair-list file")
     p.add_argument("right", metavar="RIGHT", nargs="?", help="right image or directory (omit for a pair list)")
@@ -86,8 +86,14 @@ def add_parser(sub) -> None:
                    help="Middlebury calib.txt, KITTI calibration file, the right camera's ROS camera_info YAML, or "
                         "an OpenCV FileStorage file with P1/P2 or Q (instead of --focal/--baseline)")
     g.add_argument("--calib-unit", default=None, choices=["m", "cm", "mm"],
-                   help="the baseline's unit in an OpenCV --calib file (that of the calibration target; required "
-                        "there, the other formats state theirs)")
+                   help="the baseline's unit in an OpenCV --calib or --rectify file (that of the calibration "
+                        "target; required there for depth, the other formats state theirs)")
+    g.add_argument("--rectify", nargs="+", default=None, metavar="FILE",
+                   help="the pairs are raw camera images: rectify them first with the rig's calibration, an OpenCV "
+                        "file of cv2.stereoCalibrate (M1 D1 M2 D2 R T; stereo_calib's intrinsics.yml and "
+                        "extrinsics.yml), or the left and the right camera's ROS camera_info YAML; writes "
+                        "NAME_left_rect.png, the view the disparity belongs to, and depth from the rectified "
+                        "cameras (frsnet/rectify.py)")
     g.add_argument("--ply", action="store_true", help="also write a coloured point cloud NAME_cloud.ply")
     c = p.add_argument_group("confidence (docs/confidence.md)")
     c.add_argument("--confidence", action="store_true",
@@ -152,6 +158,7 @@ from .predict_io import (  # noqa: E402  (the pieces the command is made of)
     output_paths,
     prepare_output_dir,
     prepare_output_dir_no_clean,
+    rectifier_for,
     write_outputs,
 )
 
@@ -220,6 +227,13 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
         raise PairError(str(exc)) from None
     if lim.shape != rim.shape:
         raise PairError(f"{right}: size differs from the left image {left}")
+    if getattr(args, "rectifier", None) is not None:
+        from frsnet.rectify import RectifyError
+
+        try:
+            lim, rim = args.rectifier(lim, rim)
+        except RectifyError as exc:
+            raise PairError(f"{left}: {exc}") from None
     if args.pair_check == "all" or (args.pair_check == "first" and not getattr(args, "pair_checked", False)):
         _warn_layout(lim, rim, left)
         args.pair_checked = True
@@ -309,8 +323,9 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     device = resolve_device(args.device)
     if info.enabled and device.type == "cuda":
         device = torch.device("cuda", info.local_rank)  # one device per rank
-    depth_src = _depth_source(args)
     pairs = collect_pairs(args.left, args.right)
+    args.rectifier, args.rectified_depth = rectifier_for(args, pairs)
+    depth_src = _depth_source(args)
     names = output_names([lp for lp, _ in pairs])
     batch = len(pairs) > 1 or info.enabled
     out = Path(args.output)

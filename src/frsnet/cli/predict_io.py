@@ -124,10 +124,41 @@ def _remove_if_empty(path: Path) -> None:
         pass
 
 
+def rectifier_for(args, pairs):
+    """``(rectifier, depth)``: the :class:`~frsnet.rectify.Rectifier` of ``--rectify`` and the depth
+    calibration of the rectified cameras (``None``, ``None`` without it; depth ``None`` for an OpenCV
+    file without ``--calib-unit``). Both are worked out here for the first pair's size, so a
+    calibration that does not fit fails before any work."""
+    if getattr(args, "rectify", None) is None:
+        return None, None
+    from frsnet.io.images import ImageReadError, image_size
+    from frsnet.rectify import Rectifier, RectifyError
+
+    if len(args.rectify) > 2:
+        raise CLIError(f"--rectify takes one or two calibration files, got {len(args.rectify)}")
+    if args.calib is not None or args.focal is not None or args.baseline is not None:
+        raise CLIError("--rectify gives depth from the rectified cameras: leave out --calib / --focal / --baseline")
+    depth = None
+    try:
+        rect = Rectifier(args.rectify, getattr(args, "calib_unit", None))
+        if pairs:
+            h, w = image_size(pairs[0][0])
+            depth = rect.depth_calibration(w, h)
+    except RectifyError as exc:
+        raise CLIError(f"--rectify: {exc}") from None
+    except ImageReadError:  # reported with the pair, as without --rectify
+        pass
+    return rect, depth
+
+
 def _depth_source(args):
     """``None`` or a dict with focal, baseline (m), doffs and optional cx, cy, fy."""
     from frsnet.io.calib import CalibError, read_calib
 
+    if getattr(args, "rectifier", None) is not None:  # rectifier_for refused --calib / --focal beside it
+        if args.rectified_depth is None and args.ply:
+            raise CLIError("--ply needs depth: with an OpenCV --rectify file, give --calib-unit")
+        return args.rectified_depth
     if args.calib is not None:
         if args.focal is not None or args.baseline is not None:
             raise CLIError("give either --calib or --focal/--baseline, not both")
@@ -149,6 +180,8 @@ def _depth_source(args):
 def output_paths(out: Path, name: str, args, depth_src) -> list[Path]:
     """Every file one pair writes, in the order :func:`write_outputs` publishes them."""
     suffixes = ["_disp.png", "_disp.pfm", "_disp_color.png"] + (["_disp.npy"] if args.npy else [])
+    if getattr(args, "rectifier", None) is not None:
+        suffixes += ["_left_rect.png"]
     if args.confidence:
         suffixes += ["_conf.png", "_conf.pfm"]
     if depth_src is not None:
@@ -162,7 +195,7 @@ def check_destinations(out: Path, todo, args, depth_src) -> None:
 
     dests = [p for _lp, _rp, name in todo for p in output_paths(out, name, args, depth_src)]
     inputs = [p for lp, rp, _name in todo for p in (lp, rp)]
-    inputs += [args.calib, args.left if args.right is None else None]
+    inputs += [args.calib, args.left if args.right is None else None, *(getattr(args, "rectify", None) or [])]
     w = resolve_weights(args.weights)
     inputs.append(w if w not in (None, "default") else None)
     refuse_overwriting_inputs(dests, inputs, hint="choose another -o folder")
@@ -199,6 +232,9 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src, conf=No
         info.add_text("frsnet.colormap", "ember")
         info.add_text("frsnet.range_px", f"0 {vmax:.6g}")  # 0 0 = no pixel had a disparity
         Image.fromarray(color).save(staged.stage(out / f"{name}_disp_color.png"), format="PNG", pnginfo=info)
+        if getattr(args, "rectifier", None) is not None:  # the rectified left view: what the disparity is of
+            rgb = left_rgb if left_rgb.dtype == np.uint8 else np.round(np.clip(left_rgb, 0, 1) * 255).astype(np.uint8)
+            Image.fromarray(rgb).save(staged.stage(out / f"{name}_left_rect.png"), format="PNG")
         if args.npy:
             with open(staged.stage(out / f"{name}_disp.npy"), "wb") as f:
                 np.save(f, disp.astype(np.float32, copy=False))
