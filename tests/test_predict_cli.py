@@ -403,3 +403,41 @@ def test_default_hybrid_is_gated_for_an_frsnet_on_a_cpu_and_steps_aside_for_a_co
     rc, so, se = run_cli([lp, rp, "-o", tmp_path / "conf", "--npy", "--confidence", "--device", "cpu"], capsys)
     assert rc == 0 and "--hybrid" not in so, se
     np.testing.assert_array_equal(np.load(tmp_path / "conf" / "scene_l_disp.npy"), maps["none"])
+
+
+class _ViewSpy(torch.nn.Module):
+    """Stand-in network: keeps the views it was given (``(B, 3, H, W)`` in [0, 1]); 4 px everywhere."""
+
+    def __init__(self):
+        super().__init__()
+        self.w = torch.nn.Parameter(torch.ones(()))
+        self.views = []
+
+    def forward(self, left, right):
+        self.views.append((left.clone(), right.clone()))
+        return self.w * torch.full((left.shape[0], 1, *left.shape[-2:]), 4.0)
+
+
+def test_side_by_side_images_are_split_into_their_views(tmp_path, capsys, monkeypatch):
+    spy = _ViewSpy()
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: spy.eval())
+    rng = np.random.default_rng(0)
+    folder = tmp_path / "sbs"
+    folder.mkdir()
+    frames = []
+    for i, width in enumerate((60, 61)):  # an odd width: the middle column belongs to neither view
+        img = rng.integers(0, 256, (40, width, 3), dtype=np.uint8)
+        Image.fromarray(img).save(folder / f"frame{i}.png")
+        frames.append(img)
+    rc, out, err = run_cli([folder, "-o", tmp_path / "out", "--side-by-side", "--pair-check", "none"], capsys)
+    assert rc == 0, err
+    assert sorted(p.name for p in (tmp_path / "out").glob("*_disp.pfm")) == ["frame0_disp.pfm", "frame1_disp.pfm"]
+    assert read_pfm(tmp_path / "out" / "frame1_disp.pfm").shape == (40, 30)
+    for img, (left, right) in zip(frames, spy.views):
+        w = img.shape[1]
+        as_tensor = lambda a: torch.from_numpy(a.astype(np.float32) / 255.0).permute(2, 0, 1)[None]  # noqa: E731
+        assert torch.allclose(left, as_tensor(img[:, :30]), atol=1e-6)
+        assert torch.allclose(right, as_tensor(img[:, w - 30:]), atol=1e-6)
+    one = folder / "frame0.png"
+    rc, _, err = run_cli([one, one, "-o", tmp_path / "bad", "--side-by-side"], capsys)
+    assert rc == 2 and "--side-by-side takes one image" in err and not (tmp_path / "bad").exists()

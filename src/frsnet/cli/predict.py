@@ -2,7 +2,9 @@
 
 Inputs: ``LEFT RIGHT`` image files (one pair), two directories (paired by sorted file name), or a
 single text file of ``left right`` lines (relative paths are relative to that file; ``#`` starts a
-comment; quote paths containing spaces). Outputs per pair, named after the left image ``NAME``:
+comment; quote paths containing spaces); with ``--side-by-side`` one image (or a folder of images)
+holding both views side by side. Raw camera pairs are rectified first with ``--rectify``
+(:mod:`frsnet.rectify`). Outputs per pair, named after the left image ``NAME``:
 
     NAME_disp.png        16-bit PNG, KITTI convention (value = disparity * 256, 0 = invalid)
     NAME_disp.pfm        float32 PFM disparity in px
@@ -13,6 +15,7 @@ comment; quote paths containing spaces). Outputs per pair, named after the left 
     NAME_cloud.ply       coloured binary PLY point cloud in metres (with --ply)
     NAME_conf.png        16-bit PNG confidence (value = confidence * 65535; with --confidence)
     NAME_conf.pfm        float32 PFM confidence in [0, 1] (with --confidence)
+    NAME_left_rect.png   the rectified left view the disparity belongs to (with --rectify)
 
 ``--min-confidence T`` sets the disparity of pixels whose confidence is below ``T`` to 0 (= invalid) in
 every output (disparity, colour preview, depth, point cloud); docs/confidence.md says what the
@@ -108,6 +111,9 @@ def add_parser(sub) -> None:
                         "(docs/confidence.md)")
     c.add_argument("--min-confidence", type=float, default=None, metavar="T",
                    help="mark pixels with confidence below T (in [0, 1]) invalid (0) in every output")
+    p.add_argument("--side-by-side", action="store_true",
+                   help="each image holds both views, the left one in its left half (USB stereo cameras, ZED): "
+                        "LEFT is one such image or a folder of them, no RIGHT")
     p.add_argument("--pair-check", default="first", choices=["first", "all", "none"],
                    help="warn when a pair looks swapped or not rectified (feature matches, tenths of a second a "
                         "pair; frsnet/pair_check.py): for the first pair (default), every pair, or none")
@@ -159,6 +165,8 @@ from .predict_io import (  # noqa: E402  (the pieces the command is made of)
     prepare_output_dir,
     prepare_output_dir_no_clean,
     rectifier_for,
+    split_side_by_side,
+    view_size,
     write_outputs,
 )
 
@@ -173,14 +181,14 @@ def shard(items: list, rank: int, world_size: int) -> list:
 
 
 # ------------------------------------------------------------------------------------ run
-def _precheck(left: Path, right: Path, max_side, device, max_memory=None) -> int:
+def _precheck(left: Path, right: Path, max_side, device, max_memory=None, side_by_side=False) -> int:
     """Cheap checks from the headers only: readable, same size, fits in memory (tiled if need be).
     Returns the network's memory budget for the pair (bytes)."""
     from frsnet.api import InsufficientMemoryError, check_memory
-    from frsnet.io.images import ImageReadError, image_size
+    from frsnet.io.images import ImageReadError
 
     try:
-        lsize, rsize = image_size(left), image_size(right)
+        lsize, rsize = view_size(left, side_by_side), view_size(right, side_by_side)
     except ImageReadError as exc:
         raise PairError(str(exc)) from None
     if lsize != rsize:
@@ -208,23 +216,28 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
     from frsnet.api import predict_arrays
     from frsnet.io.images import ImageReadError, read_image
 
-    budget = _precheck(left, right, args.max_side, device, args.max_memory_bytes)
+    sbs = getattr(args, "side_by_side", False)
+    budget = _precheck(left, right, args.max_side, device, args.max_memory_bytes, sbs)
     if args.budgeted is not None:
         args.budgeted.budget = budget
     else:  # baselines and --sequence run whole
         from frsnet.api import InsufficientMemoryError, check_whole
-        from frsnet.io.images import image_size
 
         try:
-            check_whole(*image_size(left), args.max_side, budget, str(left))
+            check_whole(*view_size(left, sbs), args.max_side, budget, str(left))
         except InsufficientMemoryError as exc:
             raise PairError(str(exc)) from None
     # FRSNet takes images as decoded (uint8 for 8-bit files: a quarter of float32, the same values)
     compact = args.budgeted is not None
     try:
-        lim, rim = read_image(left, compact), read_image(right, compact)
+        if sbs:
+            lim, rim = split_side_by_side(read_image(left, compact))
+        else:
+            lim, rim = read_image(left, compact), read_image(right, compact)
     except ImageReadError as exc:
         raise PairError(str(exc)) from None
+    except ValueError as exc:  # a side-by-side image one column wide
+        raise PairError(f"{left}: {exc}") from None
     if lim.shape != rim.shape:
         raise PairError(f"{right}: size differs from the left image {left}")
     if getattr(args, "rectifier", None) is not None:
@@ -323,7 +336,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     device = resolve_device(args.device)
     if info.enabled and device.type == "cuda":
         device = torch.device("cuda", info.local_rank)  # one device per rank
-    pairs = collect_pairs(args.left, args.right)
+    pairs = collect_pairs(args.left, args.right, args.side_by_side)
     args.rectifier, args.rectified_depth = rectifier_for(args, pairs)
     depth_src = _depth_source(args)
     names = output_names([lp for lp, _ in pairs])
@@ -335,7 +348,7 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
     todo = []
     for (lp, rp), name in zip(pairs, names):
         try:
-            _precheck(lp, rp, args.max_side, device, args.max_memory_bytes)
+            _precheck(lp, rp, args.max_side, device, args.max_memory_bytes, args.side_by_side)
             todo.append((lp, rp, name))
         except PairError as exc:
             if not (batch and args.keep_going):

@@ -38,11 +38,23 @@ def _read_pair_list(path: Path) -> list[tuple[Path, Path]]:
     return pairs
 
 
-def collect_pairs(left: str, right: str | None) -> list[tuple[Path, Path]]:
-    """The ``(left, right)`` image paths a command line names (see the module doc)."""
+def collect_pairs(left: str, right: str | None, side_by_side: bool = False) -> list[tuple[Path, Path]]:
+    """The ``(left, right)`` image paths a command line names (see the module doc); with
+    ``side_by_side`` each image (LEFT, or every image of the folder LEFT) is a pair: ``(path, path)``."""
     from frsnet.io.images import list_images
 
     lp = Path(left)
+    if side_by_side:
+        if right is not None:
+            raise CLIError("--side-by-side takes one image or one folder of images (each holds both views)")
+        if lp.is_dir():
+            images = list_images(lp)
+            if not images:
+                raise CLIError(f"{lp}: no images found (png, jpg, ppm, pgm, tif, bmp)")
+            return [(p, p) for p in images]
+        if not lp.exists():
+            raise CLIError(f"{lp}: no such file")
+        return [(lp, lp)]
     if right is None:
         if lp.is_dir():
             raise CLIError(f"{lp}: is a directory; give the RIGHT directory too")
@@ -66,6 +78,24 @@ def collect_pairs(left: str, right: str | None) -> list[tuple[Path, Path]]:
             raise CLIError(f"{lp} has {len(lefts)} images but {rp} has {len(rights)}; pairs are matched by sorted name")
         return list(zip(lefts, rights))
     return [(lp, rp)]
+
+
+def view_size(path: Path, side_by_side: bool = False) -> tuple[int, int]:
+    """``(height, width)`` of one view of the image file ``path`` (from its header): the image's, or
+    with ``side_by_side`` that of its left half (:func:`split_side_by_side`)."""
+    from frsnet.io.images import image_size
+
+    h, w = image_size(path)
+    return (h, w // 2) if side_by_side else (h, w)
+
+
+def split_side_by_side(image):
+    """``(H, W[, C])`` holding the left view in its left half and the right view in its right half →
+    ``(left, right)``, each ``(H, W // 2[, C])`` (an odd width's middle column belongs to neither)."""
+    w = image.shape[1]
+    if w < 2:
+        raise ValueError(f"a side-by-side image needs at least 2 columns, got {w}")
+    return image[:, : w // 2].copy(), image[:, w - w // 2 :].copy()
 
 
 def output_names(lefts: list[Path]) -> list[str]:
@@ -131,7 +161,7 @@ def rectifier_for(args, pairs):
     calibration that does not fit fails before any work."""
     if getattr(args, "rectify", None) is None:
         return None, None
-    from frsnet.io.images import ImageReadError, image_size
+    from frsnet.io.images import ImageReadError
     from frsnet.rectify import Rectifier, RectifyError
 
     if len(args.rectify) > 2:
@@ -142,7 +172,7 @@ def rectifier_for(args, pairs):
     try:
         rect = Rectifier(args.rectify, getattr(args, "calib_unit", None))
         if pairs:
-            h, w = image_size(pairs[0][0])
+            h, w = view_size(pairs[0][0], getattr(args, "side_by_side", False))
             depth = rect.depth_calibration(w, h)
     except RectifyError as exc:
         raise CLIError(f"--rectify: {exc}") from None
