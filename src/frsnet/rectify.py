@@ -274,6 +274,8 @@ class Rectifier:
     calibration's size, same dtype as given (uint8, uint16 or float32).
     """
 
+    moves_left = True  # both views are resampled: frsnet predict writes the rectified left view
+
     def __init__(self, rig, unit: str | None = None, alpha: float = 0.0) -> None:
         self.rig = rig if isinstance(rig, StereoRig) else read_rig(rig, unit)
         if not 0.0 <= float(alpha) <= 1.0:

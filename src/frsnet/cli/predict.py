@@ -96,7 +96,8 @@ def add_parser(sub) -> None:
                         "file of cv2.stereoCalibrate (M1 D1 M2 D2 R T; stereo_calib's intrinsics.yml and "
                         "extrinsics.yml), or the left and the right camera's ROS camera_info YAML; writes "
                         "NAME_left_rect.png, the view the disparity belongs to, and depth from the rectified "
-                        "cameras (frsnet/rectify.py)")
+                        "cameras (frsnet/rectify.py). 'auto': no calibration, the right view's rows aligned to "
+                        "the left's from feature matches (shift, roll, zoom; frsnet/row_align.py)")
     g.add_argument("--ply", action="store_true", help="also write a coloured point cloud NAME_cloud.ply")
     c = p.add_argument_group("confidence (docs/confidence.md)")
     c.add_argument("--confidence", action="store_true",
@@ -247,6 +248,10 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
             lim, rim = args.rectifier(lim, rim)
         except RectifyError as exc:
             raise PairError(f"{left}: {exc}") from None
+        fit = getattr(args.rectifier, "last", None)  # --rectify auto: say what it did, for the first pair
+        if fit is not None and not getattr(args, "alignment_reported", False):
+            print(f"frsnet: note: {left}: {fit.message()}", file=sys.stderr)
+            args.alignment_reported = True
     if args.pair_check == "all" or (args.pair_check == "first" and not getattr(args, "pair_checked", False)):
         _warn_layout(lim, rim, left)
         args.pair_checked = True

@@ -161,6 +161,10 @@ def rectifier_for(args, pairs):
     calibration that does not fit fails before any work."""
     if getattr(args, "rectify", None) is None:
         return None, None
+    if args.rectify == ["auto"]:  # no calibration: the right view's rows aligned to the left's
+        from frsnet.row_align import RowAligner
+
+        return RowAligner(), None
     from frsnet.io.images import ImageReadError
     from frsnet.rectify import Rectifier, RectifyError
 
@@ -185,7 +189,7 @@ def _depth_source(args):
     """``None`` or a dict with focal, baseline (m), doffs and optional cx, cy, fy."""
     from frsnet.io.calib import CalibError, read_calib
 
-    if getattr(args, "rectifier", None) is not None:  # rectifier_for refused --calib / --focal beside it
+    if getattr(getattr(args, "rectifier", None), "moves_left", False):  # rectifier_for refused --calib / --focal
         if args.rectified_depth is None and args.ply:
             raise CLIError("--ply needs depth: with an OpenCV --rectify file, give --calib-unit")
         return args.rectified_depth
@@ -210,7 +214,7 @@ def _depth_source(args):
 def output_paths(out: Path, name: str, args, depth_src) -> list[Path]:
     """Every file one pair writes, in the order :func:`write_outputs` publishes them."""
     suffixes = ["_disp.png", "_disp.pfm", "_disp_color.png"] + (["_disp.npy"] if args.npy else [])
-    if getattr(args, "rectifier", None) is not None:
+    if getattr(getattr(args, "rectifier", None), "moves_left", False):
         suffixes += ["_left_rect.png"]
     if args.confidence:
         suffixes += ["_conf.png", "_conf.pfm"]
@@ -225,7 +229,8 @@ def check_destinations(out: Path, todo, args, depth_src) -> None:
 
     dests = [p for _lp, _rp, name in todo for p in output_paths(out, name, args, depth_src)]
     inputs = [p for lp, rp, _name in todo for p in (lp, rp)]
-    inputs += [args.calib, args.left if args.right is None else None, *(getattr(args, "rectify", None) or [])]
+    rect_files = [p for p in (getattr(args, "rectify", None) or []) if p != "auto"]
+    inputs += [args.calib, args.left if args.right is None and not getattr(args, "side_by_side", False) else None, *rect_files]
     w = resolve_weights(args.weights)
     inputs.append(w if w not in (None, "default") else None)
     refuse_overwriting_inputs(dests, inputs, hint="choose another -o folder")
@@ -262,7 +267,7 @@ def write_outputs(out: Path, name: str, disp, left_rgb, args, depth_src, conf=No
         info.add_text("frsnet.colormap", "ember")
         info.add_text("frsnet.range_px", f"0 {vmax:.6g}")  # 0 0 = no pixel had a disparity
         Image.fromarray(color).save(staged.stage(out / f"{name}_disp_color.png"), format="PNG", pnginfo=info)
-        if getattr(args, "rectifier", None) is not None:  # the rectified left view: what the disparity is of
+        if getattr(getattr(args, "rectifier", None), "moves_left", False):  # the rectified left view (the map's)
             rgb = left_rgb if left_rgb.dtype == np.uint8 else np.round(np.clip(left_rgb, 0, 1) * 255).astype(np.uint8)
             Image.fromarray(rgb).save(staged.stage(out / f"{name}_left_rect.png"), format="PNG")
         if args.npy:

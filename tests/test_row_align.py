@@ -1,0 +1,96 @@
+"""Aligning the right view's rows without a calibration (frsnet/row_align.py, ``--rectify auto``)."""
+import math
+
+import numpy as np
+import pytest
+
+cv2 = pytest.importorskip("cv2")
+
+from frsnet.row_align import MIN_INLIERS, RowAligner, RowAlignment, align_rows, fit_rows  # noqa: E402
+from predict_helpers import fake_model  # noqa: E402,F401  (a fixture)
+
+
+def _motorcycle():
+    from skimage.data import stereo_motorcycle
+
+    left, right, _ = stereo_motorcycle()
+    return np.ascontiguousarray(left), np.ascontiguousarray(right)
+
+
+def test_the_matrix_is_the_similarity_written_out():
+    fit = RowAlignment(shift=1.7, angle=0.6, scale=1.003, matches=0, inliers=0, before=0, after=0, applied=True)
+    w, h = 101, 60
+    m = fit.matrix(w, h)
+    cx, cy, b, s = 50.0, 29.5, math.radians(0.6), 1.003
+    rng = np.random.default_rng(0)
+    for x, y in rng.uniform(0, 100, (10, 2)):
+        ref = (cx + s * (x - cx) - b * (y - cy), cy + b * (x - cx) + s * (y - cy) + 1.7)
+        np.testing.assert_allclose(m @ np.array([x, y, 1.0]), ref, atol=1e-12)
+
+
+def test_the_fit_recovers_exact_rows_among_outliers():
+    """Matches that a known (a, b, c) puts on their rows, a quarter replaced by random ones: RANSAC + least
+    squares gives (a, b, c) back and marks exactly the exact matches as inliers."""
+    rng = np.random.default_rng(1)
+    w, h, n = 640, 480, 400
+    a, b, c = -2.2, 0.011, -0.004
+    pr = rng.uniform([0, 0], [w, h], (n, 2))
+    yl = pr[:, 1] + a + b * (pr[:, 0] - (w - 1) / 2) + c * (pr[:, 1] - (h - 1) / 2)
+    pl = np.stack([pr[:, 0] + rng.uniform(0, 50, n), yl], 1)
+    bad = rng.random(n) < 0.25
+    pl[bad, 1] = rng.uniform(0, h, bad.sum())
+    p, inl = fit_rows(pl, pr, w, h, tol=0.5)
+    np.testing.assert_allclose(p, [a, b, c], atol=1e-9)
+    far = np.abs(pl[:, 1] - yl) > 0.5
+    assert not inl[far].any() and inl[~bad].all()
+    p0, inl0 = fit_rows(pl[:2], pr[:2], w, h)
+    assert not p0.any() and not inl0.any()
+
+
+def test_a_turned_shifted_zoomed_right_view_is_put_back_on_its_rows():
+    from frsnet.pair_check import check_pair
+
+    left, right = _motorcycle()
+    h, w = left.shape[:2]
+    same, fit = align_rows(left, right)  # a rectified pair: left alone
+    assert same is right and not fit.applied and fit.inliers >= MIN_INLIERS and fit.before < 0.5
+    spoil = RowAlignment(shift=2.5, angle=0.8, scale=1.004, matches=0, inliers=0, before=0, after=0, applied=True)
+    bent = cv2.warpAffine(right, spoil.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    assert check_pair(left, bent).unrectified
+    fixed, fit = align_rows(left, bent)
+    assert fit.applied and fit.after < 0.5 < fit.before
+    # the correction composed with the spoiling is close to the identity: every pixel within 0.5 px
+    full = lambda m: np.vstack([m, [0, 0, 1]])  # noqa: E731
+    both = full(fit.matrix(w, h)) @ full(spoil.matrix(w, h))
+    corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float)
+    assert np.abs(corners @ both.T - corners)[:, :2].max() < 0.5
+    inner = (slice(30, -30), slice(30, -30))
+    err = np.abs(fixed[inner].astype(float) - right[inner]).mean()
+    assert err < 0.3 * np.abs(bent[inner].astype(float) - right[inner]).mean()
+    assert check_pair(left, fixed).ok
+    out_l, out_r = RowAligner()(left, bent)
+    assert out_l is left and np.array_equal(out_r, fixed)
+
+
+def test_blank_views_are_left_alone():
+    blank = np.full((80, 120, 3), 128, np.uint8)
+    out, fit = align_rows(blank, blank.copy())
+    assert not fit.applied and fit.inliers == 0 and "too few" in fit.message()
+
+
+def test_predict_cli_rectify_auto(tmp_path, fake_model, capsys):
+    from PIL import Image
+
+    from predict_helpers import run_cli
+
+    left, right = _motorcycle()
+    h, w = left.shape[:2]
+    spoil = RowAlignment(shift=-2.0, angle=-0.6, scale=1.0, matches=0, inliers=0, before=0, after=0, applied=True)
+    bent = cv2.warpAffine(right, spoil.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    lp, rp = tmp_path / "m_l.png", tmp_path / "m_r.png"
+    Image.fromarray(left).save(lp)
+    Image.fromarray(bent).save(rp)
+    rc, _, err = run_cli([lp, rp, "-o", tmp_path / "out", "--rectify", "auto", "--focal", "700", "--baseline", "0.2"],
+                         capsys)
+    assert rc == 0 and "aligned the right view's rows" in err and "does not look rectified" not in err, err
+    assert (tmp_path / "out" / "m_l_depth.pfm").exists() and not (tmp_path / "out" / "m_l_left_rect.png").exists()
