@@ -43,6 +43,11 @@ def test_the_fit_recovers_exact_rows_among_outliers():
     np.testing.assert_allclose(p, [a, b, c], atol=1e-9)
     far = np.abs(pl[:, 1] - yl) > 0.5
     assert not inl[far].any() and inl[~bad].all()
+    yl2 = pr[:, 1] + a + b * (pr[:, 0] - (w - 1) / 2)  # no zoom: the default two-parameter fit
+    pl2 = np.stack([pl[:, 0], np.where(bad, pl[:, 1], yl2)], 1)
+    p2, inl2 = fit_rows(pl2, pr, w, h, tol=0.5, scale=False)
+    np.testing.assert_allclose(p2, [a, b, 0.0], atol=1e-9)
+    assert inl2[~bad].all()
     p0, inl0 = fit_rows(pl[:2], pr[:2], w, h)
     assert not p0.any() and not inl0.any()
 
@@ -54,7 +59,8 @@ def test_a_turned_shifted_zoomed_right_view_is_put_back_on_its_rows():
     h, w = left.shape[:2]
     same, fit = align_rows(left, right)  # a rectified pair: left alone
     assert same is right and not fit.applied and fit.inliers >= MIN_INLIERS and fit.before < 0.5
-    spoil = RowAlignment(shift=2.5, angle=0.8, scale=1.004, matches=0, inliers=0, before=0, after=0, applied=True)
+    assert "left as given" in fit.message()
+    spoil = RowAlignment(shift=2.5, angle=0.8, scale=1.0, matches=0, inliers=0, before=0, after=0, applied=True)
     bent = cv2.warpAffine(right, spoil.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     assert check_pair(left, bent).unrectified
     fixed, fit = align_rows(left, bent)
@@ -63,13 +69,31 @@ def test_a_turned_shifted_zoomed_right_view_is_put_back_on_its_rows():
     full = lambda m: np.vstack([m, [0, 0, 1]])  # noqa: E731
     both = full(fit.matrix(w, h)) @ full(spoil.matrix(w, h))
     corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], float)
-    assert np.abs(corners @ both.T - corners)[:, :2].max() < 0.5
+    assert np.abs(corners @ both.T - corners)[:, :2].max() < 0.3
     inner = (slice(30, -30), slice(30, -30))
     err = np.abs(fixed[inner].astype(float) - right[inner]).mean()
     assert err < 0.3 * np.abs(bent[inner].astype(float) - right[inner]).mean()
     assert check_pair(left, fixed).ok
     out_l, out_r = RowAligner()(left, bent)
     assert out_l is left and np.array_equal(out_r, fixed)
+
+
+def test_lucas_kanade_puts_the_matches_on_the_true_sub_pixel_shift():
+    """A view moved by a known sub-pixel (dx, dy): ORB's matches are off by its grid, the refined ones
+    within 0.05 px of the true shift."""
+    from frsnet.pair_check import match_points
+    from frsnet.row_align import refine_matches
+
+    left, _ = _motorcycle()
+    h, w = left.shape[:2]
+    moved = cv2.warpAffine(left, np.float32([[1, 0, -7.3], [0, 1, 0.6]]), (w, h), flags=cv2.INTER_CUBIC,
+                           borderMode=cv2.BORDER_REPLICATE)
+    pl, pr, s = match_points(left, moved)
+    ql, qr = refine_matches(left, moved, pl, pr)
+    assert s == 1.0 and len(ql) > 0.5 * len(pl)
+    d = qr - ql
+    assert np.abs(np.median(d, 0) - [-7.3, 0.6]).max() < 0.05 and np.quantile(np.abs(d[:, 1] - 0.6), 0.9) < 0.1
+    assert np.quantile(np.abs((pr - pl)[:, 1] - 0.6), 0.9) > 0.2  # ORB's own are coarser
 
 
 def test_blank_views_are_left_alone():
@@ -85,7 +109,7 @@ def test_predict_cli_rectify_auto(tmp_path, fake_model, capsys):
 
     left, right = _motorcycle()
     h, w = left.shape[:2]
-    spoil = RowAlignment(shift=-2.0, angle=-0.6, scale=1.0, matches=0, inliers=0, before=0, after=0, applied=True)
+    spoil = RowAlignment(shift=-2.5, angle=-0.6, scale=1.0, matches=0, inliers=0, before=0, after=0, applied=True)
     bent = cv2.warpAffine(right, spoil.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     lp, rp = tmp_path / "m_l.png", tmp_path / "m_r.png"
     Image.fromarray(left).save(lp)

@@ -1,21 +1,25 @@
 """Align the right view's rows to the left's without a calibration (``frsnet predict --rectify auto``).
 
 A pair from two cameras that were meant to be parallel but are not quite (a home-made rig, a bumped
-mount, two phones) has rows that drift apart: the right view a little lower, turned a little, or
-zoomed a little. Without the rig's calibration (:mod:`frsnet.rectify`) the pair cannot be rectified
-properly, but those three errors can be undone on the right view alone from feature matches, and the
-left view — the one the disparity belongs to — stays exactly as given.
+mount, two phones) has rows that drift apart: the right view a little lower or turned a little.
+Without the rig's calibration (:mod:`frsnet.rectify`) the pair cannot be rectified properly, but those
+errors can be undone on the right view alone from feature matches, and the left view — the one the
+disparity belongs to — stays exactly as given.
 
 Model: the right view is corrected by a similarity about the image centre ``(cx, cy) = ((W−1)/2,
-(H−1)/2)`` with a rotation ``b`` (radians, small), a scale ``1 + c`` and a vertical shift ``a`` (px):
+(H−1)/2)`` with a rotation ``b`` (radians, small), a vertical shift ``a`` (px) and, if asked for, a
+scale ``1 + c`` (a zoom difference; ``c = 0`` by default):
 
     x' = cx + (1 + c)(x − cx) − b (y − cy)
     y' = cy + b (x − cx) + (1 + c)(y − cy) + a
 
 so that a match ``(x_l, y_l) ↔ (x_r, y_r)`` lands on its row: ``y_l − y_r = a + b (x_r − cx) + c (y_r − cy)``,
-linear in ``(a, b, c)``. The matches are :func:`frsnet.pair_check.match_points`' ORB matches; the fit is
-RANSAC over three-match samples (inliers within ``tol`` px) and a least-squares fit on the inliers.
-There is no horizontal shift: the disparity keeps its zero. What it cannot undo: lens distortion, the
+linear in ``(a, b, c)``. The matches are :func:`frsnet.pair_check.match_points`' ORB matches, each
+right position refined by Lucas–Kanade tracking (:func:`refine_matches`: ORB's corners sit on its
+pyramid's grid); the fit is RANSAC over minimal samples (inliers within ``tol`` px) and a
+least-squares fit on the inliers. It is applied only to a pair the pair check calls not rectified
+(its rule: median row offset or its tilt beyond 1.5 px, or under half the matches on one row), so a
+rectified pair is never resampled. There is no horizontal shift: the disparity keeps its zero. What it cannot undo: lens distortion, the
 keystone of a camera pitched or yawed by more than a few degrees, a baseline that is not horizontal —
 those need the calibration.
 """
@@ -34,9 +38,9 @@ class RowAlignment:
     """A fitted correction of the right view (the module doc's ``a``, ``b``, ``c``) and its support.
 
     ``shift``: px at the input resolution; ``angle``: degrees; ``scale``: ``1 + c``; ``matches`` /
-    ``inliers``: ORB matches used / on their row after the correction; ``before`` / ``after``: median
-    ``|y_l − y_r|`` of the inliers (px) without and with it; ``applied``: whether it changes the view
-    (enough inliers and some pixel moves by at least ``min_move`` px)."""
+    ``inliers``: ORB matches / refined matches on their row after the correction; ``before`` / ``after``:
+    median ``|y_l − y_r|`` of the inliers (px) without and with it; ``applied``: whether it changes the
+    view (the pair check calls the pair not rectified, and enough inliers)."""
 
     shift: float
     angle: float
@@ -55,34 +59,35 @@ class RowAlignment:
 
     def message(self) -> str:
         if not self.applied:
-            return (f"rows already aligned (median offset {self.before:.2f} px over {self.inliers} matches)"
+            return (f"rows already aligned, the right view left as given ({self.inliers} matches)"
                     if self.inliers >= MIN_INLIERS else f"too few feature matches to align the rows ({self.inliers})")
         return (f"aligned the right view's rows: shifted {self.shift:+.2f} px, turned {self.angle:+.3f} deg, "
                 f"scaled {self.scale:.4f} (median row offset {self.before:.2f} -> {self.after:.2f} px, "
                 f"{self.inliers} of {self.matches} matches)")
 
 
-def _design(pr: np.ndarray, cx: float, cy: float) -> np.ndarray:
-    return np.stack([np.ones(len(pr)), pr[:, 0] - cx, pr[:, 1] - cy], 1)
+def _design(pr: np.ndarray, cx: float, cy: float, scale: bool = True) -> np.ndarray:
+    cols = [np.ones(len(pr)), pr[:, 0] - cx] + ([pr[:, 1] - cy] if scale else [])
+    return np.stack(cols, 1)
 
 
 def fit_rows(pl: np.ndarray, pr: np.ndarray, width: int, height: int, tol: float = 1.0, iters: int = 300,
-             seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+             seed: int = 0, scale: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """``(a, b, c)`` and the inlier mask for matches ``pl, pr (N, 2)`` ``(x, y)`` px of views ``width x height``.
 
     RANSAC: ``iters`` random three-match samples (a generator seeded with ``seed``: the same pair
     gives the same fit), the one with most matches within ``tol`` px of their row wins, then least
     squares on those. Fewer than three matches: zeros and no inliers."""
-    n = len(pl)
-    if n < 3:
+    n, k = len(pl), 3 if scale else 2
+    if n < k:
         return np.zeros(3), np.zeros(n, bool)
     cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
-    a = _design(pr.astype(np.float64), cx, cy)
+    a = _design(pr.astype(np.float64), cx, cy, scale)
     y = pl[:, 1].astype(np.float64) - pr[:, 1]
     rng = np.random.default_rng(seed)
-    best, best_count = np.zeros(3), -1
+    best, best_count = np.zeros(k), -1
     for _ in range(iters):
-        pick = rng.choice(n, 3, replace=False)
+        pick = rng.choice(n, k, replace=False)
         try:
             p = np.linalg.solve(a[pick], y[pick])
         except np.linalg.LinAlgError:
@@ -91,44 +96,69 @@ def fit_rows(pl: np.ndarray, pr: np.ndarray, width: int, height: int, tol: float
         if count > best_count:
             best, best_count = p, count
     inl = np.abs(a @ best - y) <= tol
-    if inl.sum() >= 3:
+    if inl.sum() >= k:
         best = np.linalg.lstsq(a[inl], y[inl], rcond=None)[0]
         inl = np.abs(a @ best - y) <= tol
-    return best, inl
+    return (best if scale else np.append(best, 0.0)), inl
 
 
-def align_rows(left: np.ndarray, right: np.ndarray, min_move: float = 0.25) -> tuple[np.ndarray, RowAlignment]:
-    """``left, right`` ``(H, W[, C])`` (uint8, uint16 or float) → ``(right_aligned, RowAlignment)``.
-
-    The right view warped by the fitted similarity (bilinear, borders replicated), or ``right`` itself
-    when the fit is not applied (fewer than :data:`MIN_INLIERS` inliers, or no pixel would move by
-    ``min_move`` px)."""
+def refine_matches(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np.ndarray,
+                   work_side: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """ORB's corners sit on its pyramid's grid (up to 1.2^7 px apart): each right match is tracked again
+    from its left corner by pyramidal Lucas–Kanade (``cv2.calcOpticalFlowPyrLK`` from the ORB position,
+    21×21 window) to a fraction of a pixel, and kept only where tracking it back lands within 0.2 px of
+    the left corner. ``pl, pr (N, 2)`` at :func:`~frsnet.pair_check.match_points`' working scale."""
     import cv2
 
-    from .pair_check import match_points
+    from .pair_check import WORK_SIDE, _grey
+
+    if len(pl) == 0:
+        return pl, pr
+    gl, _ = _grey(left, work_side or WORK_SIDE)
+    gr, _ = _grey(right, work_side or WORK_SIDE)
+    p0 = pl.reshape(-1, 1, 2).astype(np.float32)
+    kw = dict(winSize=(21, 21), maxLevel=2, criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01))
+    p1, ok1, _ = cv2.calcOpticalFlowPyrLK(gl, gr, p0, pr.reshape(-1, 1, 2).astype(np.float32).copy(),
+                                          flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **kw)
+    back, ok2, _ = cv2.calcOpticalFlowPyrLK(gr, gl, p1, p0.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **kw)
+    good = (ok1.ravel() == 1) & (ok2.ravel() == 1) & (np.abs(back - p0).reshape(-1, 2).max(1) < 0.2)
+    good &= np.abs(p1.reshape(-1, 2) - pr).max(1) < 3.0  # LK stays near the ORB match, or the match goes
+    return pl[good], p1.reshape(-1, 2)[good]
+
+
+def align_rows(left: np.ndarray, right: np.ndarray, scale: bool = False) -> tuple[np.ndarray, RowAlignment]:
+    """``left, right`` ``(H, W[, C])`` (uint8, uint16 or float) → ``(right_aligned, RowAlignment)``.
+
+    Applied only where the pair check (:func:`frsnet.pair_check.layout`) calls the pair not rectified
+    and at least :data:`MIN_INLIERS` matches support the fit: then the right view warped by the
+    fitted similarity (bilinear, borders replicated); otherwise ``right`` itself. ``scale``: fit the
+    zoom ``c`` too (off by default: on wide, low images it is poorly determined by the rows alone and
+    its error moves the far columns sideways, i.e. changes their disparity; rigs rarely need it)."""
+    import cv2
+
+    from .pair_check import layout, match_points
 
     h, w = np.shape(left)[:2]
     if np.shape(right)[:2] != (h, w):
         raise ValueError(f"left and right images differ in size: {np.shape(left)[:2]} vs {np.shape(right)[:2]}")
-    pl, pr, s = match_points(left, right)
-    # at the working scale s: the centre there is ((w s - 1) / 2, ...) up to the resize's half-pixel
-    sw, sh = w * s, h * s
-    (a, b, c), inl = fit_rows(pl, pr, round(sw), round(sh), tol=1.0)
+    pl0, pr0, s = match_points(left, right)
+    verdict = layout(pl0, pr0, s)
+    pl, pr = refine_matches(left, right, pl0, pr0)
+    ws, hs = round(w * s), round(h * s)  # the working scale's grid
+    (a, b, c), inl = fit_rows(pl, pr, ws, hs, tol=1.0, scale=scale)
     n_in = int(inl.sum())
-    off = np.abs(pl[inl, 1].astype(np.float64) - pr[inl, 1]) if n_in else np.zeros(1)
-    res = np.abs(pl[inl, 1] - pr[inl, 1] - _design(pr[inl].astype(np.float64), (round(sw) - 1) / 2,
-                                                   (round(sh) - 1) / 2) @ np.array([a, b, c])) if n_in else off
-    fit = RowAlignment(shift=float(a / s), angle=float(np.rad2deg(b)), scale=float(1.0 + c), matches=len(pl),
-                       inliers=n_in, before=float(np.median(off) / s), after=float(np.median(res) / s), applied=False)
-    corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], np.float64)
-    m = fit.matrix(w, h)
-    move = float(np.abs(corners @ m.T - corners[:, :2]).max())
-    if n_in < MIN_INLIERS or move < min_move:
+    dy = pl[inl, 1].astype(np.float64) - pr[inl, 1]
+    res = dy - _design(pr[inl].astype(np.float64), (ws - 1) / 2, (hs - 1) / 2) @ np.array([a, b, c])
+    fit = RowAlignment(shift=float(a / s), angle=float(np.rad2deg(b)), scale=float(1.0 + c), matches=len(pl0),
+                       inliers=n_in, before=float(np.median(np.abs(dy)) / s) if n_in else 0.0,
+                       after=float(np.median(np.abs(res)) / s) if n_in else 0.0,
+                       applied=bool(verdict.unrectified and n_in >= MIN_INLIERS))
+    if not fit.applied:
         return right, fit
-    fit = RowAlignment(**{**fit.__dict__, "applied": True})
     src = np.asarray(right)
     src = src if src.dtype in (np.uint8, np.uint16, np.float32) else src.astype(np.float32)
-    out = cv2.warpAffine(np.ascontiguousarray(src), m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    out = cv2.warpAffine(np.ascontiguousarray(src), fit.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
     return out, fit
 
 
@@ -138,10 +168,10 @@ class RowAligner:
 
     moves_left = False  # frsnet predict: no rectified left view to write
 
-    def __init__(self, min_move: float = 0.25) -> None:
-        self.min_move = float(min_move)
+    def __init__(self, scale: bool = False) -> None:
+        self.scale = bool(scale)
         self.last: RowAlignment | None = None
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        right, self.last = align_rows(left, right, self.min_move)
+        right, self.last = align_rows(left, right, self.scale)
         return left, right
