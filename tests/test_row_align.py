@@ -76,6 +76,9 @@ def test_a_turned_shifted_zoomed_right_view_is_put_back_on_its_rows():
     assert check_pair(left, fixed).ok
     out_l, out_r = RowAligner()(left, bent)
     assert out_l is left and np.array_equal(out_r, fixed)
+    import frsnet
+
+    assert np.array_equal(frsnet.align_rows(left, bent)[0], fixed)
 
 
 def test_lucas_kanade_puts_the_matches_on_the_true_sub_pixel_shift():

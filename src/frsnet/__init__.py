@@ -36,4 +36,14 @@ def rectifier(calibration, unit: str | None = None, alpha: float = 0.0):
     return Rectifier(calibration, unit, alpha)
 
 
-__all__ = ["create_model", "list_models", "register_model", "predict", "check_pair", "rectifier", "__version__"]
+def align_rows(left, right):
+    """Without a calibration: ``(right_aligned, fit)``, the right view's rows put on the left's (shift and
+    roll from feature matches, only when the pair check calls the pair not rectified); see
+    :func:`frsnet.row_align.align_rows`."""
+    from .row_align import align_rows as _align_rows
+
+    return _align_rows(left, right)
+
+
+__all__ = ["create_model", "list_models", "register_model", "predict", "check_pair", "rectifier", "align_rows",
+           "__version__"]

@@ -92,7 +92,7 @@ class PairCheck:
             return (f"the pair does not look rectified: the right view's rows are offset by {self.dy_median:+.1f} px "
                     f"(median of {self.matches} feature matches), {self.dy_tilt:.1f} px more on one side of the "
                     f"image than the other, and {self.rows} of the matches agree on the offset; stereo matching "
-                    "needs rectified views (with the rig's calibration: frsnet predict --rectify FILE)")
+                    "needs rectified views (frsnet predict --rectify CALIBRATION, or --rectify auto without one)")
         if self.swapped:
             return (f"the views look swapped: {100 * self.negative_share:.0f} % of {self.rows} feature matches "
                     f"move the wrong way (median disparity {self.dx_median:+.1f} px); pass the left view first")
