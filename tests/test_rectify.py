@@ -323,3 +323,14 @@ def test_predict_cli_rectifies_raw_pairs(tmp_path, fake_model, capsys):
                       (["--rectify", intr, extr, intr], "one or two")):
         rc, _, err = run_cli([lp, rp, "-o", tmp_path / "bad", *args], capsys)
         assert rc == 2 and msg in err and not (tmp_path / "bad").exists(), err
+
+
+def test_api_predict_rectifies_raw_views(fake_model):
+    import frsnet
+
+    mot = _motorcycle(0.5)
+    h, w = mot[0].shape[:2]
+    rect = Rectifier(_rig(scale=w / 741))
+    raw = _raw_pair(mot, rect)
+    disp = frsnet.predict(raw[0], raw[1], rectify=rect, check_layout=False, hybrid=None)
+    assert disp.shape == (h, w) and fake_model.seen == [(h, w)]

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 cv2 = pytest.importorskip("cv2")
 
@@ -121,3 +122,29 @@ def test_predict_cli_rectify_auto(tmp_path, fake_model, capsys):
                          capsys)
     assert rc == 0 and "aligned the right view's rows" in err and "does not look rectified" not in err, err
     assert (tmp_path / "out" / "m_l_depth.pfm").exists() and not (tmp_path / "out" / "m_l_left_rect.png").exists()
+
+
+def test_api_predict_rectify_auto_aligns_the_right_view(monkeypatch):
+    import frsnet
+    import frsnet.api
+
+    seen = []
+
+    class Spy(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.ones(()))
+
+        def forward(self, left, right):
+            seen.append(right.clone())
+            return self.w * torch.full((left.shape[0], 1, *left.shape[-2:]), 4.0)
+
+    monkeypatch.setattr(frsnet.api, "load_model", lambda model, weights, device: Spy().eval())
+    left, right = _motorcycle()
+    h, w = left.shape[:2]
+    spoil = RowAlignment(shift=2.5, angle=0.6, scale=1.0, matches=0, inliers=0, before=0, after=0, applied=True)
+    bent = cv2.warpAffine(right, spoil.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    frsnet.predict(left, bent, rectify="auto", check_layout=False, hybrid=None)
+    fixed = align_rows(left, bent)[0]
+    ref = torch.from_numpy(fixed.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
+    assert torch.allclose(seen[0], ref, atol=1e-6)

@@ -399,6 +399,7 @@ def predict(
     hybrid_max_disparity: float = 192.0,
     max_disp: float | None = None,
     check_layout: bool | str = "first",
+    rectify=None,
 ):
     """Disparity of the left view of a rectified stereo pair.
 
@@ -459,6 +460,12 @@ def predict(
             swapped or not rectified; the disparity is computed all the same. ``"first"`` (default): on
             the first call of the process only (a loop over a video pays it once); ``True``: every call;
             ``False``: never.
+        rectify: raw views to rectify first: a :class:`~frsnet.rectify.Rectifier` (or the calibration
+            file(s) it reads, :func:`frsnet.rectify.read_rig`; build the Rectifier once for a video:
+            its maps are computed once per size) — the disparity is then on the *rectified* left
+            view's grid, ``rectifier(left, right)[0]``; or ``"auto"``: no calibration, the right view's
+            rows aligned to the left's when the pair check calls them not rectified
+            (:func:`frsnet.row_align.align_rows`; the left view and the grid unchanged). ``None``: as given.
 
     Returns:
         float32 ``(H, W)`` disparity in pixels of the input resolution; with ``return_confidence``
@@ -475,6 +482,16 @@ def predict(
     right_f = as_float_rgb(right, "right", compact=True)
     if left_f.shape != right_f.shape:
         raise ValueError(f"left and right images differ in size: {left_f.shape[:2]} vs {right_f.shape[:2]}")
+    if rectify is not None:
+        if isinstance(rectify, str) and rectify == "auto":
+            from .row_align import align_rows
+
+            right_f = align_rows(left_f, right_f)[0]
+        else:
+            from .rectify import Rectifier
+
+            rect = rectify if callable(rectify) else Rectifier(rectify)
+            left_f, right_f = rect(left_f, right_f)
     if check_layout not in (True, False, "first"):
         raise ValueError(f"check_layout must be True, False or 'first', got {check_layout!r}")
     global _LAYOUT_CHECKED
