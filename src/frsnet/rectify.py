@@ -27,8 +27,9 @@ Calibration files (:func:`read_rig`; one or two files, detected from their conte
   ``distCoeffs1``/``distCoeffs2``), and ``R``, ``T`` (right camera from left) or ``R1``, ``R2``,
   ``P1``, ``P2``; optionally the size (``imageSize`` [w, h], or ``image_width``/``image_height``).
   OpenCV's ``stereo_calib`` sample writes two files, ``intrinsics.yml`` and ``extrinsics.yml``: give
-  both. The translation is in the unit of the calibration target, which the file does not say:
-  depth needs ``unit`` (``frsnet predict --calib-unit``).
+  both. The translation is in the unit of the calibration target, which the file does not say
+  (except one of ``frsnet calibrate``, with its ``unit`` entry): depth needs ``unit`` (``frsnet
+  predict --calib-unit``).
 * ROS ``camera_info`` YAML of the left and then the right camera (``camera_calibration``'s
   ``left.yaml`` / ``right.yaml``, or message dumps with ``K D R P``, ROS 2's ``k d r p``): ``K``, ``D``,
   ``R``, ``P`` as ``stereo_image_proc`` uses them; the baseline in metres from the right ``P``
@@ -110,6 +111,8 @@ def _opencv_nodes(paths: list[Path]) -> dict:
                     found.setdefault(key, np.array([node.at(i).real() for i in range(node.size())], np.float64))
                 elif node.isReal() or node.isInt():
                     found.setdefault(key, np.float64(node.real()))
+                elif node.isString():
+                    found.setdefault(key, node.string())
         finally:
             fs.release()
     return found
@@ -160,6 +163,9 @@ def _read_opencv(paths: list[Path], unit: str | None) -> StereoRig:
         if rig.r is None or rig.t is None:
             raise RectifyError(f"{where}: no extrinsics (R and T of cv2.stereoCalibrate, or R1/R2/P1/P2 of "
                                "cv2.stereoRectify; stereo_calib writes them to extrinsics.yml: give it too)")
+    stated = found.get("unit")  # frsnet calibrate writes it
+    if unit is None and isinstance(stated, str) and stated in UNITS:
+        unit = stated
     if unit is not None:
         if unit not in UNITS:
             raise RectifyError(f"unknown unit {unit!r}; choose from {', '.join(UNITS)}")

@@ -22,6 +22,7 @@ SUBCOMMANDS = {
     "pseudo-gt": "pseudo_gt",
     "models": "models",
     "export": "export",
+    "calibrate": "calibrate",
 }
 
 

@@ -93,7 +93,7 @@ def add_parser(sub) -> None:
                         "target; required there for depth, the other formats state theirs)")
     g.add_argument("--rectify", nargs="+", default=None, metavar="FILE",
                    help="the pairs are raw camera images: rectify them first with the rig's calibration, an OpenCV "
-                        "file of cv2.stereoCalibrate (M1 D1 M2 D2 R T; stereo_calib's intrinsics.yml and "
+                        "file of frsnet calibrate or cv2.stereoCalibrate (M1 D1 M2 D2 R T; stereo_calib's intrinsics.yml and "
                         "extrinsics.yml), or the left and the right camera's ROS camera_info YAML; writes "
                         "NAME_left_rect.png, the view the disparity belongs to, and depth from the rectified "
                         "cameras (frsnet/rectify.py). 'auto': no calibration, the right view's rows aligned to "
