@@ -128,6 +128,7 @@ def _readonly(t):
 PAIR = ["predict", "{t}/in/s_l.png", "{t}/in/s_r.png", "-o", "{t}/out"]
 EVAL = ["evaluate", "--dataset", "folder", "--data-root", "{t}/data", "--method", "sgbm"]
 TRAIN = ["train", "--config", "{t}/cfg.yaml"]
+CALIB = ["calibrate", "{t}/data/left", "{t}/data/right", "--board", "9x6"]
 PGT = ["pseudo-gt", "--data-root", "{t}/kitti", "--weights", "none"]
 MIDDLEBURY = "cam0=[{f} 0 30; 0 {f} 20; 0 0 1]\ndoffs=0\nbaseline={b}\n"
 
@@ -188,6 +189,13 @@ CASES = [
     ("pseudo-gt-out-under-a-file", PGT + ["-o", "{t}/afile/x"], None, "afile", True),
     ("synth-out-under-a-file", ["synth", "{t}/afile/s"], None, "afile", True),
     ("evaluate-out-read-only", EVAL + ["-o", "{t}/ro/e"], _readonly, "not writable", True),
+    ("calibrate-out-under-a-file", CALIB + ["--square", "25", "-o", "{t}/afile/rig.yml"], None, "afile", True),
+    ("calibrate-square-nan", CALIB + ["--square", "nan", "-o", "{t}/rig.yml"], None, "--square", True),
+    ("calibrate-board-one-number", ["calibrate", "{t}/data/left", "{t}/data/right", "--board", "9", "--square", "2",
+                                    "-o", "{t}/rig.yml"], None, "--board", True),
+    ("predict-rectify-missing-file", PAIR + ["--rectify", "{t}/nope.yml"], None, "nope.yml: no such file", True),
+    ("predict-rectify-not-a-calibration", PAIR + ["--rectify", "{t}/calib.txt"], _calib("hello: 1\n"),
+     "not a rig calibration", True),
     # 6. silent wrong outputs
     ("predict-nan-weights", PAIR + ["--model", "frsnet_aa_fast_tiny", "--weights", "{t}/nan.safetensors"],
      _nan_weights, "nan.safetensors contain NaN", False),

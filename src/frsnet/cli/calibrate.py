@@ -60,8 +60,8 @@ def run(args) -> int:
         raise CLIError(f"-o {out}: the calibration file must end in .yml, .yaml or .xml")
     if out.is_dir():
         raise CLIError(f"-o {out}: is a directory")
-    if not out.parent.exists():
-        raise CLIError(f"-o {out}: no folder {out.parent}")
+    if not out.parent.is_dir():
+        raise CLIError(f"-o {out}: {out.parent} is not a folder")
     pairs = collect_pairs(args.left, args.right, args.side_by_side)
     if any(out.resolve() == Path(p).resolve() for pair in pairs for p in pair):
         raise CLIError(f"-o {out}: is one of the input images")
