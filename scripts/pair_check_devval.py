@@ -34,13 +34,18 @@ def layouts(left: np.ndarray, right: np.ndarray, shift: float, angle: float) -> 
             f"right rotated {angle:g} deg": (left, rotated)}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def layout_parser(doc: str, shift: float, angle: float) -> argparse.ArgumentParser:
+    """The options of the devval layout probes (this script, scripts/row_align_devval.py)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--root", default="../shared/devval")
-    ap.add_argument("--shift", type=float, default=3.0)
-    ap.add_argument("--angle", type=float, default=1.0)
+    ap.add_argument("--shift", type=float, default=shift, help="px the right view is moved down")
+    ap.add_argument("--angle", type=float, default=angle, help="degrees the right view is turned")
     ap.add_argument("--json", type=Path)
-    args = ap.parse_args()
+    return ap
+
+
+def main() -> None:
+    args = layout_parser(__doc__, 3.0, 1.0).parse_args()
     ds = IndexDataset(args.root)
     counts: dict[str, dict[str, int]] = {}
     rows, times = [], []

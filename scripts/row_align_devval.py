@@ -11,21 +11,16 @@ every prediction is scored against the pair's own ground truth: bad-3 (%), and K
 """
 from __future__ import annotations
 
-import argparse
 import json
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
+from pair_check_devval import as_uint8, layout_parser  # the script beside this one
 
 import frsnet
 from frsnet.data.index import IndexDataset
 from frsnet.row_align import align_rows
-
-
-def as_uint8(t) -> np.ndarray:
-    return np.ascontiguousarray((t.permute(1, 2, 0).numpy() * 255.0 + 0.5).clip(0, 255).astype(np.uint8))
 
 
 def errors(disp: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> tuple[int, int, int]:
@@ -36,12 +31,7 @@ def errors(disp: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> tuple[int, in
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--root", default="../shared/devval")
-    ap.add_argument("--shift", type=float, default=2.0)
-    ap.add_argument("--angle", type=float, default=0.5)
-    ap.add_argument("--json", type=Path)
-    args = ap.parse_args()
+    args = layout_parser(__doc__, 2.0, 0.5).parse_args()
     ds = IndexDataset(args.root)
     cases = ["as given", "as given, aligned", "turned + shifted", "turned + shifted, aligned"]
     sums: dict = {}
