@@ -26,7 +26,7 @@ costs a few tenths of a second on one CPU core (ORB at ≤ 1024 px) and never ch
 ``frsnet predict`` prints its verdict for the first pair as a warning (``--pair-check all`` for every
 pair, ``none`` for none), :func:`frsnet.predict` raises a :class:`PairLayoutWarning` on the first call
 of a process (``check_layout``). The thresholds were set once for every pair and checked on the 30 real
-devval pairs as given (no warning), swapped, shifted and rotated (docs/predict.md).
+devval pairs as given (no warning), swapped, shifted and rotated (docs/cameras.md).
 """
 from __future__ import annotations
 
