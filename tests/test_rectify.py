@@ -308,7 +308,7 @@ def test_predict_cli_rectifies_raw_pairs(tmp_path, fake_model, capsys):
     rc, _, err = run_cli([lp, rp, "-o", tmp_path / "raw"], capsys)
     assert rc == 0 and "does not look rectified" in err and "--rectify" in err, err
     rc, out, err = run_cli([lp, rp, "-o", tmp_path / "out", "--rectify", intr, extr, "--calib-unit", "mm"], capsys)
-    assert rc == 0 and "warning" not in err, err
+    assert rc == 0 and "warning" not in err and "rectified (" in out, err
     left_rect = np.asarray(Image.open(tmp_path / "out" / "scene_l_left_rect.png"))
     ref = rect(*(x.astype(np.float32) / 255.0 for x in raw))[0]  # the CLI rectifies the decoded floats
     np.testing.assert_allclose(left_rect, np.round(ref * 255.0), atol=1)

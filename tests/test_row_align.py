@@ -118,9 +118,10 @@ def test_predict_cli_rectify_auto(tmp_path, fake_model, capsys):
     lp, rp = tmp_path / "m_l.png", tmp_path / "m_r.png"
     Image.fromarray(left).save(lp)
     Image.fromarray(bent).save(rp)
-    rc, _, err = run_cli([lp, rp, "-o", tmp_path / "out", "--rectify", "auto", "--focal", "700", "--baseline", "0.2"],
+    rc, out, err = run_cli([lp, rp, "-o", tmp_path / "out", "--rectify", "auto", "--focal", "700", "--baseline", "0.2"],
                          capsys)
     assert rc == 0 and "aligned the right view's rows" in err and "does not look rectified" not in err, err
+    assert "rows aligned in 1 pair(s)" in out
     assert (tmp_path / "out" / "m_l_depth.pfm").exists() and not (tmp_path / "out" / "m_l_left_rect.png").exists()
 
 

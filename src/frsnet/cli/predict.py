@@ -249,9 +249,11 @@ def _process(model, left: Path, right: Path, out: Path, name: str, args, device,
         except RectifyError as exc:
             raise PairError(f"{left}: {exc}") from None
         fit = getattr(args.rectifier, "last", None)  # --rectify auto: say what it did, for the first pair
-        if fit is not None and not getattr(args, "alignment_reported", False):
-            print(f"frsnet: note: {left}: {fit.message()}", file=sys.stderr)
-            args.alignment_reported = True
+        if fit is not None:
+            args.aligned = getattr(args, "aligned", 0) + fit.applied
+            if not getattr(args, "alignment_reported", False):
+                print(f"frsnet: note: {left}: {fit.message()}", file=sys.stderr)
+                args.alignment_reported = True
     if args.pair_check == "all" or (args.pair_check == "first" and not getattr(args, "pair_checked", False)):
         _warn_layout(lim, rim, left)
         args.pair_checked = True
@@ -475,6 +477,9 @@ def run(args) -> int:  # CLIError -> exit 2 is handled by frsnet.cli.main
         summary += f"; {seeded} of {written} frames {how} the previous one"
     if args.hybrid != "none":
         summary += f"; --hybrid {args.hybrid}"
+    if args.rectifier is not None:
+        summary += (f"; rows aligned in {getattr(args, 'aligned', 0)} pair(s), the rest left as given"
+                    if args.rectify == ["auto"] else f"; rectified ({' + '.join(args.rectify)})")
     if info.enabled:
         summary += f"; {info.world_size} ranks"
     if failures:
