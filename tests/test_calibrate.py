@@ -130,6 +130,8 @@ def test_calibrate_cli(pairs, tmp_path, capsys):
     assert rc == 0, cap.err
     assert "10/10 pairs" in cap.out and "baseline 6" in cap.out
     assert read_rig(out).metres == 0.01
+    check = np.asarray(Image.open(tmp_path / "rig_check.png"))
+    assert check.shape == (H, 2 * W, 3) and (check[16] == (0, 255, 0)).all() and not (check[17] == (0, 255, 0)).all()
     for args, msg in ((["--board", "9"], "COLSxROWS"), (["--board", "10x7"], "found in both views of 0"),
                       (["--board", "9x6", "-o", str(tmp_path / "x.txt")], ".yml")):
         argv = ["calibrate", str(tmp_path / "l"), str(tmp_path / "r"), "--square", "3", "-o", str(tmp_path / "y.yml")]

@@ -396,3 +396,19 @@ class Rectifier:
         return {"focal": f, "fy": float(p1[1, 1]), "baseline": float(p1[0, 3] - p2[0, 3]) / f * self.rig.metres,
                 "cx": float(p1[0, 2]), "cy": float(p1[1, 2]), "doffs": float(p2[0, 2] - p1[0, 2]),
                 "format": "rectified " + self.rig.source.split(" ")[0]}
+
+
+def rectification_preview(left: np.ndarray, right: np.ndarray, rectifier: Rectifier, step: int = 32) -> np.ndarray:
+    """The rectified pair side by side with a green line every ``step`` rows: ``(H, 2W, 3)`` uint8, the
+    picture that shows a calibration at a glance (a scene point must sit on the same line in both
+    halves). ``left, right``: raw views ``(H, W[, C])``, uint8 or float in [0, 1]."""
+    def rgb8(a):
+        a = np.asarray(a)
+        if a.dtype != np.uint8:
+            a = np.clip(a.astype(np.float32) * (255.0 if a.max() <= 1.0 else 1.0) + 0.5, 0, 255).astype(np.uint8)
+        return np.repeat(a[..., None], 3, 2) if a.ndim == 2 else a[..., :3]
+
+    rl, rr = rectifier(rgb8(left), rgb8(right))
+    out = np.concatenate([rl, rr], axis=1).copy()
+    out[step // 2 :: step] = (0, 255, 0)
+    return out

@@ -3,7 +3,8 @@ calibration from chessboard pairs (:mod:`frsnet.calibrate`), the file ``frsnet p
 
 LEFT RIGHT: two folders of images paired by sorted name, or a pair list (as ``frsnet predict``); with
 ``--side-by-side`` one folder of images holding both views. ``--board`` counts the board's *inner*
-corners (a board of 10 x 7 squares has 9 x 6). Prints the pairs used, the stereo RMS reprojection error,
+corners (a board of 10 x 7 squares has 9 x 6). Writes ``FILE`` and ``<stem>_check.png`` (the first pair
+rectified, side by side, a green line every 32 rows). Prints the pairs used, the stereo RMS reprojection error,
 the focal length and the baseline, and the worst pairs; exit 1 when the RMS is above
 :data:`frsnet.calibrate.GOOD_RMS_PX` (the file is written all the same).
 """
@@ -88,11 +89,24 @@ def run(args) -> int:
     except (OSError, CalibrationError) as exc:
         tmp.unlink(missing_ok=True)
         raise CLIError(f"-o {out}: cannot write ({getattr(exc, 'strerror', None) or exc})") from None
+    check = out.with_name(f"{out.stem}_check.png")  # the first used pair, rectified, with lines along the rows
+    try:
+        from PIL import Image
+
+        from frsnet.rectify import Rectifier, rectification_preview, read_rig
+
+        lp, rp = pairs[cal.used[0]]
+        views = (split_side_by_side(read_image(lp, compact=True)) if args.side_by_side
+                 else (read_image(lp, compact=True), read_image(rp, compact=True)))
+        Image.fromarray(rectification_preview(*views, Rectifier(read_rig(out)))).save(check)
+    except (OSError, ImageReadError) as exc:
+        print(f"frsnet: warning: {check}: not written ({getattr(exc, 'strerror', None) or exc})", file=sys.stderr)
     worst = sorted(zip(cal.pair_rms, cal.used), reverse=True)[:3]
     names = ", ".join(f"{Path(pairs[i][0]).name} {e:.2f} px" for e, i in worst)
     print(f"frsnet calibrate: {len(cal.used)}/{len(pairs)} pairs with the {cols}x{rows} board in both views; "
           f"RMS reprojection error {cal.rms:.3f} px; focal {cal.p1[0, 0]:.1f} px (rectified), baseline "
-          f"{cal.baseline:.4g} {cal.unit}, image {cal.size[0]}x{cal.size[1]} -> {out}")
+          f"{cal.baseline:.4g} {cal.unit}, image {cal.size[0]}x{cal.size[1]} -> {out} (and {check.name}: the "
+          "first pair rectified, a scene point on one green line in both halves)")
     print(f"worst pairs: {names}")
     if cal.rms > GOOD_RMS_PX:
         print(f"frsnet: warning: RMS {cal.rms:.2f} px is above {GOOD_RMS_PX:g} px: leave out the worst pairs, or "
