@@ -80,7 +80,7 @@ def add_parser(sub) -> None:
     p.add_argument("--npy", action="store_true", help="also write NAME_disp.npy (float32)")
     p.add_argument("--vmax", type=float, default=None, metavar="PX",
                    help="disparity at the top of the colour map (default: each image's maximum)")
-    g = p.add_argument_group("depth (needs --focal and --baseline, or --calib)")
+    g = p.add_argument_group("depth (needs --focal and --baseline, --calib, or a --rectify calibration)")
     g.add_argument("--focal", type=float, default=None, metavar="PIX", help="focal length in px (full resolution)")
     g.add_argument("--baseline", type=float, default=None, metavar="M", help="stereo baseline in metres")
     g.add_argument("--doffs", type=float, default=0.0, metavar="PIX",
@@ -91,14 +91,15 @@ def add_parser(sub) -> None:
     g.add_argument("--calib-unit", default=None, choices=["m", "cm", "mm"],
                    help="the baseline's unit in an OpenCV --calib or --rectify file (that of the calibration "
                         "target; required there for depth, the other formats state theirs)")
-    g.add_argument("--rectify", nargs="+", default=None, metavar="FILE",
+    g.add_argument("--ply", action="store_true", help="also write a coloured point cloud NAME_cloud.ply")
+    rg = p.add_argument_group("raw camera images (docs/cameras.md)")
+    rg.add_argument("--rectify", nargs="+", default=None, metavar="FILE",
                    help="the pairs are raw camera images: rectify them first with the rig's calibration, an OpenCV "
                         "file of frsnet calibrate or cv2.stereoCalibrate (M1 D1 M2 D2 R T; stereo_calib's intrinsics.yml and "
                         "extrinsics.yml), or the left and the right camera's ROS camera_info YAML; writes "
                         "NAME_left_rect.png, the view the disparity belongs to, and depth from the rectified "
                         "cameras (frsnet/rectify.py). 'auto': no calibration, the right view's rows aligned to "
-                        "the left's from feature matches (shift, roll, zoom; frsnet/row_align.py)")
-    g.add_argument("--ply", action="store_true", help="also write a coloured point cloud NAME_cloud.ply")
+                        "the left's from feature matches (vertical shift and roll; frsnet/row_align.py)")
     c = p.add_argument_group("confidence (docs/confidence.md)")
     c.add_argument("--confidence", action="store_true",
                    help="also write NAME_conf.png (16-bit) and NAME_conf.pfm: per-pixel confidence in [0, 1]")
