@@ -100,6 +100,26 @@ def test_lucas_kanade_puts_the_matches_on_the_true_sub_pixel_shift():
     assert np.quantile(np.abs((pr - pl)[:, 1] - 0.6), 0.9) > 0.2  # ORB's own are coarser
 
 
+def test_a_reusing_aligner_fits_once_and_warps_every_pair_alike(monkeypatch):
+    import frsnet.row_align as ra
+
+    left, right = _motorcycle()
+    h, w = left.shape[:2]
+    spoil = RowAlignment(shift=2.0, angle=0.5, scale=1.0, matches=0, inliers=0, before=0, after=0, applied=True)
+    bent = cv2.warpAffine(right, spoil.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    calls = []
+    real = ra.align_rows
+    monkeypatch.setattr(ra, "align_rows", lambda *a: calls.append(1) or real(*a))
+    aligner = RowAligner(reuse=True)
+    _, first = aligner(left, bent)
+    second_in = np.ascontiguousarray(bent[:, ::-1])  # another frame: warped by the same fit, not refitted
+    _, second = aligner(left, second_in)
+    assert len(calls) == 1 and aligner.last.applied
+    np.testing.assert_array_equal(second, ra.warp_right(second_in, aligner.last))
+    _, third = aligner(left[:100], bent[:100])  # another size: fitted anew
+    assert len(calls) == 2
+
+
 def test_blank_views_are_left_alone():
     blank = np.full((80, 120, 3), 128, np.uint8)
     out, fit = align_rows(blank, blank.copy())

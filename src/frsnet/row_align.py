@@ -134,8 +134,6 @@ def align_rows(left: np.ndarray, right: np.ndarray, scale: bool = False) -> tupl
     fitted similarity (bilinear, borders replicated); otherwise ``right`` itself. ``scale``: fit the
     zoom ``c`` too (off by default: on wide, low images it is poorly determined by the rows alone and
     its error moves the far columns sideways, i.e. changes their disparity; rigs rarely need it)."""
-    import cv2
-
     from .pair_check import layout, match_points
 
     h, w = np.shape(left)[:2]
@@ -153,25 +151,39 @@ def align_rows(left: np.ndarray, right: np.ndarray, scale: bool = False) -> tupl
                        inliers=n_in, before=float(np.median(np.abs(dy)) / s) if n_in else 0.0,
                        after=float(np.median(np.abs(res)) / s) if n_in else 0.0,
                        applied=bool(verdict.unrectified and n_in >= MIN_INLIERS))
-    if not fit.applied:
-        return right, fit
+    return (warp_right(right, fit) if fit.applied else right), fit
+
+
+def warp_right(right: np.ndarray, fit: RowAlignment) -> np.ndarray:
+    """``right`` ``(H, W[, C])`` warped by ``fit``'s correction (bilinear, borders replicated), same dtype
+    (uint8, uint16, float32; others as float32)."""
+    import cv2
+
+    h, w = np.shape(right)[:2]
     src = np.asarray(right)
     src = src if src.dtype in (np.uint8, np.uint16, np.float32) else src.astype(np.float32)
-    out = cv2.warpAffine(np.ascontiguousarray(src), fit.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE)
-    return out, fit
+    return cv2.warpAffine(np.ascontiguousarray(src), fit.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
 
 
 class RowAligner:
     """``aligner(left, right)`` → ``(left, right aligned)`` (:func:`align_rows`); ``last``: the latest
-    :class:`RowAlignment`. The left view is returned as given: the disparity stays on its grid."""
+    :class:`RowAlignment`. The left view is returned as given: the disparity stays on its grid.
+
+    ``reuse``: fit once, on the first pair, and warp every later pair of the same size by the same
+    correction (the frames of one rig's video: no per-frame jitter of the fit, no per-frame matching)."""
 
     moves_left = False  # frsnet predict: no rectified left view to write
 
-    def __init__(self, scale: bool = False) -> None:
-        self.scale = bool(scale)
+    def __init__(self, scale: bool = False, reuse: bool = False) -> None:
+        self.scale, self.reuse = bool(scale), bool(reuse)
         self.last: RowAlignment | None = None
+        self._size: tuple[int, int] | None = None
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        right, self.last = align_rows(left, right, self.scale)
-        return left, right
+        size = tuple(np.shape(right)[:2])
+        if not (self.reuse and self.last is not None and self._size == size):
+            right, self.last = align_rows(left, right, self.scale)
+            self._size = size
+            return left, right
+        return left, (warp_right(right, self.last) if self.last.applied else right)

@@ -164,7 +164,7 @@ def rectifier_for(args, pairs):
     if args.rectify == ["auto"]:  # no calibration: the right view's rows aligned to the left's
         from frsnet.row_align import RowAligner
 
-        return RowAligner(), None
+        return RowAligner(reuse=bool(getattr(args, "sequence", False))), None  # a video: one fit, every frame
     from frsnet.io.images import ImageReadError
     from frsnet.rectify import Rectifier, RectifyError
 
