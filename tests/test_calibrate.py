@@ -108,6 +108,8 @@ def test_too_few_boards_is_a_clear_error(pairs):
         calibrate_stereo([pairs[0], pairs[1], (blank, blank)], COLS, ROWS, SQUARE)
     with pytest.raises(CalibrationError, match="differ in size"):
         calibrate_stereo([(pairs[0][0], pairs[0][1][:-1])], COLS, ROWS, SQUARE)
+    with pytest.raises(CalibrationError, match="b.png: 479x360 px, but a.png is 480x360"):
+        calibrate_stereo([pairs[0], (pairs[1][0][:, 1:], pairs[1][1][:, 1:])], COLS, ROWS, SQUARE, names=["a.png", "b.png"])
     with pytest.raises(CalibrationError, match="unknown unit"):
         calibrate_stereo(pairs, COLS, ROWS, SQUARE, unit="inch")
 

@@ -171,3 +171,22 @@ def test_tiny_images_are_inconclusive_not_an_error(shape):
     a, b = (rng.integers(0, 256, shape, dtype=np.uint8) for _ in range(2))
     c = check_pair(a, b)
     assert c.inconclusive and c.ok
+
+
+def test_matches_off_the_epipolar_geometry_are_dropped():
+    """A repeated pattern matches corners to the copy a row of squares away: on a rectified pair such
+    matches sit 32 px off their epipolar line (their row) and go; the true ones all stay."""
+    from frsnet.pair_check import epipolar_inliers, layout
+
+    rng = np.random.default_rng(0)
+    n = 400
+    pl = rng.uniform([0, 0], [600, 400], (n, 2)).astype(np.float32)
+    pr = (pl - np.stack([rng.uniform(5, 60, n), np.zeros(n)], 1)).astype(np.float32)
+    wrong = rng.random(n) < 0.55
+    pr[wrong, 1] += rng.choice([-32.0, 32.0], wrong.sum())
+    assert layout(pl, pr).unrectified  # the wrong copies alone make the rows look offset
+    kl, kr = epipolar_inliers(pl, pr)
+    assert len(kl) == (~wrong).sum() and np.array_equal(kl, pl[~wrong]) and np.array_equal(kr, pr[~wrong])
+    assert layout(kl, kr).ok
+    few_l, few_r = epipolar_inliers(pl[:10], pr[:10])  # too few to fit a geometry: all kept
+    assert len(few_l) == 10

@@ -120,6 +120,21 @@ def test_a_reusing_aligner_fits_once_and_warps_every_pair_alike(monkeypatch):
     assert len(calls) == 2
 
 
+def test_rows_a_shift_and_turn_cannot_explain_are_left_to_the_calibration():
+    """Lens distortion on the right view only: the pair check flags it, the fitted shift and turn do not make
+    its rule pass, so nothing is warped and the message points to --rectify FILE."""
+    left, right = _motorcycle()
+    h, w = left.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    cx, cy = (w - 1) / 2, (h - 1) / 2
+    k = 1e-6 * ((xs - cx) ** 2 + (ys - cy) ** 2)  # radial: ~90 px at the corners
+    bent = cv2.remap(right, cx + (xs - cx) * (1 + k), cy + (ys - cy) * (1 + k), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+    out, fit = align_rows(left, bent)
+    assert fit.needed and not fit.applied and out is bent
+    assert "--rectify FILE" in fit.message() and "left as given" in fit.message()
+
+
 def test_blank_views_are_left_alone():
     blank = np.full((80, 120, 3), 128, np.uint8)
     out, fit = align_rows(blank, blank.copy())

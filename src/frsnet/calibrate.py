@@ -118,11 +118,12 @@ def find_corners(image: np.ndarray, cols: int, rows: int) -> np.ndarray | None:
 
 
 def calibrate_stereo(pairs, cols: int, rows: int, square: float, unit: str = "mm", progress=None,
-                     min_pairs: int = 5, fit_k3: bool = False) -> StereoCalibration:
+                     min_pairs: int = 5, fit_k3: bool = False, names=None) -> StereoCalibration:
     """Calibrate from ``pairs``, an iterable of ``(left, right)`` images (``(H, W[, C])`` arrays of one
     size), showing ``cols x rows`` inner corners ``square`` (``unit``) apart.
 
-    ``progress``: an optional wrapper for the iterable (a progress bar). ``fit_k3``: also fit the third
+    ``progress``: an optional wrapper for the iterable (a progress bar). ``names``: what error messages
+    call pair ``i`` (its file, say; default ``"pair i"``). ``fit_k3``: also fit the third
     radial coefficient (wide-angle lenses; for ordinary ones it trades off against k2 and the focal
     length and is better fixed at 0, OpenCV's usual advice). Raises
     :class:`CalibrationError` with fewer than ``min_pairs`` pairs whose board was found in both views.
@@ -135,14 +136,16 @@ def calibrate_stereo(pairs, cols: int, rows: int, square: float, unit: str = "mm
     size = None
     found_l, found_r, used = [], [], []
     for i, (left, right) in enumerate(progress(pairs) if progress else pairs):
+        name = names[i] if names is not None else f"pair {i}"
         hw = np.shape(left)[:2]
         if np.shape(right)[:2] != hw:
-            raise CalibrationError(f"pair {i}: the views differ in size ({hw[1]}x{hw[0]} and "
+            raise CalibrationError(f"{name}: the views differ in size ({hw[1]}x{hw[0]} and "
                                    f"{np.shape(right)[1]}x{np.shape(right)[0]})")
         if size is None:
-            size = (int(hw[1]), int(hw[0]))
+            size, first = (int(hw[1]), int(hw[0])), name
         elif size != (hw[1], hw[0]):
-            raise CalibrationError(f"pair {i}: {hw[1]}x{hw[0]} px, the first pair was {size[0]}x{size[1]}")
+            raise CalibrationError(f"{name}: {hw[1]}x{hw[0]} px, but {first} is {size[0]}x{size[1]}: every view "
+                                   "must come from the same cameras at the same resolution")
         cl, cr = find_corners(left, cols, rows), find_corners(right, cols, rows)
         if cl is not None and cr is not None:
             found_l.append(cl)

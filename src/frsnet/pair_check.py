@@ -10,8 +10,9 @@ error:
 * **the same image twice** (checked first, exactly): every disparity is 0.
 
 :func:`check_pair` finds ORB corners in both images (grey, the longer side brought to at most
-``work_side`` px), keeps the matches that pass Lowe's ratio test and are each other's best match, and
-reads the layout from their displacements, in px of the input images:
+``work_side`` px), keeps the matches that pass Lowe's ratio test, are each other's best match and fit
+one epipolar geometry (RANSAC: a repeated pattern's wrong matches go), and reads the layout from their
+displacements, in px of the input images:
 
     dy  = y_right − y_left          (0 on a rectified pair)
     dx  = x_left − x_right          (the disparity: ≥ 0 when the views are in order)
@@ -48,6 +49,8 @@ MIN_ROWS = 0.5
 """The share of matches on their rows below which the pair is not rectified (rotated, raw views)."""
 SWAP_SHARE = 0.6
 """The share of the row-consistent matches with a negative disparity above which the views look swapped."""
+EPIPOLAR_TOL_PX = 3.0
+"""Distance (px at the working scale) from its epipolar line beyond which a match is dropped as wrong."""
 
 
 class PairLayoutWarning(UserWarning):
@@ -150,7 +153,27 @@ def match_points(left: np.ndarray, right: np.ndarray, work_side: int = WORK_SIDE
         return empty, empty, s
     pl = np.array([kl[m.queryIdx].pt for m in keep], np.float32)
     pr = np.array([kr[m.trainIdx].pt for m in keep], np.float32)
-    return pl, pr, s
+    return (*epipolar_inliers(pl, pr), s)
+
+
+def epipolar_inliers(pl: np.ndarray, pr: np.ndarray, tol: float = EPIPOLAR_TOL_PX) -> tuple[np.ndarray, np.ndarray]:
+    """The matches consistent with one epipolar geometry (``cv2.findFundamentalMat``, RANSAC, ``tol`` px
+    from their epipolar lines): a repeated pattern (a chessboard, a tiled wall) matches corners to the
+    wrong copy a row or more away, and those would read as a row offset. Every geometry a stereo pair
+    can have, swapped or not rectified included, has such a fundamental matrix, so the check's verdicts
+    stand on the rest. With fewer than :data:`MIN_MATCHES` matches, or no matrix found, all are kept."""
+    import cv2
+
+    if len(pl) < MIN_MATCHES:
+        return pl, pr
+    try:
+        f, mask = cv2.findFundamentalMat(pl, pr, cv2.FM_RANSAC, tol, 0.999)
+    except cv2.error:
+        return pl, pr
+    if f is None or mask is None or int(mask.sum()) < MIN_MATCHES:
+        return pl, pr
+    keep = mask.ravel().astype(bool)
+    return pl[keep], pr[keep]
 
 
 def layout(pl: np.ndarray, pr: np.ndarray, s: float = 1.0) -> PairCheck:

@@ -33,14 +33,17 @@ MIN_INLIERS = 30
 """Fewer inlier matches than this and the fit is not trusted: the views are left as they are."""
 
 
+
 @dataclass(frozen=True)
 class RowAlignment:
     """A fitted correction of the right view (the module doc's ``a``, ``b``, ``c``) and its support.
 
     ``shift``: px at the input resolution; ``angle``: degrees; ``scale``: ``1 + c``; ``matches`` /
-    ``inliers``: ORB matches / refined matches on their row after the correction; ``before`` / ``after``:
-    median ``|y_l − y_r|`` of the inliers (px) without and with it; ``applied``: whether it changes the
-    view (the pair check calls the pair not rectified, and enough inliers)."""
+    ``inliers``: ORB matches / refined matches on their row after the correction; ``refined``: the matches
+    Lucas–Kanade kept; ``before`` / ``after``: median ``|y_l − y_r|`` of the inliers (px) without and with
+    it; ``applied``: whether it changes the view (the pair check calls the pair not rectified, at least
+    :data:`MIN_INLIERS` inliers, and the pair check's rule passes on the corrected matches); ``needed``:
+    the pair check calls the pair not rectified."""
 
     shift: float
     angle: float
@@ -50,6 +53,8 @@ class RowAlignment:
     before: float
     after: float
     applied: bool
+    refined: int = 0
+    needed: bool = False
 
     def matrix(self, width: int, height: int) -> np.ndarray:
         """The ``(2, 3)`` affine map raw right → aligned right (``cv2.warpAffine``'s forward matrix)."""
@@ -59,8 +64,15 @@ class RowAlignment:
 
     def message(self) -> str:
         if not self.applied:
-            return (f"rows already aligned, the right view left as given ({self.inliers} matches)"
-                    if self.inliers >= MIN_INLIERS else f"too few feature matches to align the rows ({self.inliers})")
+            from .pair_check import MIN_MATCHES
+
+            if self.matches < MIN_MATCHES or (self.needed and self.inliers < MIN_INLIERS):
+                return f"too few feature matches to align the rows ({self.matches}); the right view left as given"
+            if not self.needed:
+                return f"rows already aligned, the right view left as given ({self.matches} matches)"
+            return (f"a shift and a turn of the right view do not put its rows on the left's (only {self.inliers} of "
+                    f"{self.refined} matches fit: lens distortion or a keystone): the right view left as given; rectify "
+                    "the pair with its calibration (--rectify FILE, frsnet calibrate)")
         return (f"aligned the right view's rows: shifted {self.shift:+.2f} px, turned {self.angle:+.3f} deg, "
                 f"scaled {self.scale:.4f} (median row offset {self.before:.2f} -> {self.after:.2f} px, "
                 f"{self.inliers} of {self.matches} matches)")
@@ -147,10 +159,14 @@ def align_rows(left: np.ndarray, right: np.ndarray, scale: bool = False) -> tupl
     n_in = int(inl.sum())
     dy = pl[inl, 1].astype(np.float64) - pr[inl, 1]
     res = dy - _design(pr[inl].astype(np.float64), (ws - 1) / 2, (hs - 1) / 2) @ np.array([a, b, c])
+    corrected = pr.astype(np.float64) @ np.array([[1 + c, b], [-b, 1 + c]]) + (
+        np.array([(ws - 1) / 2, (hs - 1) / 2]) @ np.array([[-c, -b], [b, -c]]) + [0.0, a])  # the similarity, at scale s
+    explained = n_in >= MIN_INLIERS and not layout(pl, corrected.astype(np.float32), s).unrectified
     fit = RowAlignment(shift=float(a / s), angle=float(np.rad2deg(b)), scale=float(1.0 + c), matches=len(pl0),
                        inliers=n_in, before=float(np.median(np.abs(dy)) / s) if n_in else 0.0,
                        after=float(np.median(np.abs(res)) / s) if n_in else 0.0,
-                       applied=bool(verdict.unrectified and n_in >= MIN_INLIERS))
+                       applied=bool(verdict.unrectified and explained),
+                       refined=len(pl), needed=bool(verdict.unrectified))
     return (warp_right(right, fit) if fit.applied else right), fit
 
 

@@ -79,7 +79,8 @@ def run(args) -> int:
 
     bar = lambda it: tqdm(it, total=len(pairs), desc="corners", unit="pair", file=sys.stderr)  # noqa: E731
     try:
-        cal = calibrate_stereo(images(), cols, rows, args.square, args.unit, progress=bar, fit_k3=args.fit_k3)
+        cal = calibrate_stereo(images(), cols, rows, args.square, args.unit, progress=bar, fit_k3=args.fit_k3,
+                               names=[str(lp) for lp, _ in pairs])
     except CalibrationError as exc:
         raise CLIError(str(exc)) from None
     tmp = out.with_name(f".{out.stem}.tmp{os.getpid()}{out.suffix}")
