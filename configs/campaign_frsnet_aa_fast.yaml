@@ -147,6 +147,10 @@
 # not bundled (docs/model-card.md, session 29). Eleven scored legs since round 29 have not moved Middlebury and KITTI
 # together: the synthetic fine-tuning has converged here. Next round: data.seed 62; only a change of signal (real
 # pairs without ground truth, a GPU's longer legs) is left to try.
+# Round 34 (session 30, seeds 62-64, 288x576 crops at batch 2): runs/r34_a (two passes, 559 steps: 15.61 / 5.81 %)
+# and, new, inference's three passes trained as such (seeding.source=multi_pass seeding.passes=3): runs/r34_b
+# (557 steps, best step 300: 15.19 / 5.76 %) and runs/r34_c (300 steps: 15.80 / 5.81 %); soups with the start
+# 15.19-15.23 / 5.73-5.76 %: not bundled (docs/model-card.md, session 30). Next round: data.seed 65.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -156,7 +160,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 62             # a fresh seed per round: rounds 1-33 used 0-61 (round 31: 56, round 32: 57-59, round 33: 60-61)
+  seed: 65             # a fresh seed per round: rounds 1-34 used 0-64 (round 32: 57-59, round 33: 60-61, round 34: 62-64)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
@@ -195,5 +199,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r34
+out_dir: runs/campaign_r35
 resume: auto
