@@ -217,7 +217,6 @@ def with_passes(model: nn.Module, passes: int | str = 1, factor: float = 2.0,
     return TwoPass(model, factor=factor, init_scale=init_scale)
 
 
-
 def with_seed(model: nn.Module, seed: str = "sgbm", max_disparity: float = 192.0,
               init_scale: int | None = None) -> nn.Module:
     """``model`` started from a classical disparity map (:class:`~frsnet.models.passes.Seeded`).
@@ -483,7 +482,7 @@ def predict(
     if left_f.shape != right_f.shape:
         raise ValueError(f"left and right images differ in size: {left_f.shape[:2]} vs {right_f.shape[:2]}")
     if rectify is not None:
-        if isinstance(rectify, str) and rectify == "auto":
+        if rectify == "auto":
             from .row_align import align_rows
 
             right_f = align_rows(left_f, right_f)[0]

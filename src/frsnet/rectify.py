@@ -51,6 +51,7 @@ class Rectifier:
         self.alpha = float(alpha)
         self._rect: dict = {}  # (width, height) -> (R1, R2, P1, P2)
         self._maps: dict = {}  # (width, height) -> per view (map_x, map_y)
+        self._raw_maps: dict = {}  # (width, height, view) -> (map_x, map_y), the inverse
 
     def rectification(self, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(R1, R2, P1, P2)`` for raw images of ``width x height`` px (``RectifyError`` if the
@@ -107,8 +108,7 @@ class Rectifier:
         h, w = left.shape[:2]
         out = []
         for img, (mx, my) in zip((left, right), self.maps(w, h)):
-            src = img if img.dtype in (np.uint8, np.uint16, np.float32) else img.astype(np.float32)
-            out.append(cv2.remap(np.ascontiguousarray(src), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT))
+            out.append(cv2.remap(remappable(img), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT))
         return out[0], out[1]
 
     def raw_maps(self, width: int, height: int, view: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -117,7 +117,7 @@ class Rectifier:
         import cv2
 
         key = (int(width), int(height), int(view))
-        if key not in self._maps:
+        if key not in self._raw_maps:
             r1, r2, p1, p2 = self.rectification(width, height)
             rig = self.rig
             k, d, r, p = (rig.k1, rig.d1, r1, p1) if view == 0 else (rig.k2, rig.d2, r2, p2)
@@ -131,8 +131,8 @@ class Rectifier:
             else:  # OpenCV 5: undistortPoints takes the criteria
                 u = cv2.undistortPoints(pts, k, d, R=r, P=p, criteria=crit)
             u = u.reshape(height, width, 2).astype(np.float32)
-            self._maps[key] = (np.ascontiguousarray(u[..., 0]), np.ascontiguousarray(u[..., 1]))
-        return self._maps[key]
+            self._raw_maps[key] = (np.ascontiguousarray(u[..., 0]), np.ascontiguousarray(u[..., 1]))
+        return self._raw_maps[key]
 
     def to_raw(self, image: np.ndarray, view: int = 0, nearest: bool = False) -> np.ndarray:
         """An array on the rectified grid of ``view`` (a view, or the disparity / depth of the left one,
@@ -144,8 +144,7 @@ class Rectifier:
         a = np.asarray(image)
         h, w = a.shape[:2]
         mx, my = self.raw_maps(w, h, view)
-        src = a if a.dtype in (np.uint8, np.uint16, np.float32) else a.astype(np.float32)
-        return cv2.remap(np.ascontiguousarray(src), mx, my, cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR,
+        return cv2.remap(remappable(a), mx, my, cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_CONSTANT)
 
     def depth_calibration(self, width: int, height: int) -> dict | None:
@@ -158,6 +157,13 @@ class Rectifier:
         return {"focal": f, "fy": float(p1[1, 1]), "baseline": float(p1[0, 3] - p2[0, 3]) / f * self.rig.metres,
                 "cx": float(p1[0, 2]), "cy": float(p1[1, 2]), "doffs": float(p2[0, 2] - p1[0, 2]),
                 "format": "rectified " + self.rig.source.split(" ")[0]}
+
+
+def remappable(image) -> np.ndarray:
+    """``image`` as OpenCV's remap / warp functions take it: contiguous, uint8, uint16 or float32 (other
+    dtypes as float32)."""
+    a = np.asarray(image)
+    return np.ascontiguousarray(a if a.dtype in (np.uint8, np.uint16, np.float32) else a.astype(np.float32))
 
 
 def rectification_preview(left: np.ndarray, right: np.ndarray, rectifier: Rectifier, step: int = 32) -> np.ndarray:

@@ -58,9 +58,7 @@ class RowAlignment:
 
     def matrix(self, width: int, height: int) -> np.ndarray:
         """The ``(2, 3)`` affine map raw right → aligned right (``cv2.warpAffine``'s forward matrix)."""
-        cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
-        b, s = np.deg2rad(self.angle), self.scale
-        return np.array([[s, -b, cx - s * cx + b * cy], [b, s, cy - b * cx - s * cy + self.shift]], np.float64)
+        return similarity(self.shift, np.deg2rad(self.angle), self.scale - 1.0, width, height)
 
     def message(self) -> str:
         if not self.applied:
@@ -76,6 +74,14 @@ class RowAlignment:
         return (f"aligned the right view's rows: shifted {self.shift:+.2f} px, turned {self.angle:+.3f} deg, "
                 f"scaled {self.scale:.4f} (median row offset {self.before:.2f} -> {self.after:.2f} px, "
                 f"{self.inliers} of {self.matches} matches)")
+
+
+def similarity(a: float, b: float, c: float, width: int, height: int) -> np.ndarray:
+    """The module doc's correction as a ``(2, 3)`` affine matrix (``x' = M [x, y, 1]``): shift ``a`` px,
+    rotation ``b`` rad, scale ``1 + c``, about the centre of a ``width x height`` image."""
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    s = 1.0 + c
+    return np.array([[s, -b, cx - s * cx + b * cy], [b, s, cy - b * cx - s * cy + a]], np.float64)
 
 
 def _design(pr: np.ndarray, cx: float, cy: float, scale: bool = True) -> np.ndarray:
@@ -159,8 +165,8 @@ def align_rows(left: np.ndarray, right: np.ndarray, scale: bool = False) -> tupl
     n_in = int(inl.sum())
     dy = pl[inl, 1].astype(np.float64) - pr[inl, 1]
     res = dy - _design(pr[inl].astype(np.float64), (ws - 1) / 2, (hs - 1) / 2) @ np.array([a, b, c])
-    corrected = pr.astype(np.float64) @ np.array([[1 + c, b], [-b, 1 + c]]) + (
-        np.array([(ws - 1) / 2, (hs - 1) / 2]) @ np.array([[-c, -b], [b, -c]]) + [0.0, a])  # the similarity, at scale s
+    m = similarity(a, b, c, ws, hs)  # at the working scale
+    corrected = pr.astype(np.float64) @ m[:, :2].T + m[:, 2]
     explained = n_in >= MIN_INLIERS and not layout(pl, corrected.astype(np.float32), s).unrectified
     fit = RowAlignment(shift=float(a / s), angle=float(np.rad2deg(b)), scale=float(1.0 + c), matches=len(pl0),
                        inliers=n_in, before=float(np.median(np.abs(dy)) / s) if n_in else 0.0,
@@ -175,10 +181,10 @@ def warp_right(right: np.ndarray, fit: RowAlignment) -> np.ndarray:
     (uint8, uint16, float32; others as float32)."""
     import cv2
 
+    from .rectify import remappable
+
     h, w = np.shape(right)[:2]
-    src = np.asarray(right)
-    src = src if src.dtype in (np.uint8, np.uint16, np.float32) else src.astype(np.float32)
-    return cv2.warpAffine(np.ascontiguousarray(src), fit.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR,
+    return cv2.warpAffine(remappable(right), fit.matrix(w, h), (w, h), flags=cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_REPLICATE)
 
 

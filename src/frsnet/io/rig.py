@@ -93,7 +93,7 @@ def _opencv_nodes(paths: list[Path]) -> dict:
     return found
 
 
-def _pick(found: dict, names, what: str, where: str, shape=None) -> np.ndarray | None:
+def _pick(found: dict, names, where: str, shape=None) -> np.ndarray | None:
     for name in names:
         if name in found:
             a = np.asarray(found[name], np.float64)
@@ -123,18 +123,18 @@ def _size(found: dict, where: str) -> tuple[int, int] | None:
 def _read_opencv(paths: list[Path], unit: str | None) -> StereoRig:
     where = " + ".join(map(str, paths))
     found = _opencv_nodes(paths)
-    k1, k2 = (_pick(found, _K[i], "camera matrix", where, (3, 3)) for i in (1, 2))
-    d1, d2 = (_pick(found, _D[i], "distortion", where) for i in (1, 2))
+    k1, k2 = (_pick(found, _K[i], where, (3, 3)) for i in (1, 2))
+    d1, d2 = (_pick(found, _D[i], where) for i in (1, 2))
     if k1 is None or k2 is None:
         raise RectifyError(f"{where}: no camera matrices (M1/M2, K1/K2, cameraMatrix1/cameraMatrix2; "
                            "OpenCV's stereo_calib writes them to intrinsics.yml: give it too)")
     rig = StereoRig(k1, np.zeros(5) if d1 is None else d1, k2, np.zeros(5) if d2 is None else d2,
                     size=_size(found, where), source=f"opencv {where}")
-    rect = [_pick(found, (n,), n, where, s) for n, s in (("R1", (3, 3)), ("R2", (3, 3)), ("P1", (3, 4)), ("P2", (3, 4)))]
+    rect = [_pick(found, (n,), where, s) for n, s in (("R1", (3, 3)), ("R2", (3, 3)), ("P1", (3, 4)), ("P2", (3, 4)))]
     if all(m is not None for m in rect):
         rig.r1, rig.r2, rig.p1, rig.p2 = rect
     else:
-        rig.r, rig.t = _pick(found, ("R",), "R", where, (3, 3)), _pick(found, ("T",), "T", where, (3,))
+        rig.r, rig.t = _pick(found, ("R",), where, (3, 3)), _pick(found, ("T",), where, (3,))
         if rig.r is None or rig.t is None:
             raise RectifyError(f"{where}: no extrinsics (R and T of cv2.stereoCalibrate, or R1/R2/P1/P2 of "
                                "cv2.stereoRectify; stereo_calib writes them to extrinsics.yml: give it too)")
