@@ -17,11 +17,14 @@ def soft_argmin(volume: Tensor, symmetric: bool = True, similarity: bool = True)
             If False it holds costs (softmax of ``−vol``, paper Eq. 1).
 
     Returns:
-        ``(B, 1, H, W)`` disparity, in pixels at the volume's scale.
+        ``(B, 1, H, W)`` disparity, in pixels at the volume's scale: float32 (float64 for a float64
+        volume) whatever the volume's dtype — a bf16 disparity is only 8 bits of mantissa (0.25 px steps
+        at 32–64 px).
     """
     if volume.dim() != 4:
         raise ValueError(f"soft_argmin expects a (B, D, H, W) volume, got {tuple(volume.shape)}")
     logits = volume if similarity else -volume
-    prob = torch.softmax(logits.float(), dim=1)
-    d = hypotheses(volume.shape[1], symmetric, device=volume.device).view(1, -1, 1, 1)
-    return (prob * d).sum(dim=1, keepdim=True).to(volume.dtype)
+    out = torch.float64 if volume.dtype == torch.float64 else torch.float32
+    prob = torch.softmax(logits.to(out), dim=1)
+    d = hypotheses(volume.shape[1], symmetric, device=volume.device, dtype=out).view(1, -1, 1, 1)
+    return (prob * d).sum(dim=1, keepdim=True)

@@ -27,14 +27,18 @@ def warp(right: Tensor, disp: Tensor) -> tuple[Tensor, Tensor]:
     if right.shape[0] != disp.shape[0] or right.shape[-2:] != disp.shape[-2:]:
         raise ValueError(f"right {tuple(right.shape)} and disp {tuple(disp.shape)} differ in batch or size")
     b, _, h, w = right.shape
-    disp = disp.to(right.dtype)
-    xs = torch.arange(w, device=right.device, dtype=right.dtype).view(1, 1, w).expand(b, h, w)
-    ys = torch.arange(h, device=right.device, dtype=right.dtype).view(1, h, 1).expand(b, h, w)
+    # Positions and sampling in float32 (float64 for float64): in bf16 the column index itself is not
+    # exact past 256 (steps of 2, of 4 past 512), which moved every sample of a wide bf16 feature map
+    # by up to 2 px under autocast. The result comes back in ``right``'s dtype.
+    pos = torch.float64 if right.dtype == torch.float64 else torch.float32
+    src, disp = right.to(pos), disp.to(pos)
+    xs = torch.arange(w, device=right.device, dtype=pos).view(1, 1, w).expand(b, h, w)
+    ys = torch.arange(h, device=right.device, dtype=pos).view(1, h, 1).expand(b, h, w)
     x_src = xs - disp[:, 0]
     # max(W−1, 1): a one-pixel-wide image has a single valid column at 0.
     gx = 2.0 * x_src / max(w - 1, 1) - 1.0
     gy = 2.0 * ys / max(h - 1, 1) - 1.0
     grid = torch.stack([gx, gy], dim=-1)
-    warped = F.grid_sample(right, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
-    valid = ((x_src >= 0) & (x_src <= w - 1)).to(right.dtype).unsqueeze(1)
-    return warped * valid, valid
+    warped = F.grid_sample(src, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    valid = ((x_src >= 0) & (x_src <= w - 1)).to(pos).unsqueeze(1)
+    return (warped * valid).to(right.dtype), valid.to(right.dtype)
