@@ -137,6 +137,8 @@ def main() -> None:
                     help="the left-right check around each variant (frsnet/models/left_right.py), as frsnet predict --lr-check")
     ap.add_argument("--median-option", action="append", default=[], metavar="KEY=JSON",
                     help="a GuidedMedian keyword, e.g. radius=5 (repeatable)")
+    ap.add_argument("--precision", choices=["fp32", "bf16", "bf16-native"], default="fp32",
+                    help="bf16: autocast; bf16-native: weights and activations in bf16 (frsnet/models/lowp.py)")
     args = ap.parse_args()
     overrides = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.override)}
     torch.set_num_threads(1)
@@ -156,21 +158,26 @@ def main() -> None:
         fuse_batchnorm(net)
         set_final_steps(net, args.edges, args.occlusions, args.median,
                         {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.median_option)}, search=args.search)
+        if args.precision == "bf16-native":
+            from frsnet.models.lowp import to_native
+
+            to_native(net)
+        amp = torch.bfloat16 if args.precision == "bf16" else None
         for var in args.variants:
             if var == "p1":
-                predict = NetworkPredictor(net)
+                predict = NetworkPredictor(net, dtype=amp)
             elif var == "pauto":
-                predict = NetworkPredictor(with_passes(net, "auto"))
+                predict = NetworkPredictor(with_passes(net, "auto"), dtype=amp)
             elif var == "p3":
-                predict = NetworkPredictor(with_passes(net, 3))
+                predict = NetworkPredictor(with_passes(net, 3), dtype=amp)
             elif var.startswith("pfit"):
-                predict = NetworkPredictor(_fit_range(with_passes(net, 2, 2.0), float(var[4:])))
+                predict = NetworkPredictor(_fit_range(with_passes(net, 2, 2.0), float(var[4:])), dtype=amp)
             elif var == "p2v":
-                predict = NetworkPredictor(_vflip_mean(with_passes(net, 2, 2.0)))
+                predict = NetworkPredictor(_vflip_mean(with_passes(net, 2, 2.0)), dtype=amp)
             elif var.startswith("p2x"):
-                predict = NetworkPredictor(_upscaled(with_passes(net, 2, 2.0), float(var[3:])))
+                predict = NetworkPredictor(_upscaled(with_passes(net, 2, 2.0), float(var[3:])), dtype=amp)
             elif var.startswith("p2"):
-                predict = NetworkPredictor(with_passes(net, 2, 2.0, int(var[3:]) if "s" in var else None))
+                predict = NetworkPredictor(with_passes(net, 2, 2.0, int(var[3:]) if "s" in var else None), dtype=amp)
             elif var.startswith("sgbm"):
                 predict = _sgbm_seeded(net, sgbm, int(var[4:]))
             else:
@@ -181,7 +188,8 @@ def main() -> None:
                 if not isinstance(predict, NetworkPredictor):
                     raise SystemExit(f"--lr-check wraps a network variant, not {var!r}")
                 predict.net = LeftRightCheck(predict.net)
-            res = score(predict, ds, f"{label} ({var}{', lr' if args.lr_check else ''})")
+            prec = "" if args.precision == "fp32" else f", {args.precision}"
+            res = score(predict, ds, f"{label} ({var}{', lr' if args.lr_check else ''}{prec})")
             res["weights"] = path
             results.append(res)
             print(f"{res['label']} done ({res['seconds']:.0f} s)", flush=True)

@@ -208,3 +208,11 @@ def test_cli_bench_backends_bad_input(tmp_path, capsys):
     assert main(["bench", "--models", "frsnet_aa_tiny", "--backends", "onnxruntime", "--precision", "bf16",
                  "-o", str(tmp_path)]) == 2
     assert "fp32 only" in capsys.readouterr().err
+
+
+def test_native_bf16_case_runs_and_openvino_refuses_it():
+    rec = measure_case({**TINY_SPEC, "precision": "bf16-native", "fuse_bn": True})
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["precision"] == "bf16-native" and rec["latency_s"] > 0
+    with pytest.raises(ValueError, match="bf16-native"):
+        profile.check_backends(["torch", "openvino"], "bf16-native", "cpu")

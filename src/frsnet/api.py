@@ -285,13 +285,35 @@ def resolve_device(device: torch.device | str) -> torch.device:
     return torch.device(device)
 
 
+PRECISIONS = ("fp32", "bf16", "fp16", "bf16-native")
+"""The ``precision`` values: fp32; bf16 / fp16 under torch.autocast; bf16-native, the model's weights and
+activations in bf16 (:func:`frsnet.models.lowp.to_native`)."""
+
+
 def _autocast(device: torch.device, precision: str):
-    dtypes = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
+    dtypes = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16, "bf16-native": None}
     if precision not in dtypes:
-        raise ValueError(f"precision must be one of {sorted(dtypes)}, got {precision!r}")
+        raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
     if dtypes[precision] is None:
         return contextlib.nullcontext()
     return torch.autocast(device_type=device.type, dtype=dtypes[precision])
+
+
+def is_native(model) -> bool:
+    """Whether ``model`` (or a module inside it) was converted by :func:`frsnet.models.lowp.to_native`."""
+    from .models.lowp import native_dtype
+
+    return isinstance(model, nn.Module) and any(native_dtype(m) is not None for m in model.modules())
+
+
+def as_precision(model: nn.Module, precision: str) -> nn.Module:
+    """``model`` ready for ``precision``: for ``"bf16-native"`` converted in place by
+    :func:`~frsnet.models.lowp.to_native` (unless it already is); otherwise as is."""
+    if precision == "bf16-native" and not is_native(model):
+        from .models.lowp import to_native
+
+        return to_native(model, torch.bfloat16)
+    return model
 
 
 _LAYOUT_CHECKED = False
@@ -327,6 +349,9 @@ def predict_arrays(
         confidence)``, the confidence float32 ``(H, W)`` in [0, 1] (bilinearly up-sampled).
     """
     with_conf = isinstance(model, WithConfidence)
+    if precision == "bf16-native" and not is_native(model):
+        raise ValueError("precision 'bf16-native' needs a model converted by frsnet.models.lowp.to_native "
+                         "(frsnet.api.as_precision(model, 'bf16-native'); frsnet.predict does it)")
     if left.shape != right.shape:
         raise ValueError(f"left and right images differ in size: {left.shape} vs {right.shape}")
     device = torch.device(device)
@@ -411,7 +436,9 @@ def predict(
         weights: for a model name: ``"default"`` (bundled; ``FileNotFoundError`` if there are none),
             ``None`` (random initialisation) or a ``.safetensors`` path.
         device: ``"auto"``, ``"cpu"``, ``"cuda"`` or a ``torch.device``.
-        precision: ``"fp32"``, ``"bf16"`` or ``"fp16"`` (torch.autocast).
+        precision: ``"fp32"``, ``"bf16"`` or ``"fp16"`` (torch.autocast), or ``"bf16-native"``: weights
+            and activations in bf16 (:func:`frsnet.models.lowp.to_native`; a module passed as ``model``
+            is copied first, so it stays as it is).
         max_side: downscale so the longer side is at most this, predict, scale the disparity back.
         passes: 1, or 2 for a half-resolution pass that seeds the full-resolution one
             (:class:`frsnet.models.passes.TwoPass`): reaches about twice the disparities of one pass;
@@ -507,7 +534,11 @@ def predict(
     limit = parse_size(max_memory) if max_memory is not None else None
     budget = check_memory(*left_f.shape[:2], max_side, dev, "left", limit)
     was_training = model.training if isinstance(model, nn.Module) else None
-    net = load_model(model, weights, dev)
+    original = net = load_model(model, weights, dev)
+    if precision == "bf16-native" and not is_native(net):
+        import copy
+
+        net = as_precision(net if model is None or isinstance(model, str) else copy.deepcopy(net), precision)
     auto = hybrid == "auto"
     hybrid = resolve_hybrid(hybrid, dev, net, excluded=seed is not None or return_confidence)
     try:
@@ -536,4 +567,4 @@ def predict(
         return predict_arrays(wrapped, left_f, right_f, dev, precision, max_side)
     finally:
         if was_training:
-            net.train()
+            original.train()

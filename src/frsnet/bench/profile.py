@@ -183,6 +183,10 @@ def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
         model = model.eval().to(device)
         if spec.get("fuse_bn"):
             fuse_batchnorm(model)
+        if backend == "torch" and rec["precision"] == "bf16-native":
+            from frsnet.models.lowp import to_native
+
+            to_native(model)
         if backend != "torch":  # the graph exported by the parent (run_benchmark) replaces the module
             from frsnet.deploy.runtimes import OnnxStereo
 
@@ -297,8 +301,8 @@ def check_backends(backends, precision: str, device: str) -> list[str]:
         raise ValueError(f"--backends: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(BACKENDS)}")
     if precision != "fp32" and "onnxruntime" in backends:
         raise ValueError(f"--backends onnxruntime runs the exported graph in fp32 only, not {precision}")
-    if precision == "fp16" and "openvino" in backends:
-        raise ValueError("--backends openvino is benchmarked in fp32 or bf16")
+    if precision in ("fp16", "bf16-native") and "openvino" in backends:
+        raise ValueError(f"--backends openvino is benchmarked in fp32 or bf16, not {precision}")
     if device != "cpu" and any(b != "torch" for b in backends):
         raise ValueError("--backends onnxruntime/openvino are benchmarked on the CPU (--device cpu)")
     return backends
@@ -343,8 +347,8 @@ def run_benchmark(
     unknown = [m for m in models if m not in known]
     if unknown:
         raise ValueError(f"unknown model(s) {unknown}; registered: {', '.join(sorted(known))}")
-    if precision not in ("fp32", "bf16", "fp16"):
-        raise ValueError(f"precision must be fp32, bf16 or fp16, got {precision!r}")
+    if precision not in ("fp32", "bf16", "fp16", "bf16-native"):
+        raise ValueError(f"precision must be fp32, bf16, fp16 or bf16-native, got {precision!r}")
     if runs < 1 or warmup < 0:
         raise ValueError(f"need runs >= 1 and warmup >= 0, got runs={runs}, warmup={warmup}")
     backends = check_backends(backends, precision, device)

@@ -42,8 +42,9 @@ def add_device_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--precision",
         default="fp32",
-        choices=["fp32", "bf16", "fp16"],
-        help="autocast precision (bf16 on CPU uses AMX/AVX-512 matrix units where present)",
+        choices=["fp32", "bf16", "fp16", "bf16-native"],
+        help="fp32; bf16 / fp16 under autocast (bf16 on CPU uses AMX/AVX-512 matrix units where present); "
+             "bf16-native: weights and activations in bf16, no autocast casts",
     )
 
 
@@ -198,7 +199,9 @@ def resolve_device(name: str) -> torch.device:
 
 
 def autocast_dtype(precision: str) -> torch.dtype | None:
-    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
+    """The autocast dtype of ``--precision`` (``None``: none; bf16-native converts the model instead,
+    :func:`frsnet.api.as_precision`)."""
+    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16, "bf16-native": None}[precision]
 
 
 def check_model_name(name: str) -> None:

@@ -30,6 +30,10 @@ def load_torch_model(args, device):
     if weights is None:
         print(f"frsnet: note: {args.model} has random weights (--weights none): its disparity is meaningless",
               file=sys.stderr)
+    if getattr(args, "precision", "fp32") == "bf16-native" and getattr(args, "backend", "torch") == "torch":
+        from frsnet.api import as_precision
+
+        model = as_precision(model, "bf16-native")
     return model
 
 
@@ -43,7 +47,7 @@ def load_onnx_model(args, device):
 
     if device.type != "cpu":
         raise CLIError(f"--backend {args.backend} runs on the CPU; drop --device {args.device}")
-    if args.precision == "fp16" or (args.precision == "bf16" and args.backend == "onnxruntime"):
+    if args.precision in ("fp16", "bf16-native") or (args.precision == "bf16" and args.backend == "onnxruntime"):
         raise CLIError(f"--backend {args.backend} has no --precision {args.precision} (openvino takes bf16)")
     path, tmp = args.onnx, None
     try:

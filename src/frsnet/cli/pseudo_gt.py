@@ -91,6 +91,10 @@ def run(args) -> int:
         check_destinations(ds, Path(args.output) / "training", year, weights)
         try:
             model = create_model(args.model if weights in (None, "default") else None, weights=weights)
+            if args.precision == "bf16-native":
+                from frsnet.api import as_precision
+
+                model = as_precision(model.eval(), args.precision)
         except (ValueError, FileNotFoundError) as exc:
             raise CLIError(str(exc)) from None
     except CLIError as exc:
