@@ -3,8 +3,10 @@ scikit-image's Motorcycle pair (docs/deploy.md).
 
     python scripts/backend_speed.py --model frsnet_aa_fast --size 384 1248 --threads 2 --repeats 3
 
-Every backend runs the same two-pass prediction (the predict default) on the same random pair; the
-median of ``--repeats`` timed runs after one warm-up. Run it on a quiet machine.
+Every backend runs the same two-pass prediction on the same random pair: the graph's (local search in,
+edge propagation out, as ``frsnet export`` writes it by default), then the occlusion fill and the guided
+median in torch, as ``frsnet predict --backend`` does — against torch's ``frsnet predict --no-edges``.
+The median of ``--repeats`` timed runs after one warm-up. Run it on a quiet machine.
 """
 from __future__ import annotations
 
@@ -25,7 +27,9 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, nargs=2, default=[384, 1248], metavar=("H", "W"))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--backends", nargs="+", default=["torch", "onnxruntime", "openvino", "openvino-bf16"])
+    ap.add_argument("--backends", nargs="+", default=["torch", "onnxruntime", "openvino", "openvino-bf16"],
+                    help="torch, torch-bf16 (autocast), torch-bf16-native (frsnet/models/lowp.py), onnxruntime, "
+                         "openvino, openvino-bf16")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -35,7 +39,10 @@ def main(argv=None) -> int:
     from frsnet.deploy.onnx_export import export_onnx
     from frsnet.deploy.runtimes import OnnxStereo
 
-    net = load_model(args.model)
+    from frsnet.models.guided_median import GuidedMedian
+    from frsnet.models.occlusion_fill import OcclusionFill
+
+    net = load_model(args.model, edges=False)  # the graph leaves the edge propagation out (docs/deploy.md)
     tmp = tempfile.TemporaryDirectory()
     path = Path(tmp.name) / "m.onnx"
     t0 = time.perf_counter()
@@ -54,9 +61,20 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         if name == "torch":
             run = torch_net
+        elif name == "torch-bf16":
+            def run(left, right):
+                with torch.autocast("cpu", dtype=torch.bfloat16):
+                    return torch_net(left, right)
+        elif name == "torch-bf16-native":
+            import copy
+
+            from frsnet.models.lowp import to_native
+
+            run = with_passes(to_native(copy.deepcopy(net)), 2)
         else:
             backend, _, prec = name.partition("-")
-            run = OnnxStereo(path, backend, threads=args.threads, precision=prec or "fp32")
+            run = OnnxStereo(path, backend, threads=args.threads, precision=prec or "fp32",
+                             occlusion_fill=OcclusionFill(), guided_median=GuidedMedian())
         load_s = time.perf_counter() - t0
         times = []
         with torch.no_grad():
@@ -72,6 +90,7 @@ def main(argv=None) -> int:
         print(f"{name:14s} {row['median_s']:.3f} s  (load {load_s:.1f} s)  vs torch on Motorcycle: mean "
               f"{row['motorcycle_mean_abs_px']:.4f} px, max {row['motorcycle_max_abs_px']:.3f}", flush=True)
     if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(rows, indent=1))
     return 0
 
