@@ -441,3 +441,19 @@ def test_channels_last_gives_the_same_gradients_and_losses_and_resumes_exactly(t
     assert (run / "sum.txt").read_text() == (tmp_path / "nhwc" / "sum.txt").read_text()
     with pytest.raises(ValueError, match="train.channels_last"):
         _cfg(tmp_path, "train.channels_last=1")
+
+
+def test_auto_precision_is_bf16_only_on_a_cpu_with_bf16_arithmetic(monkeypatch):
+    from frsnet.train import trainer as tr
+
+    cpu = torch.device("cpu")
+    monkeypatch.setattr(tr, "cpu_has_bf16", lambda: True)
+    assert tr.resolve_precision("auto", cpu) is torch.bfloat16
+    monkeypatch.setattr(tr, "cpu_has_bf16", lambda: False)
+    assert tr.resolve_precision("auto", cpu) is None
+    assert tr.resolve_precision("bf16", cpu) is torch.bfloat16 and tr.resolve_precision("fp32", cpu) is None
+    assert tr.resolve_precision("auto", torch.device("cuda")) is torch.float16
+    with pytest.raises(ValueError, match="CUDA"):
+        tr.resolve_precision("fp16", cpu)
+    monkeypatch.undo()
+    assert isinstance(tr.cpu_has_bf16(), bool)

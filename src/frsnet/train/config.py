@@ -72,7 +72,7 @@ DEFAULTS: dict = {
         "schedule": "step",        # step (milestones x gamma) | cosine (frsnet.train.schedule)
         "warmup": 0,               # steps of linear warm-up to lr (either schedule)
         "min_lr": 0.0,             # cosine: the floor, as a fraction of lr
-        "precision": "auto",       # auto (fp16 on CUDA, fp32 on CPU) | fp32 | bf16 | fp16
+        "precision": "auto",       # auto (fp16 on CUDA; on a CPU bf16 where it has AVX-512 BF16 / AMX, else fp32) | fp32 | bf16 | fp16
         "grad_clip": 10.0,         # max global grad norm; 0/None disables
         "max_nonfinite": 20,       # stop after this many consecutive non-finite losses
         "num_threads": None,       # torch.set_num_threads

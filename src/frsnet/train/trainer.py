@@ -55,9 +55,27 @@ class TrainingError(RuntimeError):
 
 
 # ---------------------------------------------------------------------------------------- helpers
+def cpu_has_bf16() -> bool:
+    """Whether this CPU has bf16 arithmetic (AVX-512 BF16 or AMX tiles), where bf16 autocast trains faster
+    than fp32 (1.35-1.38x for ``frsnet_aa_fast`` on an AMD EPYC with avx512_bf16, docs/training.md);
+    without it bf16 is emulated and slower (1.2x, the AVX2 hosts)."""
+    cpu = getattr(torch, "cpu", None)
+    for probe in ("_is_avx512_bf16_supported", "_is_amx_tile_supported"):
+        try:
+            if getattr(cpu, probe)():
+                return True
+        except (AttributeError, RuntimeError):  # older torch, or not an x86 build
+            continue
+    return False
+
+
 def resolve_precision(precision: str, device: torch.device) -> torch.dtype | None:
+    """``train.precision`` as an autocast dtype (``None``: fp32). ``auto``: fp16 on CUDA; on a CPU bf16
+    where it has bf16 arithmetic (:func:`cpu_has_bf16`), else fp32."""
     if precision == "auto":
-        return torch.float16 if device.type == "cuda" else torch.bfloat16
+        if device.type == "cuda":
+            return torch.float16
+        return torch.bfloat16 if cpu_has_bf16() else None
     if precision == "fp16" and device.type != "cuda":
         raise ValueError("train.precision=fp16 needs CUDA; use bf16 on the CPU")
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
