@@ -158,6 +158,11 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
         if info.is_main:
             print(f"frsnet train: training {n} parameter tensors ({', '.join(t['trainable'])}), the rest fixed",
                   file=sys.stderr)
+    if info.is_main and t["precision"] == "auto":
+        name = {None: "fp32", torch.bfloat16: "bf16 autocast", torch.float16: "fp16 autocast"}[amp_dtype]
+        why = "CUDA" if device.type == "cuda" else (
+            "this CPU has bf16 arithmetic" if amp_dtype is not None else "this CPU has no bf16 arithmetic")
+        print(f"frsnet train: precision {name} (train.precision auto: {why})", file=sys.stderr)
     max_disp = cfg["loss"]["max_disp"] or float(model.max_disparity)
     loss_fn = MultiScaleLoss(cfg["loss"]["weights"], max_disp=max_disp, gt_resize=cfg["loss"]["gt_resize"],
                             beta=float(cfg["loss"]["beta"]), edge_weight=float(cfg["loss"]["edge_weight"]),
