@@ -151,6 +151,9 @@
 # and, new, inference's three passes trained as such (seeding.source=multi_pass seeding.passes=3): runs/r34_b
 # (557 steps, best step 300: 15.19 / 5.76 %) and runs/r34_c (300 steps: 15.80 / 5.81 %); soups with the start
 # 15.19-15.23 / 5.73-5.76 %: not bundled (docs/model-card.md, session 30). Next round: data.seed 65.
+# Round 35 (session 31, seed 65): runs/r35_a (three passes, only heads and refinement trainable, 192x384 batch 4,
+# 1,601 steps): step 600 15.00 / 5.80 % (the best Middlebury since session 24, KITTI worse again), soups 15.14-15.48 /
+# 5.76-5.84 %: not bundled (docs/model-card.md, session 31). Next round: data.seed 66.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -160,7 +163,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 65             # a fresh seed per round: rounds 1-34 used 0-64 (round 32: 57-59, round 33: 60-61, round 34: 62-64)
+  seed: 66             # a fresh seed per round: rounds 1-35 used 0-65 (round 33: 60-61, round 34: 62-64, round 35: 65)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
@@ -185,7 +188,8 @@ train:
   milestones: [500]   # constant: round 5's best snapshot came before its first decay
   max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
-  precision: fp32     # this host has no AMX/avx512_bf16: bf16 autocast measured 1.2x slower than fp32
+  precision: fp32     # explicit: the hosts change (AVX2: bf16 autocast 1.2x slower; AVX-512 BF16, session 31:
+                      # 1.35x faster); a bf16 leg must be scored beside an fp32 one before it replaces it
   channels_last: true # NHWC: 1.06-1.19x pairs/s with frozen BatchNorm on the AMD CPU (session 24)
   grad_clip: 10.0
   num_threads: 1
@@ -199,5 +203,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r35
+out_dir: runs/campaign_r36
 resume: auto
