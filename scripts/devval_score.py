@@ -158,10 +158,9 @@ def main() -> None:
         fuse_batchnorm(net)
         set_final_steps(net, args.edges, args.occlusions, args.median,
                         {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.median_option)}, search=args.search)
-        if args.precision == "bf16-native":
-            from frsnet.models.lowp import to_native
+        from frsnet.api import as_precision
 
-            to_native(net)
+        net = as_precision(net, args.precision)  # as frsnet predict: bf16 channels_last, bf16-native converted
         amp = torch.bfloat16 if args.precision == "bf16" else None
         for var in args.variants:
             if var == "p1":

@@ -113,3 +113,18 @@ def test_cli_native_on_an_onnx_backend_is_a_one_line_error(tmp_path, capsys):
                "--backend", "onnxruntime", "--precision", "bf16-native"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc != 0 and len(err) == 1 and "bf16-native" in err[0]
+
+
+def test_as_precision_puts_low_precision_models_in_channels_last():
+    m = _tiny("frsnet_aa_fast_tiny")
+    convs = [x for x in m.modules() if isinstance(x, torch.nn.Conv2d) and x.weight.shape[-1] > 1]
+    assert as_precision(m, "fp32") is m and not convs[0].weight.is_contiguous(memory_format=torch.channels_last)
+    left, right = _pair()
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        ref = m(left, right)
+    as_precision(m, "bf16")
+    assert all(c.weight.is_contiguous(memory_format=torch.channels_last) for c in convs)
+    assert not is_native(m) and m.mean.dtype == torch.float32
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        out = m(left, right)
+    assert float((out - ref).abs().mean()) < 0.05  # the same computation in another layout

@@ -167,3 +167,34 @@ def test_strips_lower_the_live_memory_of_a_full_resolution_stage(monkeypatch):
     stage.requires_grad_(False)  # no graph either way: the difference is the strip path alone
     whole, lean = live_peak(True), live_peak(False)
     assert lean < 0.6 * whole, (lean, whole)
+
+
+def test_low_precision_runs_small_images_whole_and_large_ones_in_strips(monkeypatch):
+    from frsnet.ops import strips as S
+
+    calls = []
+
+    def fn(x):
+        calls.append(x.shape[-2])
+        return x * 2
+
+    x = torch.rand(1, 2, 64, 96)
+    monkeypatch.setattr(S, "STRIP_PIXELS", 16 * 96)  # fp32: 16-row strips
+    out = S.map_row_strips(fn, [(x, 1)], 1, halo=1)
+    assert len(calls) > 1 and torch.equal(out, x * 2)
+    calls.clear()
+    xb = x.bfloat16()
+    assert S.low_precision(fn, [xb])
+    out = S.map_row_strips(fn, [(xb, 1)], 1, halo=1)
+    assert calls == [64] and torch.equal(out, xb * 2)  # whole: at most LOW_PRECISION_WHOLE_PIXELS
+    calls.clear()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert S.low_precision(fn, [x])
+        S.map_row_strips(fn, [(x, 1)], 1, halo=1)
+    assert calls == [64]
+    calls.clear()
+    conv = torch.nn.Conv2d(2, 2, 3, padding=1).bfloat16()
+    assert S.low_precision(conv, [x]) and not S.low_precision(torch.nn.Conv2d(2, 2, 3), [x])
+    monkeypatch.setattr(S, "LOW_PRECISION_WHOLE_PIXELS", 32 * 96)  # larger than this: strips again
+    S.map_row_strips(fn, [(xb, 1)], 1, halo=1)
+    assert len(calls) > 1

@@ -306,9 +306,17 @@ def is_native(model) -> bool:
     return isinstance(model, nn.Module) and any(native_dtype(m) is not None for m in model.modules())
 
 
+LOW_PRECISIONS = ("bf16", "fp16", "bf16-native")
+
+
 def as_precision(model: nn.Module, precision: str) -> nn.Module:
-    """``model`` ready for ``precision``: for ``"bf16-native"`` converted in place by
-    :func:`~frsnet.models.lowp.to_native` (unless it already is); otherwise as is."""
+    """``model`` ready for ``precision``, in place: in bf16 / fp16 (autocast or native) its weights in
+    the channels_last layout (NHWC: 1.5x faster in bf16 on an AVX-512 BF16 CPU, while fp32 gains
+    nothing there, docs/deploy.md; same results), and for ``"bf16-native"`` converted by
+    :func:`~frsnet.models.lowp.to_native` (unless it already is); in fp32 as is."""
+    if precision not in LOW_PRECISIONS:
+        return model
+    model = model.to(memory_format=torch.channels_last)
     if precision == "bf16-native" and not is_native(model):
         from .models.lowp import to_native
 
@@ -535,10 +543,13 @@ def predict(
     budget = check_memory(*left_f.shape[:2], max_side, dev, "left", limit)
     was_training = model.training if isinstance(model, nn.Module) else None
     original = net = load_model(model, weights, dev)
+    own = model is None or isinstance(model, str)  # built here: converted in place
     if precision == "bf16-native" and not is_native(net):
         import copy
 
-        net = as_precision(net if model is None or isinstance(model, str) else copy.deepcopy(net), precision)
+        net = as_precision(net if own else copy.deepcopy(net), precision)
+    elif own:
+        net = as_precision(net, precision)  # bf16 / fp16 autocast: channels_last
     auto = hybrid == "auto"
     hybrid = resolve_hybrid(hybrid, dev, net, excluded=seed is not None or return_confidence)
     try:

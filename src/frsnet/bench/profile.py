@@ -183,10 +183,10 @@ def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
         model = model.eval().to(device)
         if spec.get("fuse_bn"):
             fuse_batchnorm(model)
-        if backend == "torch" and rec["precision"] == "bf16-native":
-            from frsnet.models.lowp import to_native
+        if backend == "torch":  # as frsnet predict runs it: bf16 / fp16 channels_last, bf16-native converted
+            from frsnet.api import as_precision
 
-            to_native(model)
+            model = as_precision(model, rec["precision"])
         if backend != "torch":  # the graph exported by the parent (run_benchmark) replaces the module
             from frsnet.deploy.runtimes import OnnxStereo
 

@@ -229,10 +229,9 @@ def _build_predictor(args):
     try:
         device = resolve_device(args.device)
         model = load_model(args.model, weights, device, **load_options(args))
-        if args.precision == "bf16-native":
-            from frsnet.api import as_precision
+        from frsnet.api import as_precision
 
-            model = as_precision(model, args.precision)
+        model = as_precision(model, args.precision)  # bf16 / fp16: channels_last; bf16-native: converted
     except (OSError, ValueError, KeyError) as exc:
         raise CLIError(f"cannot create model {args.model!r}: {exc}") from None
     from frsnet.api import resolve_passes

@@ -30,6 +30,31 @@ STRIP_PIXELS = 1 << 16
 #: Default strips are at least this many halos tall (wide images would otherwise get strips of a few
 #: rows, most of them halo).
 MIN_ROWS_PER_HALO = 6
+#: In bf16 / fp16 (autocast, or a model converted by :func:`frsnet.models.lowp.to_native`) a default call
+#: on at most this many reference pixels runs whole: there the strips cost 1.2x at KITTI size (many
+#: small oneDNN calls and reorders; fp32 loses nothing) while the whole pass holds under 1 GiB
+#: (docs/deploy.md, session 31). Larger images keep their strips in every precision.
+LOW_PRECISION_WHOLE_PIXELS = 1 << 20
+
+_LOW = (torch.bfloat16, torch.float16)
+
+
+def low_precision(fn: Callable, tensors: Sequence[Tensor]) -> bool:
+    """Whether ``fn`` on ``tensors`` runs in bf16 / fp16: autocast is on for their device, a tensor is
+    bf16 / fp16, or ``fn`` (a module, or a bound method of one) has bf16 / fp16 parameters."""
+    if any(t.dtype in _LOW for t in tensors):
+        return True
+    dev = tensors[0].device.type if tensors else "cpu"
+    try:
+        if torch.is_autocast_enabled(dev) and torch.get_autocast_dtype(dev) in _LOW:
+            return True
+    except RuntimeError:  # a device type without autocast (meta: the FLOP count)
+        pass
+    owner = fn if isinstance(fn, torch.nn.Module) else getattr(fn, "__self__", None)
+    if isinstance(owner, torch.nn.Module):
+        p = next(owner.parameters(), None)
+        return p is not None and p.dtype in _LOW
+    return False
 
 
 def strip_rows(height: int, width: int, align: int, pixels: int | None = None) -> int:
@@ -68,6 +93,9 @@ def map_row_strips(fn: Callable[..., Tensor], inputs: Sequence[tuple[Tensor, int
         raise ValueError(f"reference height {height} is not a multiple of the strips' alignment {align}")
     width = max(t.shape[-1] * f for t, f in inputs)
     halo = -(-int(halo) // align) * align
+    if rows is None and height * width <= LOW_PRECISION_WHOLE_PIXELS \
+            and low_precision(fn, [t for t, _ in inputs]):
+        return fn(*(t for t, _ in inputs))
     if rows is None:  # at least 6 halos per strip: recomputed rows stay within a third of the work
         step = max(strip_rows(height, width, align), -(-MIN_ROWS_PER_HALO * halo // align) * align)
     else:
