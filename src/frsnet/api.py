@@ -285,18 +285,18 @@ def resolve_device(device: torch.device | str) -> torch.device:
     return torch.device(device)
 
 
-PRECISIONS = ("fp32", "bf16", "fp16", "bf16-native")
-"""The ``precision`` values: fp32; bf16 / fp16 under torch.autocast; bf16-native, the model's weights and
-activations in bf16 (:func:`frsnet.models.lowp.to_native`)."""
+AUTOCAST_DTYPES = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16, "bf16-native": None}
+"""The ``precision`` values and their autocast dtype: fp32 none; bf16 / fp16 under torch.autocast;
+bf16-native none either — the model's weights and activations are bf16 (:func:`frsnet.models.lowp.to_native`)."""
+PRECISIONS = tuple(AUTOCAST_DTYPES)
 
 
 def _autocast(device: torch.device, precision: str):
-    dtypes = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16, "bf16-native": None}
-    if precision not in dtypes:
+    if precision not in AUTOCAST_DTYPES:
         raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
-    if dtypes[precision] is None:
+    if AUTOCAST_DTYPES[precision] is None:
         return contextlib.nullcontext()
-    return torch.autocast(device_type=device.type, dtype=dtypes[precision])
+    return torch.autocast(device_type=device.type, dtype=AUTOCAST_DTYPES[precision])
 
 
 def is_native(model) -> bool:
@@ -543,13 +543,12 @@ def predict(
     budget = check_memory(*left_f.shape[:2], max_side, dev, "left", limit)
     was_training = model.training if isinstance(model, nn.Module) else None
     original = net = load_model(model, weights, dev)
-    own = model is None or isinstance(model, str)  # built here: converted in place
-    if precision == "bf16-native" and not is_native(net):
+    if model is None or isinstance(model, str):  # built here: ready for the precision in place
+        net = as_precision(net, precision)
+    elif precision == "bf16-native" and not is_native(net):  # the caller's module stays as it is
         import copy
 
-        net = as_precision(net if own else copy.deepcopy(net), precision)
-    elif own:
-        net = as_precision(net, precision)  # bf16 / fp16 autocast: channels_last
+        net = as_precision(copy.deepcopy(net), precision)
     auto = hybrid == "auto"
     hybrid = resolve_hybrid(hybrid, dev, net, excluded=seed is not None or return_confidence)
     try:

@@ -187,7 +187,7 @@ def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
             from frsnet.api import as_precision
 
             model = as_precision(model, rec["precision"])
-        if backend != "torch":  # the graph exported by the parent (run_benchmark) replaces the module
+        else:  # the graph exported by the parent (run_benchmark) replaces the module
             from frsnet.deploy.runtimes import OnnxStereo
 
             if not spec.get("onnx"):
@@ -347,8 +347,10 @@ def run_benchmark(
     unknown = [m for m in models if m not in known]
     if unknown:
         raise ValueError(f"unknown model(s) {unknown}; registered: {', '.join(sorted(known))}")
-    if precision not in ("fp32", "bf16", "fp16", "bf16-native"):
-        raise ValueError(f"precision must be fp32, bf16, fp16 or bf16-native, got {precision!r}")
+    from frsnet.api import PRECISIONS
+
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     if runs < 1 or warmup < 0:
         raise ValueError(f"need runs >= 1 and warmup >= 0, got runs={runs}, warmup={warmup}")
     backends = check_backends(backends, precision, device)

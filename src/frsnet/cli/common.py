@@ -201,7 +201,9 @@ def resolve_device(name: str) -> torch.device:
 def autocast_dtype(precision: str) -> torch.dtype | None:
     """The autocast dtype of ``--precision`` (``None``: none; bf16-native converts the model instead,
     :func:`frsnet.api.as_precision`)."""
-    return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16, "bf16-native": None}[precision]
+    from frsnet.api import AUTOCAST_DTYPES
+
+    return AUTOCAST_DTYPES[precision]
 
 
 def check_model_name(name: str) -> None:

@@ -55,9 +55,8 @@ def to_native(model: nn.Module, dtype: torch.dtype = torch.bfloat16) -> nn.Modul
         for name, buf in module.named_buffers(recurse=False):
             if buf.is_floating_point():
                 module._buffers[name] = buf.to(dtype)
-    for module in model.modules():
-        weight = getattr(module, "weight", None)
-        if isinstance(weight, nn.Parameter) and weight.is_floating_point():
+        weight = params.get("weight")
+        if weight is not None and weight.is_floating_point():  # a layer: cast what enters it
             module.register_forward_pre_hook(_cast_inputs, with_kwargs=True)
     setattr(model, NATIVE_ATTR, dtype)
     return model
