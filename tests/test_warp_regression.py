@@ -63,3 +63,30 @@ def test_soft_argmin_matches_loop():
             for x in range(4):
                 p = torch.softmax(vol[b, :, y, x], 0)
                 assert torch.isclose(out[b, 0, y, x], (p * hyps).sum(), atol=1e-6)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_warp_keeps_channels_last_both_ways(dtype):
+    """NHWC features come back NHWC, and so does their gradient (grid_sample alone gives NCHW for both),
+    with the values and gradients of the NCHW path."""
+    cl = torch.channels_last
+    torch.manual_seed(3)
+    right = torch.randn(2, 6, 5, 11, dtype=dtype)
+    disp = torch.rand(2, 1, 5, 11) * 4
+    g = torch.randn(2, 6, 5, 11, dtype=dtype)
+    got = []
+    for fmt in (torch.contiguous_format, cl):
+        r = right.clone(memory_format=fmt).requires_grad_()
+        out, _ = warp(r, disp)
+        assert out.is_contiguous(memory_format=fmt) and out.dtype == dtype
+        (out.float() * g.float()).sum().backward()
+        # a leaf's gradient is laid out like the leaf anyway: check the one reaching the warp's input
+        r2 = right.clone(memory_format=fmt).requires_grad_()
+        seen = []
+        x = r2 * 1
+        x.register_hook(lambda gr: seen.append(gr.is_contiguous(memory_format=fmt)))
+        (warp(x, disp)[0].float() * g.float()).sum().backward()
+        assert seen == [True]
+        got.append((out.detach(), r.grad))
+    for a, b in zip(*got):
+        torch.testing.assert_close(a.float(), b.float())

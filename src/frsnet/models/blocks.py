@@ -8,6 +8,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from frsnet.ops.deform_conv import ModulatedDeformConv2d
+from frsnet.ops.layout import cat_channels
 from frsnet.ops.strips import map_row_strips
 
 
@@ -49,7 +50,7 @@ class Conv2x(nn.Module):
         x = self.resample(x)
         if x.shape[-2:] != skip.shape[-2:]:  # defensive: odd sizes never reach here after padding
             x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
-        return self.fuse(torch.cat([x, skip], dim=1))
+        return self.fuse(cat_channels([x, skip]))
 
 
 class Hourglass(nn.Module):

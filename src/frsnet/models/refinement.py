@@ -11,6 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from frsnet.ops.layout import cat_channels
 from frsnet.ops.resample import half_antialiased
 from frsnet.ops.strips import map_row_strips, use_strips
 from frsnet.ops.warp import warp
@@ -56,7 +57,7 @@ class RefinementStage(nn.Module):
         moves along rows only)."""
         warped, valid = warp(right.float(), disp)
         error = (warped - left.float()) * valid
-        x = torch.cat([self.conv_img(torch.cat([error, left.float()], dim=1)), self.conv_disp(disp)], dim=1)
+        x = cat_channels([self.conv_img(torch.cat([error, left.float()], dim=1)), self.conv_disp(disp)])
         return self.conv_start(x)
 
     def _finish(self, features: Tensor, disp: Tensor) -> Tensor:

@@ -14,6 +14,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from frsnet.ops.layout import is_channels_last
+
 
 def hypotheses(num: int, symmetric: bool = True, device=None, dtype=torch.float32) -> Tensor:
     """Disparity hypotheses of a volume with ``num`` candidates, shape ``(num,)``, in pixels."""
@@ -65,11 +67,26 @@ def correlation_volume(left: Tensor, right: Tensor, num: int, symmetric: bool = 
 
     Returns:
         ``(B, D, H, W)``: ``vol[:, i, y, x] = mean_c left[:, c, y, x] · right[:, c, y, x − d_i]``
-        (0 where ``x − d_i`` is outside the image).
+        (0 where ``x − d_i`` is outside the image), in the memory layout of ``left``.
+
+    With gradients, the backward is written out (:class:`_Correlation`): autograd's own, through the
+    per-hypothesis products, slices and means, took 3-7x as long (docs/training.md, "Layouts that match").
     """
     _check_pair(left, right)
+    if (torch.is_grad_enabled() and (left.requires_grad or right.requires_grad)
+            and not torch.jit.is_tracing() and not torch.jit.is_scripting()):
+        return _Correlation.apply(left, right, num, symmetric)
+    return _correlation(left, right, num, symmetric)
+
+
+def _correlation(left: Tensor, right: Tensor, num: int, symmetric: bool) -> Tensor:
     b, c, h, w = left.shape
-    vol = left.new_zeros(b, num, h, w)
+    if is_channels_last(left):
+        # In the layout of the features (channels_last training and bf16 inference): a volume in
+        # the other layout made every later elementwise op mix layouts (frsnet/ops/layout.py).
+        vol = left.new_zeros(b, h, w, num).permute(0, 3, 1, 2)
+    else:
+        vol = left.new_zeros(b, num, h, w)
     for i, d in enumerate(_offsets(num, symmetric)):
         if abs(d) >= w:
             continue
@@ -79,6 +96,37 @@ def correlation_volume(left: Tensor, right: Tensor, num: int, symmetric: bool = 
         else:
             vol[:, i, :, : w + d] = (left[..., : w + d] * right[..., -d:]).mean(dim=1)
     return vol
+
+
+class _Correlation(torch.autograd.Function):
+    """:func:`correlation_volume` with its backward written out: for hypothesis ``d``,
+    ``∂L/∂left[c, x] += g_d[x] · right[c, x − d] / C`` and ``∂L/∂right[c, x − d] += g_d[x] · left[c, x] / C``
+    over the columns where ``x − d`` is inside; the gradients come back in the inputs' layouts."""
+
+    @staticmethod
+    def forward(ctx, left: Tensor, right: Tensor, num: int, symmetric: bool) -> Tensor:
+        ctx.save_for_backward(left, right)
+        ctx.offsets = _offsets(num, symmetric)
+        return _correlation(left, right, num, symmetric)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        left, right = ctx.saved_tensors
+        c, w = left.shape[1], left.shape[-1]
+        g = grad / c
+        gl = torch.zeros_like(left) if ctx.needs_input_grad[0] else None
+        gr = torch.zeros_like(right) if ctx.needs_input_grad[1] else None
+        for i, d in enumerate(ctx.offsets):
+            if abs(d) >= w:
+                continue
+            gi = g[:, i:i + 1]
+            # columns of left (x) and of right (x - d) that meet
+            lc, rc = (slice(d, None), slice(None, w - d)) if d >= 0 else (slice(None, w + d), slice(-d, None))
+            if gl is not None:
+                gl[..., lc].addcmul_(gi[..., lc], right[..., rc])
+            if gr is not None:
+                gr[..., rc].addcmul_(gi[..., lc], left[..., lc])
+        return gl, gr, None, None
 
 
 def concat_volume(left: Tensor, right: Tensor, num: int, symmetric: bool = True) -> Tensor:

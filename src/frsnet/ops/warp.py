@@ -5,6 +5,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from frsnet.ops.layout import channels_last_grad, like
+
 
 def warp(right: Tensor, disp: Tensor) -> tuple[Tensor, Tensor]:
     """Sample ``right`` at ``x − disp(x)`` (bilinear), i.e. warp it into the left view.
@@ -31,7 +33,9 @@ def warp(right: Tensor, disp: Tensor) -> tuple[Tensor, Tensor]:
     # exact past 256 (steps of 2, of 4 past 512), which moved every sample of a wide bf16 feature map
     # by up to 2 px under autocast. The result comes back in ``right``'s dtype.
     pos = torch.float64 if right.dtype == torch.float64 else torch.float32
-    src, disp = right.to(pos), disp.to(pos)
+    # channels_last features (training, bf16 inference) keep their layout through the warp, both ways:
+    # grid_sample itself reads NHWC but returns, and hands back gradients, in NCHW (frsnet/ops/layout.py).
+    src, disp = channels_last_grad(right).to(pos), disp.to(pos)
     xs = torch.arange(w, device=right.device, dtype=pos).view(1, 1, w).expand(b, h, w)
     ys = torch.arange(h, device=right.device, dtype=pos).view(1, h, 1).expand(b, h, w)
     x_src = xs - disp[:, 0]
@@ -41,4 +45,4 @@ def warp(right: Tensor, disp: Tensor) -> tuple[Tensor, Tensor]:
     grid = torch.stack([gx, gy], dim=-1)
     warped = F.grid_sample(src, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
     valid = ((x_src >= 0) & (x_src <= w - 1)).to(pos).unsqueeze(1)
-    return (warped * valid).to(right.dtype), valid.to(right.dtype)
+    return like((warped * valid).to(right.dtype), right), valid.to(right.dtype)

@@ -149,7 +149,7 @@ class AAHead(nn.Module):
         vols = []
         for l, conv in enumerate(self.pyramid):
             x = conv(x)
-            fl, fr = x[:b], x[b:]
+            fl, fr = x.split(b, dim=0)  # not [:b] / [b:], whose backward is NCHW (frsnet/ops/layout.py)
             vols.append(correlation_volume(fl, fr, self.dims[l], self.symmetric))
         for module in self.aggregation:
             vols = module(vols)

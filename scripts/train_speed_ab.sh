@@ -1,0 +1,33 @@
+#!/bin/bash
+# Training pairs/s of this tree against a commit, with the same switches on both (docs/training.md,
+# session 32, "Layouts that match"):
+#   bash scripts/train_speed_ab.sh COMMIT [PRECISION...]      e.g.  bash scripts/train_speed_ab.sh 60de7fc fp32 bf16
+# MODELS (default "frsnet_aa_fast frsnet_aa") and FLAGS (default: the campaign's switches) from the
+# environment. The commit is checked out in a temporary git worktree; this tree's
+# src/frsnet/bench/train_speed.py measures both (each on its own code), fresh processes in turn, ROUNDS
+# times (default 2), one thread, 192x384, batch 4. Pause other trainings first (kill -STOP), or say the
+# figures were taken under load.
+set -euo pipefail
+commit=${1:?usage: train_speed_ab.sh COMMIT [PRECISION...]}
+shift || true
+precisions=${*:-bf16}
+models=${MODELS:-frsnet_aa_fast frsnet_aa}
+flags=${FLAGS:---channels-last --tune-malloc --freeze-bn}
+rounds=${ROUNDS:-2}
+root=$(cd "$(dirname "$0")/.." && pwd)
+py=$root/.venv/bin/python
+tmp=$(mktemp -d)
+trap 'git -C "$root" worktree remove --force "$tmp/old" >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
+git -C "$root" worktree add -f -q "$tmp/old" "$commit"
+cp "$root/src/frsnet/bench/train_speed.py" "$tmp/train_speed.py"
+for m in $models; do
+  for p in $precisions; do
+    common=(--model "$m" --crop 192x384 --batch 4 --precision "$p" --threads 1 --steps 3 --warmup 1 $flags)
+    for round in $(seq "$rounds"); do
+      (cd "$tmp/old" && PYTHONPATH="$tmp/old/src" OMP_NUM_THREADS=1 "$py" "$tmp/train_speed.py" "${common[@]}" \
+        | grep pairs/s | sed "s/^/$commit r$round: /")
+      (cd "$root" && PYTHONPATH="$root/src" OMP_NUM_THREADS=1 "$py" -m frsnet.bench.train_speed "${common[@]}" \
+        | grep pairs/s | sed "s/^/this r$round: /")
+    done
+  done
+done
