@@ -11,11 +11,8 @@ precisions=${*:-bf16}
 models=${MODELS:-frsnet_aa_fast,frsnet_aa}
 threads=${THREADS:-2}
 rounds=${ROUNDS:-2}
-root=$(cd "$(dirname "$0")/.." && pwd)
-py=$root/.venv/bin/python
-tmp=$(mktemp -d)
-trap 'git -C "$root" worktree remove --force "$tmp/old" >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
-git -C "$root" worktree add -f -q "$tmp/old" "$commit"
+source "$(dirname "$0")/worktree_lib.sh"
+old_worktree "$commit"
 for p in $precisions; do
   for round in $(seq "$rounds"); do
     for tree in old this; do

@@ -14,11 +14,8 @@ precisions=${*:-bf16}
 models=${MODELS:-frsnet_aa_fast frsnet_aa}
 flags=${FLAGS:---channels-last --tune-malloc --freeze-bn}
 rounds=${ROUNDS:-2}
-root=$(cd "$(dirname "$0")/.." && pwd)
-py=$root/.venv/bin/python
-tmp=$(mktemp -d)
-trap 'git -C "$root" worktree remove --force "$tmp/old" >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
-git -C "$root" worktree add -f -q "$tmp/old" "$commit"
+source "$(dirname "$0")/worktree_lib.sh"
+old_worktree "$commit"
 cp "$root/src/frsnet/bench/train_speed.py" "$tmp/train_speed.py"
 for m in $models; do
   for p in $precisions; do

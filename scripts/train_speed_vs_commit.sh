@@ -8,11 +8,8 @@ set -euo pipefail
 commit=${1:?usage: train_speed_vs_commit.sh COMMIT [MODELS...]}
 shift || true
 models=${*:-frsnet_aa_fast frsnet_aa}
-root=$(cd "$(dirname "$0")/.." && pwd)
-py=$root/.venv/bin/python
-tmp=$(mktemp -d)
-trap 'git -C "$root" worktree remove --force "$tmp/old" >/dev/null 2>&1 || true; rm -rf "$tmp"' EXIT
-git -C "$root" worktree add -f -q "$tmp/old" "$commit"
+source "$(dirname "$0")/worktree_lib.sh"
+old_worktree "$commit"
 cp "$root/src/frsnet/bench/train_speed.py" "$tmp/train_speed.py"
 common=(--crop 192x384 --batch 4 --precision bf16 --threads 1 --steps 3 --warmup 1)
 for m in $models; do
