@@ -154,6 +154,12 @@
 # Round 35 (session 31, seed 65): runs/r35_a (three passes, only heads and refinement trainable, 192x384 batch 4,
 # 1,601 steps): step 600 15.00 / 5.80 % (the best Middlebury since session 24, KITTI worse again), soups 15.14-15.48 /
 # 5.76-5.84 %: not bundled (docs/model-card.md, session 31). Next round: data.seed 66.
+# Round 36 (session 32, seeds 66-67): the first bf16 legs, scored beside fp32 on the same batches: runs/r36_a (bf16,
+# seed 66, 1,264 steps) and runs/r36_b (fp32, the same seed and start, 610 steps): steps 400 / 600 15.34 / 15.50 %
+# Middlebury, 5.84 / 5.92 % KITTI D1 in bf16 against 15.19 / 15.46 %, 5.94 / 5.83 % in fp32 — the same within the
+# snapshots' swing either way, at 1.35x the steps per hour, so the campaign now trains in precision auto (bf16 where
+# the CPU has bf16 arithmetic). No file beat the start on both (best: the start + 36a step 800, 15.08 / 5.81 %);
+# runs/r36_c (bf16, seed 67) in docs/model-card.md, session 32. Next round: data.seed 68.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -163,7 +169,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 66             # a fresh seed per round: rounds 1-35 used 0-65 (round 33: 60-61, round 34: 62-64, round 35: 65)
+  seed: 68             # a fresh seed per round: rounds 1-36 used 0-67 (round 34: 62-64, round 35: 65, round 36: 66-67)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
@@ -188,8 +194,9 @@ train:
   milestones: [500]   # constant: round 5's best snapshot came before its first decay
   max_seconds: 7200   # checkpoint, validate, export and stop; resume with the same command
   gamma: 0.5
-  precision: fp32     # explicit: the hosts change (AVX2: bf16 autocast 1.2x slower; AVX-512 BF16, session 31:
-                      # 1.35x faster); a bf16 leg must be scored beside an fp32 one before it replaces it
+  precision: auto     # bf16 where the CPU has bf16 arithmetic (AVX-512 BF16 / AMX: 1.35x the steps of fp32),
+                      # fp32 elsewhere (AVX2: bf16 autocast 1.2x slower); round 36 scored bf16 beside fp32 on
+                      # the same batches and found no difference beyond the snapshots' swing
   channels_last: true # NHWC: 1.06-1.19x pairs/s with frozen BatchNorm on the AMD CPU (session 24)
   grad_clip: 10.0
   num_threads: 1
@@ -203,5 +210,5 @@ loss:
   weights: {}   # the defaults (round 14's probe); rounds 1-14 used coarse outputs 0.5, their levels 0.2
 export: {snapshots: true}
 log: {tensorboard: false, csv: true, progress: true}
-out_dir: runs/campaign_r36
+out_dir: runs/campaign_r37
 resume: auto
