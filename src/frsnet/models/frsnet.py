@@ -271,11 +271,10 @@ class FRSNet(nn.Module):
             feats_l, feats_r = self.extractor(lp), self.extractor(rp)
         else:  # both views in one pass
             feats = self.extractor(torch.cat([lp, rp], dim=0))
-            # split, not [:b] / [b:]: a slice's backward hands back NCHW gradients to NHWC features
-            halves = {s: f.split(b, dim=0) for s, f in feats.items()}
-            feats_l, feats_r = {s: h[0] for s, h in halves.items()}, {s: h[1] for s, h in halves.items()}
-            del halves
-            del feats
+            feats_l, feats_r = {}, {}
+            for s, f in feats.items():  # split, not [:b] / [b:], whose backward is NCHW (frsnet/ops/layout.py)
+                feats_l[s], feats_r[s] = f.split(b, dim=0)
+            del feats, f
         preds: list[Prediction] = []
         disp = None
         scales = self.scales

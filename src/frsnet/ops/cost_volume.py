@@ -14,7 +14,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from frsnet.ops.layout import is_channels_last
+from frsnet.ops.layout import is_channels_last, records_grad
 
 
 def hypotheses(num: int, symmetric: bool = True, device=None, dtype=torch.float32) -> Tensor:
@@ -73,8 +73,7 @@ def correlation_volume(left: Tensor, right: Tensor, num: int, symmetric: bool = 
     per-hypothesis products, slices and means, took 3-7x as long (docs/training.md, "Layouts that match").
     """
     _check_pair(left, right)
-    if (torch.is_grad_enabled() and (left.requires_grad or right.requires_grad)
-            and not torch.jit.is_tracing() and not torch.jit.is_scripting()):
+    if records_grad(left, right):
         return _Correlation.apply(left, right, num, symmetric)
     return _correlation(left, right, num, symmetric)
 

@@ -21,6 +21,14 @@ def is_channels_last(x: Tensor) -> bool:
     return x.dim() == 4 and x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
 
 
+def records_grad(*xs: Tensor) -> bool:
+    """Whether an op on ``xs`` goes into an autograd graph that a custom ``autograd.Function`` may join:
+    gradients are on, one of ``xs`` requires them, and no TorchScript trace or script is being made
+    (export keeps the plain ops)."""
+    return (torch.is_grad_enabled() and any(x.requires_grad for x in xs)
+            and not torch.jit.is_tracing() and not torch.jit.is_scripting())
+
+
 class _CatChannelsLast(torch.autograd.Function):
     """``torch.cat(xs, dim=1)`` whose backward returns each input's gradient channels_last-contiguous
     (autograd's own hands back strided channel slices)."""
@@ -43,8 +51,7 @@ def cat_channels(xs: Sequence[Tensor]) -> Tensor:
     layout. Otherwise (inference, tracing and export, NCHW) it is ``torch.cat`` itself.
     """
     xs = list(xs)
-    if (torch.is_grad_enabled() and not torch.jit.is_tracing() and not torch.jit.is_scripting()
-            and any(x.requires_grad for x in xs) and all(is_channels_last(x) for x in xs)):
+    if records_grad(*xs) and all(is_channels_last(x) for x in xs):
         return _CatChannelsLast.apply(*xs)
     return torch.cat(xs, dim=1)
 
@@ -64,8 +71,7 @@ class _GradChannelsLast(torch.autograd.Function):
 def channels_last_grad(x: Tensor) -> Tensor:
     """``x`` itself; if ``x`` is channels_last and gradients flow, its gradient comes back channels_last
     whatever layout the op after it produces (``grid_sample``'s backward, for one, returns NCHW)."""
-    if (torch.is_grad_enabled() and x.requires_grad and is_channels_last(x)
-            and not torch.jit.is_tracing() and not torch.jit.is_scripting()):
+    if records_grad(x) and is_channels_last(x):
         return _GradChannelsLast.apply(x)
     return x
 
