@@ -313,13 +313,18 @@ def as_precision(model: nn.Module, precision: str) -> nn.Module:
     """``model`` ready for ``precision``, in place: in bf16 / fp16 (autocast or native) its weights in
     the channels_last layout (NHWC: 1.5x faster in bf16 on an AVX-512 BF16 CPU, while fp32 gains
     nothing there, docs/deploy.md; same results), and for ``"bf16-native"`` converted by
-    :func:`~frsnet.models.lowp.to_native` (unless it already is); in fp32 as is."""
+    :func:`~frsnet.models.lowp.to_native` (unless it already is), an ``eval()`` one with each
+    convolution's LeakyReLU fused into it (:func:`~frsnet.models.fuse.fuse_activations`; the same
+    numbers up to rounding); in fp32 as is."""
     if precision not in LOW_PRECISIONS:
         return model
     model = model.to(memory_format=torch.channels_last)
     if precision == "bf16-native" and not is_native(model):
+        from .models.fuse import fuse_activations
         from .models.lowp import to_native
 
+        if not model.training:  # each convolution's LeakyReLU as its oneDNN post-op (docs/deploy.md, session 33)
+            fuse_activations(model)
         return to_native(model, torch.bfloat16)
     return model
 
