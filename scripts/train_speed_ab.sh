@@ -3,7 +3,8 @@
 # session 32, "Layouts that match"):
 #   bash scripts/train_speed_ab.sh COMMIT [PRECISION...]      e.g.  bash scripts/train_speed_ab.sh 60de7fc fp32 bf16
 # MODELS (default "frsnet_aa_fast frsnet_aa") and FLAGS (default: the campaign's switches) from the
-# environment. The commit is checked out in a temporary git worktree; this tree's
+# environment (NEW_FLAGS: switches only this tree has). The commit is checked out in a
+# temporary git worktree; this tree's
 # src/frsnet/bench/train_speed.py measures both (each on its own code), fresh processes in turn, ROUNDS
 # times (default 2), one thread, 192x384, batch 4. Pause other trainings first (kill -STOP), or say the
 # figures were taken under load.
@@ -13,6 +14,7 @@ shift || true
 precisions=${*:-bf16}
 models=${MODELS:-frsnet_aa_fast frsnet_aa}
 flags=${FLAGS:---channels-last --tune-malloc --freeze-bn}
+new_flags=${NEW_FLAGS:-}   # switches only this tree has, added to its runs only
 rounds=${ROUNDS:-2}
 source "$(dirname "$0")/worktree_lib.sh"
 old_worktree "$commit"
@@ -23,7 +25,7 @@ for m in $models; do
     for round in $(seq "$rounds"); do
       (cd "$tmp/old" && PYTHONPATH="$tmp/old/src" OMP_NUM_THREADS=1 "$py" "$tmp/train_speed.py" "${common[@]}" \
         | grep pairs/s | sed "s/^/$commit r$round: /")
-      (cd "$root" && PYTHONPATH="$root/src" OMP_NUM_THREADS=1 "$py" -m frsnet.bench.train_speed "${common[@]}" \
+      (cd "$root" && PYTHONPATH="$root/src" OMP_NUM_THREADS=1 "$py" -m frsnet.bench.train_speed "${common[@]}" $new_flags \
         | grep pairs/s | sed "s/^/this r$round: /")
     done
   done

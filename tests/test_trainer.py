@@ -457,3 +457,31 @@ def test_auto_precision_is_bf16_only_on_a_cpu_with_bf16_arithmetic(monkeypatch):
         tr.resolve_precision("fp16", cpu)
     monkeypatch.undo()
     assert isinstance(tr.cpu_has_bf16(), bool)
+
+
+def test_fused_adam_steps_like_the_loop_and_is_the_cpu_default(tmp_path):
+    """train.adam: auto builds torch's fused Adam on the CPU (one kernel for all tensors), which must move
+    the weights as the per-tensor loop does, up to float rounding."""
+    from safetensors.torch import load_file
+
+    from frsnet.registry import create_model
+    from frsnet.weights_io import save_weights
+
+    assert T.adam_impl("auto", torch.device("cpu")) == {"fused": True}
+    assert T.adam_impl("loop", torch.device("cpu")) == {"foreach": False}
+    with pytest.raises(ValueError, match="train.adam"):
+        T.adam_impl("fast", torch.device("cpu"))
+    torch.manual_seed(12)
+    init = tmp_path / "init.safetensors"
+    save_weights(create_model("frsnet_aa_tiny"), init, dtype=None)
+    common = ["train.steps=3", f"init_weights={init}", "val.name=null", "val.every=0", "export.dtype=float32",
+              "train.checkpoint_every=100", "train.precision=fp32"]
+    w = {}
+    for name in ("auto", "loop"):
+        assert T.train(_cfg(tmp_path / name, *common, f"train.adam={name}"))["step"] == 3
+        w[name] = load_file(str(tmp_path / name / "frsnet_aa_tiny.safetensors"))
+    w0 = load_file(str(init))
+    keys = [k for k in w0 if w0[k].is_floating_point() and "running" not in k]
+    moved = {n: torch.cat([(w[n][k] - w0[k]).flatten() for k in keys]) for n in w}
+    assert moved["loop"].norm() > 0
+    assert float((moved["auto"] - moved["loop"]).norm() / moved["loop"].norm()) < 1e-3

@@ -48,7 +48,8 @@ def measure(model_name: str = "frsnet_aa_fast", crop: tuple[int, int] = (192, 38
             precision: str = "fp32", device: str = "cpu", steps: int = 5, warmup: int = 2,
             channels_last: bool = False, profile: bool = False, threads: int | None = None,
             freeze_bn: bool = False) -> dict:
-    """Median pairs/s over ``steps`` timed steps (after ``warmup``), phase times, optional profile.
+    """Median pairs/s over ``steps`` timed steps (after ``warmup``), phase times, optional profile; Adam
+    as ``frsnet train`` builds it by default (fused where torch has it).
     ``freeze_bn``: every BatchNorm on its fixed statistics, as ``train.freeze_bn`` (the campaign) runs."""
     import frsnet
     from frsnet.train.loss import MultiScaleLoss
@@ -73,7 +74,13 @@ def measure(model_name: str = "frsnet_aa_fast", crop: tuple[int, int] = (192, 38
     model.train()
     weights = {k: v for k, v in RECIPE_WEIGHTS.items() if k in tags}
     loss_fn = MultiScaleLoss(weights, max_disp=float(model.max_disparity))
-    opt = torch.optim.Adam(model.parameters(), lr=1e-4)
+    try:  # the optimiser as this tree's frsnet train builds it (train.adam's default)
+        from frsnet.train.trainer import adam_impl
+
+        adam_kw = adam_impl("auto", dev)
+    except ImportError:  # an older tree (scripts/train_speed_vs_commit.sh): its trainer used torch's default
+        adam_kw = {}
+    opt = torch.optim.Adam(model.parameters(), lr=1e-4, **adam_kw)
 
     def step() -> dict:
         t0 = time.perf_counter()

@@ -66,6 +66,8 @@ DEFAULTS: dict = {
         "lr": 1e-3,                # paper §4
         "betas": [0.9, 0.999],
         "weight_decay": 0.0,
+        "adam": "auto",            # auto (fused: one kernel over all tensors, where torch has it for the device:
+                                   # 4x faster than the loop on the CPU, ~2.5 % of a campaign step) | loop
         "milestones": [],          # steps at which the lr is multiplied by gamma
         "milestone_epochs": [],    # the same in epochs (converted to steps)
         "gamma": 0.5,              # paper: halving

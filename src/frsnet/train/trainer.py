@@ -81,6 +81,23 @@ def resolve_precision(precision: str, device: torch.device) -> torch.dtype | Non
     return {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
+def adam_impl(choice: str, device: torch.device) -> dict:
+    """Keyword arguments for ``torch.optim.Adam`` from ``train.adam``: ``"auto"`` asks for the fused
+    implementation (every parameter tensor in one kernel; on the CPU 26 -> 6 ms a step for the 1,495
+    tensors of ``frsnet_aa_fast``, docs/training.md, session 33) on a device that torch fuses for,
+    ``"loop"`` for the per-tensor loop (torch's CPU default). Both are deterministic, so a resumed run
+    stays bit-exact with either; they differ from each other by rounding (~2e-8)."""
+    if choice not in ("auto", "loop"):
+        raise ValueError(f"train.adam must be 'auto' or 'loop', got {choice!r}")
+    if choice == "loop":
+        return {"foreach": False}
+    try:  # torch refuses fused=True at construction on a device it has no fused kernel for
+        torch.optim.Adam([torch.zeros(1, device=device, requires_grad=True)], fused=True)
+    except (RuntimeError, ValueError, TypeError):
+        return {}
+    return {"fused": True}
+
+
 def optimiser_step(model: torch.nn.Module, opt, scaler, grad_clip: float, ema=None) -> tuple[float, bool]:
     """Unscale, clip (``grad_clip`` <= 0: measure only), step and update the EMA.
 
@@ -207,7 +224,8 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
                         + [int(e) * steps_per_epoch for e in t["milestone_epochs"] or []])
 
     opt = torch.optim.Adam(param_groups(model, float(t["lr"]), t.get("lr_mult")), lr=float(t["lr"]),
-                           betas=tuple(t["betas"]), weight_decay=float(t["weight_decay"]))
+                           betas=tuple(t["betas"]), weight_decay=float(t["weight_decay"]),
+                           **adam_impl(t.get("adam", "auto"), device))
     scaler = torch.amp.GradScaler("cuda", enabled=amp_dtype == torch.float16)
 
     state = {"step": 0, "epoch": 0, "pos": 0, "best_epe": math.inf, "nonfinite": 0, "skipped": 0,
