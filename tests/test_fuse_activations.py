@@ -182,3 +182,16 @@ def test_fused_model_matches_unfused(name):
         a, b = n(left, right), plain(left, right)
     assert float((a - b).abs().mean()) < 0.25
     assert float((a - ref).abs().mean()) < 0.25
+
+
+@needs_onednn
+def test_bf16_probe_follows_the_cpu():
+    """oneDNN's bf16 convolutions need AVX-512 BW/VL/DQ or AVX-NE-CONVERT: on an AVX2-only CPU the fused op
+    raises, so the probe must say no for bf16 there (and the layers run the plain ops, which do work)."""
+    assert _fused_available(torch.bfloat16) == torch.ops.mkldnn._is_mkldnn_bf16_supported()
+    seq = _fuse_one(nn.Conv2d(3, 4, 3, 1, 1)).to(torch.bfloat16)
+    x = torch.randn(1, 3, 8, 8).to(torch.bfloat16)
+    with torch.no_grad():
+        out = seq(x)
+    ref = _leaky(_conv_loops(x, seq[0].weight, seq[0].bias, (1, 1), (1, 1), (1, 1), 1), 0.2)
+    torch.testing.assert_close(out.double(), ref, atol=2e-2, rtol=1e-2)

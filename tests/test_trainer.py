@@ -461,7 +461,10 @@ def test_auto_precision_is_bf16_only_on_a_cpu_with_bf16_arithmetic(monkeypatch):
 
 def test_fused_adam_steps_like_the_loop_and_is_the_cpu_default(tmp_path):
     """train.adam: auto builds torch's fused Adam on the CPU (one kernel for all tensors), which must move
-    the weights as the per-tensor loop does, up to float rounding."""
+    the weights as the per-tensor loop does, up to float rounding: over several steps on the same gradients,
+    and through the trainer for one step. (Through the trainer for three steps the two differ by 0.9 % on an
+    AVX2 CPU, most in the deformable convolutions' offset layers: the first update's 2e-7 rounding difference
+    is amplified by the next gradients, as any rounding change would be; loop against loop is bit-exact.)"""
     from safetensors.torch import load_file
 
     from frsnet.registry import create_model
@@ -471,17 +474,31 @@ def test_fused_adam_steps_like_the_loop_and_is_the_cpu_default(tmp_path):
     assert T.adam_impl("loop", torch.device("cpu")) == {"foreach": False}
     with pytest.raises(ValueError, match="train.adam"):
         T.adam_impl("fast", torch.device("cpu"))
+    g = torch.Generator().manual_seed(11)
+    fused = [torch.randn(s, generator=g).requires_grad_() for s in (7, (3, 5), (2, 2, 3))]
+    params = {"fused": fused, "loop": [p.detach().clone().requires_grad_() for p in fused]}
+    opts = {n: torch.optim.Adam(params[n], lr=1e-2, betas=(0.9, 0.99), weight_decay=1e-4,
+                                **T.adam_impl("auto" if n == "fused" else "loop", torch.device("cpu")))
+            for n in params}
+    for step in range(6):
+        grads = [torch.randn(p.shape, generator=g) * 10.0 ** -step for p in params["fused"]]
+        for n in params:
+            for p, gr in zip(params[n], grads):
+                p.grad = gr.clone()
+            opts[n].step()
+    for a, b in zip(params["fused"], params["loop"]):
+        torch.testing.assert_close(a.detach(), b.detach(), atol=1e-6, rtol=1e-6)
     torch.manual_seed(12)
     init = tmp_path / "init.safetensors"
     save_weights(create_model("frsnet_aa_tiny"), init, dtype=None)
-    common = ["train.steps=3", f"init_weights={init}", "val.name=null", "val.every=0", "export.dtype=float32",
+    common = ["train.steps=1", f"init_weights={init}", "val.name=null", "val.every=0", "export.dtype=float32",
               "train.checkpoint_every=100", "train.precision=fp32"]
     w = {}
     for name in ("auto", "loop"):
-        assert T.train(_cfg(tmp_path / name, *common, f"train.adam={name}"))["step"] == 3
+        assert T.train(_cfg(tmp_path / name, *common, f"train.adam={name}"))["step"] == 1
         w[name] = load_file(str(tmp_path / name / "frsnet_aa_tiny.safetensors"))
     w0 = load_file(str(init))
     keys = [k for k in w0 if w0[k].is_floating_point() and "running" not in k]
     moved = {n: torch.cat([(w[n][k] - w0[k]).flatten() for k in keys]) for n in w}
     assert moved["loop"].norm() > 0
-    assert float((moved["auto"] - moved["loop"]).norm() / moved["loop"].norm()) < 1e-3
+    assert float((moved["auto"] - moved["loop"]).norm() / moved["loop"].norm()) < 1e-5

@@ -31,27 +31,30 @@ def fuse_batchnorm(model: torch.nn.Module) -> int:
 
 
 # --------------------------------------------------------------------------- convolution + activation
-@functools.lru_cache(maxsize=1)
-def _fused_available() -> bool:
-    """Whether this torch has oneDNN's fused convolution ops and they compute what the plain ops do (a
-    probe on a tiny input, once per process: the ops are private, so a torch that changed them falls
-    back to the plain path instead of failing)."""
+@functools.lru_cache(maxsize=4)
+def _fused_available(dtype: torch.dtype = torch.float32) -> bool:
+    """Whether this torch has oneDNN's fused convolution ops for ``dtype`` on this CPU and they compute what
+    the plain ops do (a probe on a tiny input, once per process and dtype: the ops are private, so a torch
+    that changed them falls back to the plain path instead of failing; and oneDNN's bf16 kernels need
+    AVX-512 BW/VL/DQ or AVX-NE-CONVERT, so on an AVX2-only CPU bf16 takes the plain ops, which work there)."""
     ops = getattr(torch.ops, "mkldnn", None)
     if not (torch.backends.mkldnn.is_available() and hasattr(ops, "_convolution_pointwise")
             and hasattr(ops, "_convolution_transpose_pointwise")):
         return False
     try:
         g = torch.Generator().manual_seed(0)
-        x, w = torch.randn(1, 2, 5, 5, generator=g), torch.randn(3, 2, 3, 3, generator=g)
+        x, w = (torch.randn(1, 2, 5, 5, generator=g).to(dtype),
+                torch.randn(3, 2, 3, 3, generator=g).to(dtype))
         y = ops._convolution_pointwise(x, w, None, [1, 1], [1, 1], [1, 1], 1, "leaky_relu", [0.2], "")
-        wt = torch.randn(2, 3, 4, 4, generator=g)
+        wt = torch.randn(2, 3, 4, 4, generator=g).to(dtype)
         yt = ops._convolution_transpose_pointwise(x, wt, None, [1, 1], [0, 0], [2, 2], [1, 1], 1, "leaky_relu",
                                                   [0.2], "")
     except (RuntimeError, TypeError):
         return False
-    f = torch.nn.functional
-    return (torch.allclose(y, f.leaky_relu(f.conv2d(x, w, None, 1, 1), 0.2), atol=1e-4)
-            and torch.allclose(yt, f.leaky_relu(f.conv_transpose2d(x, wt, None, 2, 1), 0.2), atol=1e-4))
+    f, tol = torch.nn.functional, (1e-4 if dtype == torch.float32 else 5e-2)
+    x, w, wt, y, yt = (t.float() for t in (x, w, wt, y, yt))
+    return (torch.allclose(y, f.leaky_relu(f.conv2d(x, w, None, 1, 1), 0.2), atol=tol, rtol=tol)
+            and torch.allclose(yt, f.leaky_relu(f.conv_transpose2d(x, wt, None, 2, 1), 0.2), atol=tol, rtol=tol))
 
 
 def _plain_path(layer: torch.nn.Module, x: torch.Tensor) -> bool:
@@ -60,7 +63,7 @@ def _plain_path(layer: torch.nn.Module, x: torch.Tensor) -> bool:
     op has no backward), or while tracing / exporting (nor an ONNX form)."""
     records = torch.is_grad_enabled() and (x.requires_grad or any(p.requires_grad for p in layer.parameters()))
     return (x.device.type != "cpu" or x.dtype != layer.weight.dtype or records or torch.jit.is_tracing()
-            or torch.onnx.is_in_onnx_export() or not _fused_available())
+            or torch.onnx.is_in_onnx_export() or not _fused_available(x.dtype))
 
 
 class ConvLeakyReLU(torch.nn.Conv2d):
