@@ -160,6 +160,9 @@
 # snapshots' swing either way, at 1.35x the steps per hour, so the campaign now trains in precision auto (bf16 where
 # the CPU has bf16 arithmetic). No file beat the start on both (best: the start + 36a step 800, 15.08 / 5.81 %);
 # runs/r36_c (bf16, seed 67) in docs/model-card.md, session 32. Next round: data.seed 68.
+# Round 37 (session 33, seed 68): runs/r37_a (bf16, 2,000 steps): step 1650 15.28 / 5.67 %, soups up to KITTI 5.64 %
+# but 15.21-15.39 % Middlebury: not bundled (docs/model-card.md, session 33); 37b (seed 69) lost unscored.
+# Next round: data.seed 70.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -169,7 +172,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 68             # a fresh seed per round: rounds 1-36 used 0-67 (round 34: 62-64, round 35: 65, round 36: 66-67)
+  seed: 70             # a fresh seed per round: rounds 1-37 used 0-69 (round 35: 65, round 36: 66-67, round 37: 68-69)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
