@@ -315,9 +315,14 @@ def as_precision(model: nn.Module, precision: str) -> nn.Module:
     nothing there, docs/deploy.md; same results), and for ``"bf16-native"`` converted by
     :func:`~frsnet.models.lowp.to_native` (unless it already is), an ``eval()`` one with each
     convolution's LeakyReLU fused into it (:func:`~frsnet.models.fuse.fuse_activations`; the same
-    numbers up to rounding); in fp32 as is."""
+    numbers up to rounding); in fp32 as is. On a CPU without bf16 arithmetic a bf16 precision warns
+    (:class:`frsnet.cpu.SlowPrecisionWarning`: emulated, ~11x slower than fp32 there)."""
     if precision not in LOW_PRECISIONS:
         return model
+    from .cpu import warn_if_emulated
+
+    param = next(model.parameters(), None)
+    warn_if_emulated(precision, param.device if param is not None else "cpu", stacklevel=2)
     model = model.to(memory_format=torch.channels_last)
     if precision == "bf16-native" and not is_native(model):
         from .models.fuse import fuse_activations

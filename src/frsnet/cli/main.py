@@ -72,6 +72,29 @@ def _sigterm_raises():
         signal.signal(signal.SIGTERM, previous)
 
 
+@contextlib.contextmanager
+def _one_line_warnings():
+    """The library's advice to the user (:class:`frsnet.cpu.SlowPrecisionWarning`) as one ``frsnet: warning:``
+    line on stderr, not Python's two-line file:line form; every other warning as Python shows it."""
+    import warnings
+
+    from frsnet.cpu import SlowPrecisionWarning
+
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, SlowPrecisionWarning):
+            print(f"frsnet: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = shown
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -84,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     from frsnet.cli.common import CLIError, fail
 
     try:
-        with _sigterm_raises():
+        with _sigterm_raises(), _one_line_warnings():
             return int(args.func(args) or 0)
     except CLIError as exc:  # user errors from any subcommand: one line on stderr, exit 2
         return fail(str(exc))

@@ -34,6 +34,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from ..cpu import cpu_has_bf16  # noqa: F401 (API: trainer.cpu_has_bf16; resolve_precision looks it up here)
 from . import distributed as D
 from .batchnorm import freeze_batchnorm, recalibrated_copy, recalibration_loader
 from .checkpoint import (CKPT_FORMAT, _rng_state, _set_rng_state, load_checkpoint,  # noqa: F401 (API)
@@ -55,23 +56,11 @@ class TrainingError(RuntimeError):
 
 
 # ---------------------------------------------------------------------------------------- helpers
-def cpu_has_bf16() -> bool:
-    """Whether this CPU has bf16 arithmetic (AVX-512 BF16 or AMX tiles), where bf16 autocast trains faster
-    than fp32 (1.35-1.38x for ``frsnet_aa_fast`` on an AMD EPYC with avx512_bf16, docs/training.md);
-    without it bf16 is emulated and slower (1.2x, the AVX2 hosts)."""
-    cpu = getattr(torch, "cpu", None)
-    for probe in ("_is_avx512_bf16_supported", "_is_amx_tile_supported"):
-        try:
-            if getattr(cpu, probe)():
-                return True
-        except (AttributeError, RuntimeError):  # older torch, or not an x86 build
-            continue
-    return False
-
-
 def resolve_precision(precision: str, device: torch.device) -> torch.dtype | None:
     """``train.precision`` as an autocast dtype (``None``: fp32). ``auto``: fp16 on CUDA; on a CPU bf16
-    where it has bf16 arithmetic (:func:`cpu_has_bf16`), else fp32."""
+    where it has bf16 arithmetic (:func:`frsnet.cpu.cpu_has_bf16`: 1.35-1.38x the steps of fp32 for
+    ``frsnet_aa_fast`` on an AMD EPYC with avx512_bf16, docs/training.md), else fp32 (emulated bf16 is
+    1.2x slower on the AVX2 hosts)."""
     if precision == "auto":
         if device.type == "cuda":
             return torch.float16
