@@ -6,7 +6,7 @@ from PIL import Image
 from torch import nn
 
 import frsnet
-from frsnet import api
+from frsnet import api, memory, precision
 
 
 class ShiftModel(nn.Module):
@@ -100,7 +100,7 @@ def test_bad_inputs():
 
 
 def test_memory_check_returns_the_tiling_budget_and_refuses_what_cannot_run(monkeypatch):
-    monkeypatch.setattr(api, "available_memory", lambda device="cpu": 8 * 2**30)
+    monkeypatch.setattr(memory, "available_memory", lambda device="cpu": 8 * 2**30)  # where check_memory reads it
     host = api.FULL_RES_BYTES_PER_PIXEL * 8000 * 6000
     budget = api.check_memory(8000, 6000, None, "cpu", "big.png")  # too big whole: tiles get the rest
     assert budget == 8 * 2**30 - host
@@ -140,3 +140,20 @@ def test_uint8_images_give_exactly_the_float_result():
     a = frsnet.predict(left, right, model=m, device="cpu")  # kept uint8 inside
     b = frsnet.predict(left.astype(np.float32) / 255, right.astype(np.float32) / 255, model=m, device="cpu")
     np.testing.assert_array_equal(a, b)
+
+
+def test_the_split_modules_are_what_the_api_re_exports():
+    """frsnet.memory holds the size/budget checks and frsnet.precision the precisions; the names users
+    imported from frsnet.api stay the same objects."""
+    for name in ("prediction_size", "estimate_peak_bytes", "suggest_max_side", "check_whole", "check_memory"):
+        assert getattr(api, name) is getattr(memory, name)
+    for name in ("AUTOCAST_DTYPES", "PRECISIONS", "LOW_PRECISIONS", "as_precision", "is_native"):
+        assert getattr(api, name) is getattr(precision, name)
+    assert api._autocast is precision.autocast
+    with precision.autocast(torch.device("cpu"), "bf16"):
+        assert torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") == torch.bfloat16
+    with precision.autocast(torch.device("cpu"), "fp32"):
+        assert not torch.is_autocast_enabled("cpu")
+    with pytest.raises(ValueError, match="precision must be one of"):
+        precision.autocast(torch.device("cpu"), "fp8")
+    assert memory.prediction_size(1000, 3000, 600) == (200, 600)

@@ -1,12 +1,12 @@
 """``frsnet.predict``: disparity for one stereo pair given as numpy arrays, PIL images or file paths.
 
-This module also holds the pieces the ``frsnet predict`` command shares with it (model loading,
-resizing with ``max_side``, the peak-memory estimate), so the CLI and the Python API compute exactly
-the same thing.
+This module also holds the pieces the ``frsnet predict`` command shares with it (model loading and
+its options: passes, seeds, the hybrid), so the CLI and the Python API compute exactly the same thing;
+the sizes and memory budget are :mod:`frsnet.memory`, the precisions :mod:`frsnet.precision` (both
+re-exported here).
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 
@@ -22,83 +22,10 @@ from .registry import DEFAULT_MODEL, DEFAULT_PASSES, MAX_PASSES  # noqa: E402  (
 
 from . import memory
 from .memory import (FIXED_BYTES, FULL_RES_BYTES_PER_PIXEL, MIN_TILE_PIXELS,  # noqa: F401 (re-exported)
-                     MODEL_BYTES_PER_PIXEL, InsufficientMemoryError, available_memory, gib as _gib, model_bytes,
-                     parse_size)
-
-
-# ------------------------------------------------------------------------------------------ sizes
-def prediction_size(height: int, width: int, max_side: int | None) -> tuple[int, int]:
-    """Resolution the network runs at: the input size, downscaled so the longer side is ``<= max_side``."""
-    if max_side is None or max(height, width) <= max_side:
-        return height, width
-    if max_side < 1:
-        raise ValueError(f"max_side must be >= 1, got {max_side}")
-    s = max_side / max(height, width)
-    return max(1, round(height * s)), max(1, round(width * s))
-
-
-def estimate_peak_bytes(height: int, width: int, max_side: int | None = None) -> tuple[int, int]:
-    """Estimated peak memory ``(host_bytes, model_bytes)`` of predicting one ``height x width`` pair.
-
-    ``model_bytes`` is what the network needs (on the device it runs on); ``host_bytes`` covers
-    decoding the full-resolution images and writing the outputs.
-    """
-    ph, pw = prediction_size(height, width, max_side)
-    return FULL_RES_BYTES_PER_PIXEL * height * width, FIXED_BYTES + MODEL_BYTES_PER_PIXEL * ph * pw
-
-
-def suggest_max_side(height: int, width: int, budget: int) -> int:
-    """Largest ``max_side`` (a multiple of 32) whose model memory fits in ``budget`` bytes (>= 32)."""
-    px = memory.pixels_for(budget)  # pixels we can afford
-    aspect = min(height, width) / max(height, width)
-    side = int(math.sqrt(px / aspect)) if aspect > 0 else 0
-    return max(32, side // 32 * 32)
-
-
-def check_whole(height: int, width: int, max_side: int | None, budget: int, name: str) -> None:
-    """For a network that cannot be tiled: :class:`InsufficientMemoryError` with a ``--max-side``
-    that fits unless the whole-image pass fits in ``budget`` bytes."""
-    ph, pw = prediction_size(height, width, max_side)
-    if model_bytes(ph * pw) > budget:
-        raise InsufficientMemoryError(
-            f"{name}: predicting at {pw}x{ph} needs about {_gib(model_bytes(ph * pw))} but {_gib(budget)} is "
-            f"left and this network cannot be tiled; try --max-side {suggest_max_side(height, width, budget)}")
-
-
-def check_memory(height: int, width: int, max_side: int | None, device: torch.device | str, name: str,
-                 max_memory: int | None = None) -> int:
-    """Bytes of working memory the network may use for this pair (the budget for
-    :class:`~frsnet.models.tiling.Budgeted`: over it, the pair is predicted in tiles).
-
-    ``max_memory``: bytes the prediction may use on the device the network runs on (the host's RAM,
-    the decoded images and outputs included, on a CPU; the GPU's memory on CUDA); default: what is
-    free there. Raises :class:`InsufficientMemoryError` (naming ``name``) when not even tiles fit.
-    """
-    device = torch.device(device)
-    host, _ = estimate_peak_bytes(height, width, max_side)  # decoded images and outputs
-    host_avail = available_memory("cpu")
-    on_host = device.type != "cuda"
-    if host_avail is not None and host >= host_avail:
-        raise InsufficientMemoryError(
-            f"{name}: even decoding a {width}x{height} image needs about {_gib(host)} of memory but only "
-            f"{_gib(host_avail)} is available; downscale the image first"
-        )
-    free = available_memory(device) if not on_host else host_avail
-    limit = max_memory if max_memory is not None else free
-    if limit is None:
-        return 2**62  # unknown: run whole
-    if max_memory is not None and free is not None:
-        limit = min(limit, free)
-    budget = limit - host if on_host else limit
-    need = model_bytes(memory.MIN_TILE_PIXELS)
-    if budget < need:
-        what = f"{_gib(host)} for the images and outputs and " if on_host else ""
-        src = f"--max-memory {_gib(max_memory)}" if max_memory is not None else f"{_gib(limit)} free"
-        raise InsufficientMemoryError(
-            f"{name}: a {width}x{height} pair needs at least {what}{_gib(need)} for the smallest tile, "
-            f"but {src} leaves {_gib(max(budget, 0))}"
-        )
-    return int(budget)
+                     MODEL_BYTES_PER_PIXEL, InsufficientMemoryError, available_memory, check_memory, check_whole,
+                     estimate_peak_bytes, gib as _gib, model_bytes, parse_size, prediction_size, suggest_max_side)
+from .precision import (AUTOCAST_DTYPES, LOW_PRECISIONS, PRECISIONS, _autocast, as_precision,  # noqa: F401 (re-exported)
+                        is_native)
 
 
 # ------------------------------------------------------------------------------------------ model
@@ -284,54 +211,6 @@ def resolve_device(device: torch.device | str) -> torch.device:
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(device)
 
-
-AUTOCAST_DTYPES = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16, "bf16-native": None}
-"""The ``precision`` values and their autocast dtype: fp32 none; bf16 / fp16 under torch.autocast;
-bf16-native none either — the model's weights and activations are bf16 (:func:`frsnet.models.lowp.to_native`)."""
-PRECISIONS = tuple(AUTOCAST_DTYPES)
-
-
-def _autocast(device: torch.device, precision: str):
-    if precision not in AUTOCAST_DTYPES:
-        raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
-    if AUTOCAST_DTYPES[precision] is None:
-        return contextlib.nullcontext()
-    return torch.autocast(device_type=device.type, dtype=AUTOCAST_DTYPES[precision])
-
-
-def is_native(model) -> bool:
-    """Whether ``model`` (or a module inside it) was converted by :func:`frsnet.models.lowp.to_native`."""
-    from .models.lowp import native_dtype
-
-    return isinstance(model, nn.Module) and any(native_dtype(m) is not None for m in model.modules())
-
-
-LOW_PRECISIONS = ("bf16", "fp16", "bf16-native")
-
-
-def as_precision(model: nn.Module, precision: str) -> nn.Module:
-    """``model`` ready for ``precision``, in place: in bf16 / fp16 (autocast or native) its weights in
-    the channels_last layout (NHWC: 1.5x faster in bf16 on an AVX-512 BF16 CPU, while fp32 gains
-    nothing there, docs/deploy.md; same results), and for ``"bf16-native"`` converted by
-    :func:`~frsnet.models.lowp.to_native` (unless it already is), an ``eval()`` one with each
-    convolution's LeakyReLU fused into it (:func:`~frsnet.models.fuse.fuse_activations`; the same
-    numbers up to rounding); in fp32 as is. On a CPU without bf16 arithmetic a bf16 precision warns
-    (:class:`frsnet.cpu.SlowPrecisionWarning`: emulated, ~11x slower than fp32 there)."""
-    if precision not in LOW_PRECISIONS:
-        return model
-    from .cpu import warn_if_emulated
-
-    param = next(model.parameters(), None)
-    warn_if_emulated(precision, param.device if param is not None else "cpu", stacklevel=2)
-    model = model.to(memory_format=torch.channels_last)
-    if precision == "bf16-native" and not is_native(model):
-        from .models.fuse import fuse_activations
-        from .models.lowp import to_native
-
-        if not model.training:  # each convolution's LeakyReLU as its oneDNN post-op (docs/deploy.md, session 33)
-            fuse_activations(model)
-        return to_native(model, torch.bfloat16)
-    return model
 
 
 _LAYOUT_CHECKED = False

@@ -1,11 +1,15 @@
 """Memory estimates for inference: what a prediction needs, what the machine has, and budgets.
 
+The resolution a pair runs at (``max_side``), its estimated peak, and the budget check that
+:func:`frsnet.predict` and ``frsnet predict`` share live here too (:func:`check_memory`).
+
 The per-pixel costs are measured (docs/benchmarks.md, docs/scaling.md); :mod:`frsnet.api` and the
 tiler (:mod:`frsnet.models.tiling`) use them to decide between whole-image and tiled prediction.
 """
 from __future__ import annotations
 
 import contextlib
+import math
 import re
 from pathlib import Path
 
@@ -86,3 +90,78 @@ def available_memory(device: torch.device | str = "cpu") -> int | None:
                 avail = left if avail is None else min(avail, left)
                 break
     return avail
+
+
+# ------------------------------------------------------------------ a pair's size and its budget
+def prediction_size(height: int, width: int, max_side: int | None) -> tuple[int, int]:
+    """Resolution the network runs at: the input size, downscaled so the longer side is ``<= max_side``."""
+    if max_side is None or max(height, width) <= max_side:
+        return height, width
+    if max_side < 1:
+        raise ValueError(f"max_side must be >= 1, got {max_side}")
+    s = max_side / max(height, width)
+    return max(1, round(height * s)), max(1, round(width * s))
+
+
+def estimate_peak_bytes(height: int, width: int, max_side: int | None = None) -> tuple[int, int]:
+    """Estimated peak memory ``(host_bytes, model_bytes)`` of predicting one ``height x width`` pair.
+
+    ``model_bytes`` is what the network needs (on the device it runs on); ``host_bytes`` covers
+    decoding the full-resolution images and writing the outputs.
+    """
+    ph, pw = prediction_size(height, width, max_side)
+    return FULL_RES_BYTES_PER_PIXEL * height * width, FIXED_BYTES + MODEL_BYTES_PER_PIXEL * ph * pw
+
+
+def suggest_max_side(height: int, width: int, budget: int) -> int:
+    """Largest ``max_side`` (a multiple of 32) whose model memory fits in ``budget`` bytes (>= 32)."""
+    px = pixels_for(budget)  # pixels we can afford
+    aspect = min(height, width) / max(height, width)
+    side = int(math.sqrt(px / aspect)) if aspect > 0 else 0
+    return max(32, side // 32 * 32)
+
+
+def check_whole(height: int, width: int, max_side: int | None, budget: int, name: str) -> None:
+    """For a network that cannot be tiled: :class:`InsufficientMemoryError` with a ``--max-side``
+    that fits unless the whole-image pass fits in ``budget`` bytes."""
+    ph, pw = prediction_size(height, width, max_side)
+    if model_bytes(ph * pw) > budget:
+        raise InsufficientMemoryError(
+            f"{name}: predicting at {pw}x{ph} needs about {gib(model_bytes(ph * pw))} but {gib(budget)} is "
+            f"left and this network cannot be tiled; try --max-side {suggest_max_side(height, width, budget)}")
+
+
+def check_memory(height: int, width: int, max_side: int | None, device: torch.device | str, name: str,
+                 max_memory: int | None = None) -> int:
+    """Bytes of working memory the network may use for this pair (the budget for
+    :class:`~frsnet.models.tiling.Budgeted`: over it, the pair is predicted in tiles).
+
+    ``max_memory``: bytes the prediction may use on the device the network runs on (the host's RAM,
+    the decoded images and outputs included, on a CPU; the GPU's memory on CUDA); default: what is
+    free there. Raises :class:`InsufficientMemoryError` (naming ``name``) when not even tiles fit.
+    """
+    device = torch.device(device)
+    host, _ = estimate_peak_bytes(height, width, max_side)  # decoded images and outputs
+    host_avail = available_memory("cpu")
+    on_host = device.type != "cuda"
+    if host_avail is not None and host >= host_avail:
+        raise InsufficientMemoryError(
+            f"{name}: even decoding a {width}x{height} image needs about {gib(host)} of memory but only "
+            f"{gib(host_avail)} is available; downscale the image first"
+        )
+    free = available_memory(device) if not on_host else host_avail
+    limit = max_memory if max_memory is not None else free
+    if limit is None:
+        return 2**62  # unknown: run whole
+    if max_memory is not None and free is not None:
+        limit = min(limit, free)
+    budget = limit - host if on_host else limit
+    need = model_bytes(MIN_TILE_PIXELS)
+    if budget < need:
+        what = f"{gib(host)} for the images and outputs and " if on_host else ""
+        src = f"--max-memory {gib(max_memory)}" if max_memory is not None else f"{gib(limit)} free"
+        raise InsufficientMemoryError(
+            f"{name}: a {width}x{height} pair needs at least {what}{gib(need)} for the smallest tile, "
+            f"but {src} leaves {gib(max(budget, 0))}"
+        )
+    return int(budget)

@@ -184,7 +184,7 @@ def measure_case(spec: dict, model: torch.nn.Module | None = None) -> dict:
         if spec.get("fuse_bn"):
             fuse_batchnorm(model)
         if backend == "torch":  # as frsnet predict runs it: bf16 / fp16 channels_last, bf16-native converted
-            from frsnet.api import as_precision
+            from frsnet.precision import as_precision
 
             model = as_precision(model, rec["precision"])
         else:  # the graph exported by the parent (run_benchmark) replaces the module
@@ -347,7 +347,7 @@ def run_benchmark(
     unknown = [m for m in models if m not in known]
     if unknown:
         raise ValueError(f"unknown model(s) {unknown}; registered: {', '.join(sorted(known))}")
-    from frsnet.api import PRECISIONS
+    from frsnet.precision import PRECISIONS
 
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")

@@ -17,7 +17,7 @@ import time
 
 import torch
 
-from frsnet.api import _autocast
+from frsnet.precision import autocast as _autocast
 from frsnet.eval.evaluate import _sync
 
 RECIPE_WEIGHTS = {"head@24": 0.5, "head@12": 0.5, "head@6": 0.5, "head@24/l2": 0.2, "head@12/l2": 0.2,

@@ -201,7 +201,7 @@ def resolve_device(name: str) -> torch.device:
 def autocast_dtype(precision: str) -> torch.dtype | None:
     """The autocast dtype of ``--precision`` (``None``: none; bf16-native converts the model instead,
     :func:`frsnet.api.as_precision`)."""
-    from frsnet.api import AUTOCAST_DTYPES
+    from frsnet.precision import AUTOCAST_DTYPES
 
     return AUTOCAST_DTYPES[precision]
 

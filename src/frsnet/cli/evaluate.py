@@ -229,7 +229,7 @@ def _build_predictor(args):
     try:
         device = resolve_device(args.device)
         model = load_model(args.model, weights, device, **load_options(args))
-        from frsnet.api import as_precision
+        from frsnet.precision import as_precision
 
         model = as_precision(model, args.precision)  # bf16 / fp16: channels_last; bf16-native: converted
     except (OSError, ValueError, KeyError) as exc:

@@ -31,7 +31,7 @@ def load_torch_model(args, device):
         print(f"frsnet: note: {args.model} has random weights (--weights none): its disparity is meaningless",
               file=sys.stderr)
     if getattr(args, "backend", "torch") == "torch":  # bf16 / fp16: channels_last; bf16-native: converted
-        from frsnet.api import as_precision
+        from frsnet.precision import as_precision
 
         model = as_precision(model, getattr(args, "precision", "fp32"))
     return model

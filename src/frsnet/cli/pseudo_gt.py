@@ -91,7 +91,7 @@ def run(args) -> int:
         check_destinations(ds, Path(args.output) / "training", year, weights)
         try:
             model = create_model(args.model if weights in (None, "default") else None, weights=weights)
-            from frsnet.api import as_precision
+            from frsnet.precision import as_precision
 
             model = as_precision(model.eval(), args.precision)  # bf16 / fp16: channels_last; native: converted
         except (ValueError, FileNotFoundError) as exc:
