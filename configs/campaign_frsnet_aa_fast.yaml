@@ -163,6 +163,10 @@
 # Round 37 (session 33, seed 68): runs/r37_a (bf16, 2,000 steps): step 1650 15.28 / 5.67 %, soups up to KITTI 5.64 %
 # but 15.21-15.39 % Middlebury: not bundled (docs/model-card.md, session 33); 37b (seed 69) lost unscored.
 # Next round: data.seed 70.
+# Round 38 (sessions 34-38; 34-37 cut off unscored; session 38 on an AVX2 host, fp32): runs/r38_a (seed 70, 948 steps:
+# best 15.34 / 5.77 % at step 700) and runs/r38_b (seed 71, three passes, heads+refinement, 643 steps: 15.60 / 5.86 %);
+# every snapshot and soup worse than the start (15.15 / 5.67 % on that host): not bundled (docs/model-card.md,
+# sessions 34-38). Next round: data.seed 72, and a new signal rather than another seed.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -172,7 +176,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 70             # a fresh seed per round: rounds 1-37 used 0-69 (round 35: 65, round 36: 66-67, round 37: 68-69)
+  seed: 72             # a fresh seed per round: rounds 1-38 used 0-71 (round 36: 66-67, round 37: 68-69, round 38: 70-71)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
