@@ -20,12 +20,11 @@ from .models.hybrid import AUTO_MAX_PIXELS, HYBRIDS, resolve_hybrid
 from .models.passes import ONE_PASS_MAX_DISP  # noqa: F401  (re-exported: the --max-disp threshold)
 from .registry import DEFAULT_MODEL, DEFAULT_PASSES, MAX_PASSES  # noqa: E402  (one definition for API, CLI and demo)
 
-from . import memory
 from .memory import (FIXED_BYTES, FULL_RES_BYTES_PER_PIXEL, MIN_TILE_PIXELS,  # noqa: F401 (re-exported)
                      MODEL_BYTES_PER_PIXEL, InsufficientMemoryError, available_memory, check_memory, check_whole,
-                     estimate_peak_bytes, gib as _gib, model_bytes, parse_size, prediction_size, suggest_max_side)
-from .precision import (AUTOCAST_DTYPES, LOW_PRECISIONS, PRECISIONS, _autocast, as_precision,  # noqa: F401 (re-exported)
-                        is_native)
+                     estimate_peak_bytes, model_bytes, parse_size, prediction_size, suggest_max_side)
+from .precision import (AUTOCAST_DTYPES, LOW_PRECISIONS, PRECISIONS, as_precision,  # noqa: F401 (re-exported)
+                        autocast as _autocast, is_native)
 
 
 # ------------------------------------------------------------------------------------------ model
@@ -210,7 +209,6 @@ def resolve_device(device: torch.device | str) -> torch.device:
     if str(device) == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(device)
-
 
 
 _LAYOUT_CHECKED = False

@@ -60,5 +60,3 @@ def as_precision(model: nn.Module, precision: str) -> nn.Module:
             fuse_activations(model)
         return to_native(model, torch.bfloat16)
     return model
-
-_autocast = autocast  # the name frsnet.api used
