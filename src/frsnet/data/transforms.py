@@ -94,6 +94,51 @@ class RandomCrop:
         return out
 
 
+class RandomScale:
+    """Resize both views and all maps by one factor ``s`` drawn uniformly from ``scale = (low, high)``.
+
+    Images are resampled bilinearly with anti-aliasing (a down-scale averages, as a smaller camera
+    would); ``disp``/``valid`` maps by nearest neighbour, so no disparity is blended across a depth
+    edge and no invalid pixel leaks into a valid one, and disparities are multiplied by ``s`` (px of
+    the new size). ``calib`` ``cx``/``cy``/``focal`` scale with the image; ``doffs`` too.
+    """
+
+    def __init__(self, scale: tuple[float, float]):
+        if len(scale) != 2 or not 0 < scale[0] <= scale[1]:
+            raise ValueError(f"scale must be (low, high) with 0 < low <= high, got {scale}")
+        self.scale = (float(scale[0]), float(scale[1]))
+
+    def __call__(self, item: dict, rng) -> dict:
+        _check_rng(rng)
+        s = _uniform(rng, *self.scale)
+        return self.resize(item, s)
+
+    @staticmethod
+    def resize(item: dict, s: float) -> dict:
+        """``item`` resized by the factor ``s`` (the output size is ``round(s * H) x round(s * W)``)."""
+        out = dict(item)
+        h, w = item["left"].shape[-2:]
+        size = (max(1, round(s * h)), max(1, round(s * w)))
+        for k in _IMAGES:
+            out[k] = F.interpolate(item[k][None].float(), size=size, mode="bilinear", align_corners=False,
+                                   antialias=s < 1)[0].clamp(0, 1)
+        sx = size[1] / w  # the factor the columns really got (rounding), applied to the disparities
+        for k in _MAPS:
+            if k in item:
+                t = item[k]
+                r = F.interpolate(t[None].float(), size=size, mode="nearest")[0]
+                out[k] = r.to(torch.bool) if t.dtype == torch.bool else (r * sx).to(t.dtype)
+        if isinstance(item.get("calib"), dict):
+            calib = dict(item["calib"])
+            for key in ("cx", "focal", "doffs"):
+                if key in calib:
+                    calib[key] = calib[key] * sx
+            if "cy" in calib:
+                calib["cy"] = calib["cy"] * size[0] / h
+            out["calib"] = calib
+        return out
+
+
 class ColorJitter:
     """Asymmetric photometric jitter: brightness (gain), contrast (about the image mean), saturation
     (about the grey image) and gamma, each sampled **separately for each view** (with probability

@@ -33,6 +33,8 @@ DEFAULTS: dict = {
         "vflip": 0.0,              # probability of flipping both views vertically
         "limit": None,             # real data sets: use at most this many pairs (evenly spaced)
         "options": {},             # extra keyword arguments for build_dataset
+        "real": None,              # {sources: [auto], prob: 0.2, scale: [0.25, 0.6], max_disp: null, jitter: true}:
+                                   # windows of real pairs with ground truth mixed in (frsnet/data/mix.py)
     },
     "val": {
         "name": "synthetic",       # same keys as data; None disables validation

@@ -84,7 +84,30 @@ def build_data(d: dict, train: bool = True) -> Dataset:
     transform = _make_transform(d, train)
     if transform is not None:
         ds = Augmented(ds, transform, seed=int(d.get("seed") or 0))
+    if train and d.get("real"):
+        ds = _mix_real(ds, d)
     return ds
+
+
+def _mix_real(ds: Dataset, d: dict) -> Dataset:
+    """``data.real`` (docs/training.md): a seeded fraction of the items replaced by windows of real pairs
+    with ground truth (:class:`frsnet.data.mix.RealMix`), at the items' size (``data.crop`` or ``data.size``)."""
+    from frsnet.data.mix import RealMix, real_pairs
+
+    r = dict(d["real"])
+    unknown = set(r) - {"sources", "prob", "scale", "max_disp", "jitter"}
+    if unknown:
+        raise ValueError(f"data.real: unknown keys {sorted(unknown)}; use sources, prob, scale, max_disp, jitter")
+    size = d.get("crop") or d.get("size")
+    if size is None:
+        raise ValueError("data.real needs data.size or data.crop: the size of the real windows")
+    max_disp = r.get("max_disp")
+    if max_disp is None and d.get("max_disp") is not None:  # the recipe's top: [lo, hi] or one number
+        md = d["max_disp"]
+        max_disp = float(md[-1] if isinstance(md, (list, tuple)) else md)
+    return RealMix(ds, real_pairs(r.get("sources") or ["auto"]), prob=float(r.get("prob", 0.2)), size=size,
+                   scale=tuple(r.get("scale") or (0.25, 0.6)), max_disp=max_disp,
+                   seed=int(d.get("seed") or 0), jitter=bool(r.get("jitter", True)))
 
 
 def synthetic_sources(ds: Dataset) -> str:
@@ -92,16 +115,20 @@ def synthetic_sources(ds: Dataset) -> str:
     ``auto`` options resolved to (a cache folder, or the fallback when it is missing)."""
     from frsnet.data.synthetic import SyntheticStereoDataset
 
+    real = ""
     while not isinstance(ds, SyntheticStereoDataset):
+        if hasattr(ds, "real") and hasattr(ds, "prob"):  # RealMix
+            real = f", {ds.prob:.0%} real windows of {len(ds.real)} pair(s)"
         inner = getattr(ds, "dataset", None) or getattr(ds, "base", None)
         if inner is None:
             return ""
         ds = inner
-    return f"{ds.mode} pairs, photos {ds.photos}, objects {ds.objects}"
+    return f"{ds.mode} pairs, photos {ds.photos}, objects {ds.objects}{real}"
 
 
 def describe_data(d: dict) -> dict:
-    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop", "crops", "limit", "options")
+    keys = ("name", "root", "split", "size", "mode", "length", "seed", "max_disp", "crop", "crops", "limit", "options",
+            "real")
     return {k: d.get(k) for k in keys if d.get(k) is not None}
 
 

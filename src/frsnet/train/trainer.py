@@ -333,7 +333,7 @@ def _train(cfg, info, device, create_model, save_weights, term: GracefulStop) ->
 
     while state["step"] < total_steps and not stop:
         sampler.set_position(state["epoch"], state["pos"])
-        if isinstance(train_set, Augmented):
+        if hasattr(train_set, "epoch"):  # Augmented, RealMix: seeded per (seed, epoch, index)
             train_set.epoch = state["epoch"]
         loader = DataLoader(train_set, batch_size=batch_size, sampler=sampler, drop_last=True,
                             num_workers=int(t["num_workers"]), collate_fn=collate, worker_init_fn=ignore_sigterm,

@@ -1,0 +1,135 @@
+"""Real pairs mixed into a synthetic training stream (``data.real``, docs/training.md).
+
+:class:`RealMix` replaces a seeded fraction of the items of a base dataset (the synthetic generator)
+by random windows of real pairs with ground truth: each drawn pair is resized by a random factor (so
+its disparities fall in the range the recipe trains, and one pair gives windows at many scales),
+cropped to the base items' size and colour-jittered per view. Which items are replaced, and how, is
+a function of ``(seed, epoch, index)`` only, like :class:`frsnet.train.data.Augmented`: a resumed
+run sees the very same batches.
+
+Where the real pairs come from: :func:`real_pairs` reads every scene folder of
+``scripts/fetch_stereo.py``'s cache (``~/.cache/frsnet/stereo``: Middlebury layout, ``im0.png``,
+``im1.png``, ``disp0.pfm``), and ``motorcycle`` names scikit-image's pair. None of them may be a
+pair of ``../shared/devval`` (validation only): the cache holds Middlebury 2006 *Aloe*, which
+devval does not.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import ConcatDataset, Dataset
+
+from . import transforms as T
+
+
+def default_stereo_dir() -> Path:
+    """``$FRSNET_STEREO_DIR`` or ``~/.cache/frsnet/stereo`` (outside git; scripts/fetch_stereo.py fills it)."""
+    return Path(os.environ.get("FRSNET_STEREO_DIR") or Path.home() / ".cache" / "frsnet" / "stereo")
+
+
+def real_pairs(sources) -> Dataset:
+    """A dataset of real pairs with ground truth from ``sources``: a list whose entries are
+    ``"auto"`` (every scene of :func:`default_stereo_dir`), ``"motorcycle"`` (scikit-image's pair)
+    or a folder in the Middlebury layout (any depth; ``frsnet.data.datasets.MiddleburyDataset``)."""
+    from .datasets import MiddleburyDataset, MotorcycleDataset
+
+    if isinstance(sources, (str, os.PathLike)):
+        sources = [sources]
+    parts: list[Dataset] = []
+    for src in sources:
+        if str(src) == "motorcycle":
+            parts.append(MotorcycleDataset())
+            continue
+        root = default_stereo_dir() if str(src) == "auto" else Path(src)
+        if not root.is_dir():
+            raise FileNotFoundError(f"data.real: no real pairs at {str(root)!r}"
+                                    + (": run scripts/fetch_stereo.py first" if str(src) == "auto" else ""))
+        parts.append(MiddleburyDataset(root, split="train"))
+    if not parts:
+        raise ValueError("data.real.sources is empty")
+    return parts[0] if len(parts) == 1 else ConcatDataset(parts)
+
+
+class RealMix(Dataset):
+    """``base`` with a fraction ``prob`` of its items replaced by windows of the pairs of ``real``.
+
+    Args:
+        base: the stream to mix into; its items fix the output size (``[3, H, W]`` views).
+        real: items ``{"left", "right": [3, H0, W0] in [0, 1], "disp": [1, H0, W0] px, "valid"}``
+            of any size (read once per worker and kept).
+        prob: the fraction of items replaced, drawn per item.
+        size: ``(H, W)`` of the windows (the base's item size).
+        scale: ``(low, high)``: the resize factor is uniform in it, then capped so that the pair's
+            largest valid disparity times the factor is at most ``max_disp`` px.
+        max_disp: the cap above (px of the window), e.g. the recipe's ``data.max_disp`` maximum.
+        seed: with the epoch and the index, all that decides an item.
+        jitter: asymmetric colour jitter (:class:`frsnet.data.transforms.ColorJitter`) on real windows.
+
+    A window whose valid ground truth covers under ``min_valid`` of its pixels is drawn again
+    (at most 8 times), so no batch item carries no supervision.
+    """
+
+    def __init__(self, base: Dataset, real: Dataset, prob: float, size, scale=(0.25, 0.6),
+                 max_disp: float | None = None, seed: int = 0, jitter: bool = True, min_valid: float = 0.3):
+        if not 0.0 <= float(prob) <= 1.0:
+            raise ValueError(f"data.real.prob must be in [0, 1], got {prob}")
+        if len(real) == 0:
+            raise ValueError("data.real: no real pairs")
+        self.base, self.real, self.prob = base, real, float(prob)
+        self.size = (int(size[0]), int(size[1]))
+        self.scale = (float(scale[0]), float(scale[1]))
+        if not 0 < self.scale[0] <= self.scale[1]:
+            raise ValueError(f"data.real.scale must be (low, high) with 0 < low <= high, got {scale}")
+        self.max_disp = None if max_disp is None else float(max_disp)
+        self.seed, self._epoch, self.min_valid = int(seed), 0, float(min_valid)
+        self.crop = T.RandomCrop(self.size)
+        self.jitter = T.ColorJitter() if jitter else None
+        self._cache: dict[int, dict] = {}
+
+    @property
+    def epoch(self) -> int:
+        return self._epoch
+
+    @epoch.setter
+    def epoch(self, value: int) -> None:
+        """The trainer sets the epoch; a base that is seeded per epoch too follows it."""
+        self._epoch = int(value)
+        if hasattr(self.base, "epoch"):
+            self.base.epoch = int(value)
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def _pair(self, j: int) -> dict:
+        if j not in self._cache:
+            self._cache[j] = self.real[j]
+        return self._cache[j]
+
+    def is_real(self, index: int) -> bool:
+        """Whether item ``index`` (this epoch) is a real window."""
+        return bool(np.random.default_rng([self.seed, self.epoch, int(index), 1]).random() < self.prob)
+
+    def __getitem__(self, index: int) -> dict:
+        if not self.is_real(index):
+            return self.base[index]
+        rng = np.random.default_rng([self.seed, self.epoch, int(index), 2])
+        pair = self._pair(int(rng.integers(len(self.real))))
+        d = pair["disp"][pair["valid"]]
+        top = float(d.max()) if d.numel() else 0.0
+        for _ in range(8):
+            s = float(rng.uniform(*self.scale))
+            if self.max_disp is not None and top * s > self.max_disp:  # whole columns: the resize rounds
+                w = pair["left"].shape[-1]                                  # the width, and the factor with it
+                s = max(1, int(self.max_disp / top * w)) / w
+            item = self.crop(T.RandomScale.resize(pair, s), rng)
+            if item["valid"].float().mean() >= self.min_valid:
+                break
+        if self.jitter is not None:
+            item = self.jitter(item, rng)
+        out = {k: item[k] for k in ("left", "right", "disp", "valid")}
+        out["disp"] = torch.where(out["valid"], out["disp"], torch.zeros_like(out["disp"]))
+        out["name"] = f"real/{pair.get('name', 'pair')}@{s:.3f}"
+        return out
