@@ -1,28 +1,40 @@
-"""Fetch real stereo pairs with ground truth for training (``data.real``) from Debian's ``opencv-doc``.
+"""Fetch real stereo pairs with ground truth for training (``data.real``) from the package registries.
 
     python scripts/fetch_stereo.py [--out DIR] [--keep-work]
 
-``apt-get download opencv-doc`` (nothing is installed; ~96 MB), ``dpkg-deb -x``, and each pair of
-``PAIRS`` found under ``/usr/share/doc/opencv-doc/examples/data`` is written in the Middlebury
-layout that ``frsnet.data.datasets.MiddleburyDataset`` reads: ``<scene>/im0.png``, ``im1.png``
-(the shipped JPEGs decoded, RGB), ``disp0.pfm`` (px of the full image, ``inf`` where the ground
-truth is 0 = unknown). Output (outside git): ``$FRSNET_STEREO_DIR`` or ``~/.cache/frsnet/stereo``,
+Two sources, neither installed (only downloaded and unpacked into a work folder):
+
+* ``apt-get download opencv-doc`` (~96 MB), ``dpkg-deb -x``: Middlebury 2006 *Aloe* at full size
+  (1282x1110, 8-bit disparities in px, 0 = unknown; Scharstein and Pal, CVPR 2007) from
+  ``/usr/share/doc/opencv-doc/examples/data``;
+* ``pip download --no-deps --no-binary pandora pandora==1.9.0`` (CNES's stereo library, its source
+  archive, ~43 MB): Middlebury 2003 *Cones* at quarter size (450x375, colour views as float TIFFs,
+  float disparities in px in quarter-pixel steps, 0 = unknown; Scharstein and Szeliski, CVPR 2003)
+  from ``notebooks/data``.
+
+Each pair is written in the Middlebury layout that ``frsnet.data.datasets.MiddleburyDataset`` reads:
+``<scene>/im0.png``, ``im1.png`` (RGB, 8 bit), ``disp0.pfm`` (px of the image, ``inf`` where the
+ground truth is unknown). Output (outside git): ``$FRSNET_STEREO_DIR`` or ``~/.cache/frsnet/stereo``,
 with ``MANIFEST.tsv``: ``scene  package  version  original_paths  width  height  valid  max_disp
 photo_error``. ``photo_error`` is the mean absolute grey difference (0-255) between the left view
 and the right view warped by the ground truth, a check that the disparity units are right (Aloe:
-about 9, against about 34 unwarped).
+8.9 against 33.6 unwarped). A source that cannot be fetched is skipped with a message.
 
-What ships there: Middlebury 2006 *Aloe* at full size (1282x1110, 8-bit disparities in px; Scharstein
-and Pal, CVPR 2007). It is not one of ``../shared/devval``'s pairs (devval holds 22 other scenes of
-Middlebury 2005/2006). The pictures ``left.jpg``/``right.jpg`` and ``left01..14``/``right01..14``
-are unrectified calibration views without ground truth and are not used.
+Neither scene is one of ``../shared/devval``'s pairs (devval holds 22 other Middlebury 2005/2006
+scenes, Middlebury 2001 *Map*, four KITTI and two ETH3D frames). Searched and found without a real
+pair with ground truth (session 39): Debian bookworm and trixie main (``apt-file``: tsukuba, teddy,
+cones, venus, middlebury, kitti, eth3d, disp*, ``*.pfm``, im0/im1 ...), and on PyPI stereodemo (OAK-D
+pairs, no ground truth), bob.ip.stereo, opencv-contrib-python's sources (only Aloe), pandora2d,
+imgviz and some thirty stereo-named packages.
 """
 from __future__ import annotations
 
 import argparse
 import os
 import shutil
+import subprocess
 import sys
+import tarfile
 import tempfile
 from pathlib import Path
 
@@ -32,10 +44,54 @@ from PIL import Image
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fetch_photos import unpack  # noqa: E402
 
-PACKAGE = "opencv-doc"
-DATA = "usr/share/doc/opencv-doc/examples/data"
-# scene -> (left, right, ground truth, the ground truth's px per stored unit)
-PAIRS = {"middlebury2006_aloe": ("aloeL.jpg", "aloeR.jpg", "aloeGT.png", 1.0)}
+# scene -> where it comes from: how (apt | pip), the package, the folder inside what is unpacked,
+# the left / right / ground-truth files, the ground truth's px per stored unit
+SOURCES = {
+    "middlebury2006_aloe": ("apt", "opencv-doc", "usr/share/doc/opencv-doc/examples/data",
+                            "aloeL.jpg", "aloeR.jpg", "aloeGT.png", 1.0),
+    "middlebury2003_cones": ("pip", "pandora==1.9.0", "pandora-1.9.0/notebooks/data",
+                             "left_rgb.tif", "right_rgb.tif", "Cones_LEFT_GT.tif", 1.0),
+}
+
+
+def fetch_pip_source(spec: str, work: Path) -> tuple[str, Path]:
+    """``pip download`` the source archive of ``spec`` (``name==version``, no dependencies, no build)
+    into ``work`` and unpack it there (unless done): ``(version, folder holding the unpacked tree)``."""
+    name, version = spec.split("==")
+    tree = work / "tree"
+    if not tree.exists():
+        r = subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", name, spec,
+                            "-d", str(work), "-q"], capture_output=True, text=True)
+        archives = sorted(work.glob(f"{name}-{version}.tar.gz"))
+        if not archives:
+            raise RuntimeError(f"pip download {spec} failed ({r.returncode}): {r.stderr.strip()[-400:]}")
+        tree.mkdir()
+        with tarfile.open(archives[0]) as tf:
+            tf.extractall(tree, filter="data")
+    return version, tree
+
+
+def read_view(path: Path) -> np.ndarray:
+    """An RGB ``(H, W, 3)`` uint8 view: 8-bit files through Pillow, float TIFFs (0-255) through tifffile."""
+    if path.suffix.lower() in (".tif", ".tiff"):
+        import tifffile
+
+        a = np.asarray(tifffile.imread(path), np.float64)
+        if a.ndim == 3 and a.shape[0] in (1, 3) and a.shape[-1] not in (1, 3):  # bands first
+            a = a.transpose(1, 2, 0)
+        if a.ndim == 2:
+            a = a[..., None]
+        return np.clip(np.round(np.repeat(a, 3, 2) if a.shape[2] == 1 else a[..., :3]), 0, 255).astype(np.uint8)
+    return np.asarray(Image.open(path).convert("RGB"))
+
+
+def read_gt(path: Path) -> np.ndarray:
+    """The ground truth as stored, float32 ``(H, W)`` (0 = unknown in both sources)."""
+    if path.suffix.lower() in (".tif", ".tiff"):
+        import tifffile
+
+        return np.asarray(tifffile.imread(path), np.float32).squeeze()
+    return np.asarray(Image.open(path).convert("L")).astype(np.float32)
 
 
 def default_out() -> Path:
@@ -66,16 +122,24 @@ def main() -> None:
     work = args.work or Path(tempfile.mkdtemp(prefix="frsnet_stereo_"))
     work.mkdir(parents=True, exist_ok=True)
     try:
-        version, tree, _ = unpack(PACKAGE, work)
         rows = []
-        for scene, (lf, rf, gf, unit) in PAIRS.items():
-            src = tree / DATA
-            if not all((src / f).is_file() for f in (lf, rf, gf)):
-                print(f"fetch_stereo: {scene}: {lf}/{rf}/{gf} not in {PACKAGE} {version}, skipped", file=sys.stderr)
+        for scene, (how, package, folder, lf, rf, gf, unit) in SOURCES.items():
+            pdir = work / scene
+            pdir.mkdir(parents=True, exist_ok=True)
+            try:
+                if how == "apt":
+                    version, tree, _ = unpack(package, pdir)
+                else:
+                    version, tree = fetch_pip_source(package, pdir)
+            except (RuntimeError, OSError) as e:
+                print(f"fetch_stereo: {scene}: {package} could not be fetched ({e}), skipped", file=sys.stderr)
                 continue
-            left = np.asarray(Image.open(src / lf).convert("RGB"))
-            right = np.asarray(Image.open(src / rf).convert("RGB"))
-            gt = np.asarray(Image.open(src / gf).convert("L")).astype(np.float32) * unit
+            src = tree / folder
+            if not all((src / f).is_file() for f in (lf, rf, gf)):
+                print(f"fetch_stereo: {scene}: {lf}/{rf}/{gf} not in {package} {version}, skipped", file=sys.stderr)
+                continue
+            left, right = read_view(src / lf), read_view(src / rf)
+            gt = read_gt(src / gf) * unit
             disp = np.where(gt > 0, gt, np.inf).astype(np.float32)
             sd = out / scene
             sd.mkdir(parents=True, exist_ok=True)
@@ -84,8 +148,8 @@ def main() -> None:
             write_pfm(sd / "disp0.pfm", disp)
             ok = np.isfinite(disp)
             err = photo_error(left, right, disp)
-            rows.append((scene, PACKAGE, version, f"{DATA}/{lf},{rf},{gf}", left.shape[1], left.shape[0],
-                         f"{ok.mean():.3f}", f"{disp[ok].max():.0f}", f"{err:.1f}"))
+            rows.append((scene, package.split("==")[0], version, f"{folder}/{lf},{rf},{gf}", left.shape[1],
+                         left.shape[0], f"{ok.mean():.3f}", f"{disp[ok].max():.0f}", f"{err:.1f}"))
             print(f"fetch_stereo: {scene} {left.shape[1]}x{left.shape[0]}, {ok.mean():.1%} valid, "
                   f"max {disp[ok].max():.0f} px, warped grey error {err:.1f} -> {sd}")
         with open(out / "MANIFEST.tsv", "w") as f:

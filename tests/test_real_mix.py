@@ -169,6 +169,23 @@ def test_mix_windows_are_scaled_cropped_and_capped():
         RealMix(_Base(), real, prob=1.5, size=(16, 24))
 
 
+def test_mix_top_gives_pairs_of_any_size_one_disparity_range_and_windows_are_never_padded():
+    real = _Real()  # two 60x90 planes at 8 and 12 px
+    mix = RealMix(_Base(n=40), real, prob=1.0, size=(16, 24), top=(4.0, 6.0), seed=1, jitter=False)
+    for i in range(40):
+        it = mix[i]
+        d = it["disp"][it["valid"]]
+        assert 4.0 - 0.1 <= float(d.max()) <= 6.0 + 0.1  # rounding of the width: within 1/90 relative
+    # a factor too small to cover the window is raised until the resized pair covers it
+    mix = RealMix(_Base(n=10), real, prob=1.0, size=(50, 80), scale=(0.3, 0.3), seed=1, jitter=False)
+    for i in range(10):
+        it = mix[i]
+        assert float(it["name"].rsplit("@", 1)[1]) >= max(50 / 60, 80 / 90) - 1e-3
+        assert it["left"].shape == (3, 50, 80)
+    with pytest.raises(ValueError, match="top"):
+        RealMix(_Base(), real, prob=0.5, size=(16, 24), top=(6.0, 4.0))
+
+
 def test_build_data_mixes_real_folders_and_refuses_bad_sections(tmp_path, monkeypatch):
     root = _write_middlebury(tmp_path / "stereo", "a")
     _write_middlebury(root, "b", seed=1, shift=10.0)
@@ -184,6 +201,9 @@ def test_build_data_mixes_real_folders_and_refuses_bad_sections(tmp_path, monkey
     assert not isinstance(build_data(d, train=False), RealMix)  # never in validation
     with pytest.raises(ValueError, match="unknown keys"):
         build_data({**d, "real": {"prob": 0.2, "probability": 0.3}})
+    with pytest.raises(ValueError, match="not both"):
+        build_data({**d, "real": {"prob": 0.2, "scale": [0.5, 1], "top": [4, 12]}})
+    assert build_data({**d, "real": {"sources": [str(root)], "prob": 0.2, "top": [4, 12]}}).top == (4.0, 12.0)
     monkeypatch.setenv("FRSNET_STEREO_DIR", str(tmp_path / "missing"))
     with pytest.raises(FileNotFoundError, match="fetch_stereo"):
         real_pairs(["auto"])

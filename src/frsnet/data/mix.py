@@ -62,9 +62,12 @@ class RealMix(Dataset):
             of any size (read once per worker and kept).
         prob: the fraction of items replaced, drawn per item.
         size: ``(H, W)`` of the windows (the base's item size).
-        scale: ``(low, high)``: the resize factor is uniform in it, then capped so that the pair's
-            largest valid disparity times the factor is at most ``max_disp`` px.
-        max_disp: the cap above (px of the window), e.g. the recipe's ``data.max_disp`` maximum.
+        scale: ``(low, high)``: the resize factor is uniform in it.
+        top: ``(low, high)`` px, instead of ``scale``: the factor makes the pair's largest valid
+            disparity uniform in it, so pairs of different sizes give windows of one disparity range.
+        max_disp: the factor is then raised to at least what makes the resized pair cover ``size``,
+            and capped so that the largest valid disparity is at most ``max_disp`` px (e.g. the
+            recipe's ``data.max_disp`` maximum; the cap wins).
         seed: with the epoch and the index, all that decides an item.
         jitter: asymmetric colour jitter (:class:`frsnet.data.transforms.ColorJitter`) on real windows.
 
@@ -73,7 +76,8 @@ class RealMix(Dataset):
     """
 
     def __init__(self, base: Dataset, real: Dataset, prob: float, size, scale=(0.25, 0.6),
-                 max_disp: float | None = None, seed: int = 0, jitter: bool = True, min_valid: float = 0.3):
+                 max_disp: float | None = None, seed: int = 0, jitter: bool = True, min_valid: float = 0.3,
+                 top=None):
         if not 0.0 <= float(prob) <= 1.0:
             raise ValueError(f"data.real.prob must be in [0, 1], got {prob}")
         if len(real) == 0:
@@ -83,6 +87,9 @@ class RealMix(Dataset):
         self.scale = (float(scale[0]), float(scale[1]))
         if not 0 < self.scale[0] <= self.scale[1]:
             raise ValueError(f"data.real.scale must be (low, high) with 0 < low <= high, got {scale}")
+        self.top = None if top is None else (float(top[0]), float(top[1]))
+        if self.top is not None and not 0 < self.top[0] <= self.top[1]:
+            raise ValueError(f"data.real.top must be (low, high) px with 0 < low <= high, got {top}")
         self.max_disp = None if max_disp is None else float(max_disp)
         self.seed, self._epoch, self.min_valid = int(seed), 0, float(min_valid)
         self.crop = T.RandomCrop(self.size)
@@ -119,11 +126,16 @@ class RealMix(Dataset):
         pair = self._pair(int(rng.integers(len(self.real))))
         d = pair["disp"][pair["valid"]]
         top = float(d.max()) if d.numel() else 0.0
+        h, w = pair["left"].shape[-2:]
+        fit = max(self.size[0] / h, self.size[1] / w)  # the smallest factor whose image covers a window
         for _ in range(8):
-            s = float(rng.uniform(*self.scale))
+            if self.top is not None and top > 0:
+                s = float(rng.uniform(*self.top)) / top
+            else:
+                s = float(rng.uniform(*self.scale))
+            s = max(s, fit)
             if self.max_disp is not None and top * s > self.max_disp:  # whole columns: the resize rounds
-                w = pair["left"].shape[-1]                                  # the width, and the factor with it
-                s = max(1, int(self.max_disp / top * w)) / w
+                s = max(1, int(self.max_disp / top * w)) / w            # the width, and the factor with it
             item = self.crop(T.RandomScale.resize(pair, s), rng)
             if item["valid"].float().mean() >= self.min_valid:
                 break

@@ -95,9 +95,11 @@ def _mix_real(ds: Dataset, d: dict) -> Dataset:
     from frsnet.data.mix import RealMix, real_pairs
 
     r = dict(d["real"])
-    unknown = set(r) - {"sources", "prob", "scale", "max_disp", "jitter"}
+    unknown = set(r) - {"sources", "prob", "scale", "top", "max_disp", "jitter"}
     if unknown:
-        raise ValueError(f"data.real: unknown keys {sorted(unknown)}; use sources, prob, scale, max_disp, jitter")
+        raise ValueError(f"data.real: unknown keys {sorted(unknown)}; use sources, prob, scale or top, max_disp, jitter")
+    if r.get("scale") and r.get("top"):
+        raise ValueError("data.real: set scale (resize factors) or top (px of the largest disparity), not both")
     size = d.get("crop") or d.get("size")
     if size is None:
         raise ValueError("data.real needs data.size or data.crop: the size of the real windows")
@@ -106,7 +108,7 @@ def _mix_real(ds: Dataset, d: dict) -> Dataset:
         md = d["max_disp"]
         max_disp = float(md[-1] if isinstance(md, (list, tuple)) else md)
     return RealMix(ds, real_pairs(r.get("sources") or ["auto"]), prob=float(r.get("prob", 0.2)), size=size,
-                   scale=tuple(r.get("scale") or (0.25, 0.6)), max_disp=max_disp,
+                   scale=tuple(r.get("scale") or (0.25, 0.6)), max_disp=max_disp, top=r.get("top"),
                    seed=int(d.get("seed") or 0), jitter=bool(r.get("jitter", True)))
 
 
