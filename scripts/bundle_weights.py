@@ -39,6 +39,30 @@ def _photo_sources(meta: dict) -> dict:
             "photographs_from": "scikit-image's bundled sample images (skimage.data); none is bundled here"}
 
 
+
+def _real_sources(meta: dict) -> dict:
+    """The real pairs with ground truth the last run mixed in (``data.real``): the fetch_stereo cache's
+    manifest rows (scene, package, version) for ``auto``, the folder or ``motorcycle`` otherwise."""
+    real = (meta.get("data") or {}).get("real")
+    if not real:
+        return {}
+    from frsnet.data.mix import default_stereo_dir
+
+    pairs = []
+    for src in real.get("sources") or ["auto"]:
+        manifest = default_stereo_dir() / "MANIFEST.tsv"
+        if src == "auto" and manifest.is_file():
+            rows = [line.split("\t") for line in manifest.read_text().splitlines()]
+            head = rows[0]
+            col = {k: head.index(k) for k in ("scene", "package", "version")}
+            pairs += [{k: r[i] for k, i in col.items()} for r in rows[1:]]
+        else:
+            pairs.append({"scene": str(src)})
+    return {"real_pairs": pairs, "real_pairs_mix": {k: v for k, v in real.items() if k != "sources"},
+            "real_pairs_from": "windows of real pairs with ground truth mixed into the synthetic stream "
+                               "(frsnet/data/mix.py), fetched outside the package by scripts/fetch_stereo.py; "
+                               "none is bundled here"}
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--model", required=True)
@@ -68,6 +92,7 @@ def main() -> None:
     meta["data_sources"] = {
         "generator": "frsnet.data.synthetic (procedural layered scenes + single-photo pairs), on the fly",
         **_photo_sources(meta),
+        **_real_sources(meta),
         "never_seen": "Middlebury Motorcycle and ../shared/devval (evaluation / validation only)",
     }
     meta["normalization"] = {"mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225], "input": "RGB in [0, 1]"}
