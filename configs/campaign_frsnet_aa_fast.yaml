@@ -170,8 +170,9 @@
 # Round 39 (session 39, seeds 72-74) tried one: real pairs with ground truth mixed in (data.real, scripts/fetch_stereo.py:
 # Middlebury 2006 Aloe and 2003 Cones): runs/r39_real (Aloe, 25 %, 498 steps), runs/r39_real2 (both, 25 %, top [52, 128],
 # 780 steps: Middlebury 15.07 % at the last step, the best since round 35, but KITTI D1 6.01 %), runs/r39_real3 (both,
-# 50 %, lr 1.25e-5, 458 steps); every file and soup worse than the start on KITTI (5.75-6.01 vs 5.67 %): not bundled
-# (docs/model-card.md, session 39). Next round: data.seed 75.
+# 50 %, lr 1.25e-5, 458 steps), runs/r39_real4 (seed 75, both, 50 %, only heads + refinement, 433 steps: 15.07 / 5.79 %);
+# every file and soup worse than the start on KITTI (5.70-6.01 vs 5.67 %): not bundled (docs/model-card.md, session 39).
+# Next round: data.seed 76.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -181,7 +182,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 75             # a fresh seed per round: rounds 1-39 used 0-74 (round 37: 68-69, round 38: 70-71, round 39: 72-74)
+  seed: 76             # a fresh seed per round: rounds 1-39 used 0-75 (round 37: 68-69, round 38: 70-71, round 39: 72-75)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
