@@ -39,7 +39,6 @@ def _photo_sources(meta: dict) -> dict:
             "photographs_from": "scikit-image's bundled sample images (skimage.data); none is bundled here"}
 
 
-
 def _real_sources(meta: dict) -> dict:
     """The real pairs with ground truth the last run mixed in (``data.real``): the fetch_stereo cache's
     manifest rows (scene, package, version) for ``auto``, the folder or ``motorcycle`` otherwise."""
@@ -48,9 +47,8 @@ def _real_sources(meta: dict) -> dict:
         return {}
     from frsnet.data.mix import default_stereo_dir
 
-    pairs = []
+    pairs, manifest = [], default_stereo_dir() / "MANIFEST.tsv"
     for src in real.get("sources") or ["auto"]:
-        manifest = default_stereo_dir() / "MANIFEST.tsv"
         if src == "auto" and manifest.is_file():
             rows = [line.split("\t") for line in manifest.read_text().splitlines()]
             head = rows[0]
@@ -62,6 +60,7 @@ def _real_sources(meta: dict) -> dict:
             "real_pairs_from": "windows of real pairs with ground truth mixed into the synthetic stream "
                                "(frsnet/data/mix.py), fetched outside the package by scripts/fetch_stereo.py; "
                                "none is bundled here"}
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()

@@ -30,7 +30,6 @@ imgviz and some thirty stereo-named packages.
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import subprocess
 import sys
@@ -94,10 +93,6 @@ def read_gt(path: Path) -> np.ndarray:
     return np.asarray(Image.open(path).convert("L")).astype(np.float32)
 
 
-def default_out() -> Path:
-    return Path(os.environ.get("FRSNET_STEREO_DIR") or Path.home() / ".cache" / "frsnet" / "stereo")
-
-
 def photo_error(left: np.ndarray, right: np.ndarray, disp: np.ndarray) -> float:
     """Mean ``|L(x, y) - R(x - d, y)|`` of the grey views (0-255) over the finite ``disp`` pixels,
     ``R`` sampled at the nearest column."""
@@ -109,6 +104,7 @@ def photo_error(left: np.ndarray, right: np.ndarray, disp: np.ndarray) -> float:
 
 
 def main() -> None:
+    from frsnet.data.mix import default_stereo_dir
     from frsnet.io.pfm import write_pfm
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -117,7 +113,7 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=None, help="download/extract folder (default: a temporary one)")
     ap.add_argument("--keep-work", action="store_true", help="keep the downloaded .deb and the extracted tree")
     args = ap.parse_args()
-    out = args.out or default_out()
+    out = args.out or default_stereo_dir()
     out.mkdir(parents=True, exist_ok=True)
     work = args.work or Path(tempfile.mkdtemp(prefix="frsnet_stereo_"))
     work.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,6 @@ import os
 from pathlib import Path
 
 import numpy as np
-import torch
 from torch.utils.data import ConcatDataset, Dataset
 
 from . import transforms as T
@@ -94,7 +93,7 @@ class RealMix(Dataset):
         self.seed, self._epoch, self.min_valid = int(seed), 0, float(min_valid)
         self.crop = T.RandomCrop(self.size)
         self.jitter = T.ColorJitter() if jitter else None
-        self._cache: dict[int, dict] = {}
+        self._cache: dict[int, tuple[dict, float]] = {}
 
     @property
     def epoch(self) -> int:
@@ -110,9 +109,12 @@ class RealMix(Dataset):
     def __len__(self) -> int:
         return len(self.base)
 
-    def _pair(self, j: int) -> dict:
+    def _pair(self, j: int) -> tuple[dict, float]:
+        """Pair ``j`` of ``real`` and its largest valid disparity (px; 0 without any), read once."""
         if j not in self._cache:
-            self._cache[j] = self.real[j]
+            pair = self.real[j]
+            d = pair["disp"][pair["valid"]]
+            self._cache[j] = pair, float(d.max()) if d.numel() else 0.0
         return self._cache[j]
 
     def is_real(self, index: int) -> bool:
@@ -123,9 +125,7 @@ class RealMix(Dataset):
         if not self.is_real(index):
             return self.base[index]
         rng = np.random.default_rng([self.seed, self.epoch, int(index), 2])
-        pair = self._pair(int(rng.integers(len(self.real))))
-        d = pair["disp"][pair["valid"]]
-        top = float(d.max()) if d.numel() else 0.0
+        pair, top = self._pair(int(rng.integers(len(self.real))))
         h, w = pair["left"].shape[-2:]
         fit = max(self.size[0] / h, self.size[1] / w)  # the smallest factor whose image covers a window
         for _ in range(8):
@@ -141,7 +141,6 @@ class RealMix(Dataset):
                 break
         if self.jitter is not None:
             item = self.jitter(item, rng)
-        out = {k: item[k] for k in ("left", "right", "disp", "valid")}
-        out["disp"] = torch.where(out["valid"], out["disp"], torch.zeros_like(out["disp"]))
+        out = {k: item[k] for k in ("left", "right", "disp", "valid")}  # disp is 0 where not valid already
         out["name"] = f"real/{pair.get('name', 'pair')}@{s:.3f}"
         return out

@@ -115,11 +115,12 @@ def _mix_real(ds: Dataset, d: dict) -> Dataset:
 def synthetic_sources(ds: Dataset) -> str:
     """``"photos SRC, objects SRC"`` for a (wrapped) synthetic dataset, ``""`` for any other: what the
     ``auto`` options resolved to (a cache folder, or the fallback when it is missing)."""
+    from frsnet.data.mix import RealMix
     from frsnet.data.synthetic import SyntheticStereoDataset
 
     real = ""
     while not isinstance(ds, SyntheticStereoDataset):
-        if hasattr(ds, "real") and hasattr(ds, "prob"):  # RealMix
+        if isinstance(ds, RealMix):
             real = f", {ds.prob:.0%} real windows of {len(ds.real)} pair(s)"
         inner = getattr(ds, "dataset", None) or getattr(ds, "base", None)
         if inner is None:
