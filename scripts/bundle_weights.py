@@ -40,25 +40,28 @@ def _photo_sources(meta: dict) -> dict:
 
 
 def _real_sources(meta: dict) -> dict:
-    """The real pairs with ground truth the last run mixed in (``data.real``): the fetch_stereo cache's
-    manifest rows (scene, package, version) for ``auto``, the folder or ``motorcycle`` otherwise."""
+    """The real pairs the last run mixed in (``data.real``): the manifest rows (scene, package,
+    version; and the teacher for pseudo ground truth) of the fetch_stereo cache for ``auto`` and of
+    the pseudo_stereo cache for ``pseudo``, the folder or ``motorcycle`` otherwise."""
     real = (meta.get("data") or {}).get("real")
     if not real:
         return {}
-    from frsnet.data.mix import default_stereo_dir
+    from frsnet.data.mix import default_pseudo_dir, default_stereo_dir
 
-    pairs, manifest = [], default_stereo_dir() / "MANIFEST.tsv"
+    pairs = []
     for src in real.get("sources") or ["auto"]:
-        if src == "auto" and manifest.is_file():
-            rows = [line.split("\t") for line in manifest.read_text().splitlines()]
+        manifest = {"auto": default_stereo_dir, "pseudo": default_pseudo_dir}.get(src, lambda: None)()
+        if manifest is not None and (manifest / "MANIFEST.tsv").is_file():
+            rows = [line.split("\t") for line in (manifest / "MANIFEST.tsv").read_text().splitlines()]
             head = rows[0]
-            col = {k: head.index(k) for k in ("scene", "package", "version")}
+            col = {k: head.index(k) for k in ("scene", "package", "version", "teacher") if k in head}
             pairs += [{k: r[i] for k, i in col.items()} for r in rows[1:]]
         else:
             pairs.append({"scene": str(src)})
     return {"real_pairs": pairs, "real_pairs_mix": {k: v for k, v in real.items() if k != "sources"},
             "real_pairs_from": "windows of real pairs with ground truth mixed into the synthetic stream "
-                               "(frsnet/data/mix.py), fetched outside the package by scripts/fetch_stereo.py; "
+                               "(frsnet/data/mix.py), fetched outside the package by scripts/fetch_stereo.py "
+                               "(ground truth) and scripts/pseudo_stereo.py (a teacher's confident pixels); "
                                "none is bundled here"}
 
 

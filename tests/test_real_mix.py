@@ -209,6 +209,11 @@ def test_build_data_mixes_real_folders_and_refuses_bad_sections(tmp_path, monkey
         real_pairs(["auto"])
     monkeypatch.setenv("FRSNET_STEREO_DIR", str(root))
     assert len(real_pairs("auto")) == 2
+    monkeypatch.setenv("FRSNET_PSEUDO_DIR", str(tmp_path / "missing"))
+    with pytest.raises(FileNotFoundError, match="pseudo_stereo"):
+        real_pairs(["pseudo"])
+    monkeypatch.setenv("FRSNET_PSEUDO_DIR", str(root))
+    assert len(real_pairs(["auto", "pseudo"])) == 4
 
 
 def test_trainer_trains_on_the_mix_and_a_resume_sees_the_same_batches(tmp_path, monkeypatch):
@@ -240,3 +245,26 @@ def test_fetch_stereo_photo_error_finds_the_right_units():
     right_units = mod.photo_error(l8, r8, d)
     unwarped = np.where(valid, 0, np.inf).astype(np.float32)
     assert right_units < 0.2 * mod.photo_error(l8, r8, d * 2) and right_units < 0.2 * mod.photo_error(l8, r8, unwarped)
+
+
+def test_pseudo_stereo_keeps_confident_pixels_matched_inside_the_content():
+    """scripts/pseudo_stereo.py's masks against explicit loops on random maps."""
+    mod = load_script("pseudo_stereo")
+    g = np.random.default_rng(3)
+    h, w = 17, 29
+    rect = [0.0, 0.1, 0.8, 1.0]
+    content = mod.content_mask((h, w), rect)
+    for y in range(h):
+        for x in range(w):
+            assert content[y, x] == (np.ceil(0.1 * h) <= y < np.floor(1.0 * h) and x < np.floor(0.8 * w))
+    disp = g.uniform(-2, 12, (h, w)).astype(np.float32)
+    disp[0, 0] = np.inf
+    conf = g.uniform(0, 1, (h, w)).astype(np.float32)
+    keep = mod.keep_mask(disp, conf, content, 0.4)
+    for y in range(h):
+        for x in range(w):
+            d = disp[y, x]
+            ok = np.isfinite(d) and d > 0 and conf[y, x] >= 0.4 and content[y, x]
+            ok = ok and x - d >= 0 and content[y, min(int(np.round(x - d)), w - 1)]
+            assert keep[y, x] == ok, (y, x)
+    assert 0 < keep.mean() < 1

@@ -29,9 +29,16 @@ def default_stereo_dir() -> Path:
     return Path(os.environ.get("FRSNET_STEREO_DIR") or Path.home() / ".cache" / "frsnet" / "stereo")
 
 
+def default_pseudo_dir() -> Path:
+    """``$FRSNET_PSEUDO_DIR`` or ``~/.cache/frsnet/stereo_pseudo``: real pairs whose ground truth is a
+    teacher's confident pixels (scripts/pseudo_stereo.py fills it; kept apart from the real ground truth)."""
+    return Path(os.environ.get("FRSNET_PSEUDO_DIR") or Path.home() / ".cache" / "frsnet" / "stereo_pseudo")
+
+
 def real_pairs(sources) -> Dataset:
     """A dataset of real pairs with ground truth from ``sources``: a list whose entries are
-    ``"auto"`` (every scene of :func:`default_stereo_dir`), ``"motorcycle"`` (scikit-image's pair)
+    ``"auto"`` (every scene of :func:`default_stereo_dir`), ``"pseudo"`` (every scene of
+    :func:`default_pseudo_dir`: pseudo ground truth), ``"motorcycle"`` (scikit-image's pair)
     or a folder in the Middlebury layout (any depth; ``frsnet.data.datasets.MiddleburyDataset``)."""
     from .datasets import MiddleburyDataset, MotorcycleDataset
 
@@ -42,10 +49,11 @@ def real_pairs(sources) -> Dataset:
         if str(src) == "motorcycle":
             parts.append(MotorcycleDataset())
             continue
-        root = default_stereo_dir() if str(src) == "auto" else Path(src)
+        named = {"auto": (default_stereo_dir, "fetch_stereo.py"), "pseudo": (default_pseudo_dir, "pseudo_stereo.py")}
+        root = named[str(src)][0]() if str(src) in named else Path(src)
         if not root.is_dir():
-            raise FileNotFoundError(f"data.real: no real pairs at {str(root)!r}"
-                                    + (": run scripts/fetch_stereo.py first" if str(src) == "auto" else ""))
+            raise FileNotFoundError(f"data.real: no real pairs at {str(root)!r}" + (
+                f": run scripts/{named[str(src)][1]} first" if str(src) in named else ""))
         parts.append(MiddleburyDataset(root, split="train"))
     if not parts:
         raise ValueError("data.real.sources is empty")
