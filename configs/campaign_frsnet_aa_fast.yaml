@@ -172,7 +172,11 @@
 # 780 steps: Middlebury 15.07 % at the last step, the best since round 35, but KITTI D1 6.01 %), runs/r39_real3 (both,
 # 50 %, lr 1.25e-5, 458 steps), runs/r39_real4 (seed 75, both, 50 %, only heads + refinement, 433 steps: 15.07 / 5.79 %);
 # every file and soup worse than the start on KITTI (5.70-6.01 vs 5.67 %): not bundled (docs/model-card.md, session 39).
-# Next round: data.seed 76.
+# Round 40 (session 40, seeds 76-77): runs/r40_a (Aloe and Cones, 15 %, top [52, 128], 1,020 steps: 15.15 / 5.88 % at
+# step 750, 15.68 / 5.85 % at the last) and runs/r40_b (the same two plus 12 real OAK-D pairs with a pseudo ground truth
+# from the bundled pipeline, scripts/pseudo_stereo.py, 30 %, scale [0.6, 1.0], 896 steps: 15.88 / 5.89 %); every file and
+# soup worse than the start on KITTI (5.70-5.89 vs 5.67 %): not bundled (docs/model-card.md, session 40).
+# Next round: data.seed 78.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -182,7 +186,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 76             # a fresh seed per round: rounds 1-39 used 0-75 (round 37: 68-69, round 38: 70-71, round 39: 72-75)
+  seed: 78             # a fresh seed per round: rounds 1-40 used 0-77 (round 38: 70-71, round 39: 72-75, round 40: 76-77)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled

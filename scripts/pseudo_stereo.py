@@ -83,8 +83,19 @@ def keep_mask(disp: np.ndarray, conf: np.ndarray, content: np.ndarray, min_conf:
     return (conf >= min_conf) & content & matched & np.isfinite(disp) & (disp > 0)
 
 
-def main() -> None:
+def label(left: np.ndarray, right: np.ndarray, weights: str, model: str | None, content: np.ndarray,
+          min_conf: float) -> tuple[np.ndarray, np.ndarray]:
+    """The teacher's map of a pair (``(H, W, 3)`` uint8 views) and the pixels kept: ``(disp (H, W) px,
+    keep (H, W) bool)``."""
     import frsnet
+
+    kw = dict(model=model, weights=weights, lr_check=True, check_layout=False)
+    disp = frsnet.predict(left, right, hybrid="gated", **kw)
+    _, conf = frsnet.predict(left, right, hybrid=None, return_confidence=True, **kw)
+    return disp, keep_mask(disp, conf, content, min_conf)
+
+
+def main() -> None:
     from frsnet.data.mix import default_pseudo_dir
     from frsnet.io.pfm import write_pfm
 
@@ -117,11 +128,8 @@ def main() -> None:
             scene = "oakd_" + lf.name[: -len("_left.png")]
             left = np.array(Image.open(lf).convert("RGB"))
             right = np.array(Image.open(lf.with_name(lf.name.replace("_left", "_right"))).convert("RGB"))
-            kw = dict(model=args.model, weights=str(teacher), lr_check=True, check_layout=False)
-            disp = frsnet.predict(left, right, hybrid="gated", **kw)
-            _, conf = frsnet.predict(left, right, hybrid=None, return_confidence=True, **kw)
-            keep = keep_mask(disp, conf, content_mask(disp.shape, calib["left_image_rect_normalized"]),
-                             args.min_confidence)
+            disp, keep = label(left, right, str(teacher), args.model,
+                               content_mask(left.shape[:2], calib["left_image_rect_normalized"]), args.min_confidence)
             gt = np.where(keep, disp, np.inf).astype(np.float32)
             sd = out / scene
             sd.mkdir(parents=True, exist_ok=True)
