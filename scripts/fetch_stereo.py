@@ -103,9 +103,25 @@ def photo_error(left: np.ndarray, right: np.ndarray, disp: np.ndarray) -> float:
     return float(np.abs(gl - gr[np.arange(h)[:, None], xs])[ok].mean())
 
 
+def save_pair(folder: Path, left: np.ndarray, right: np.ndarray, disp: np.ndarray) -> None:
+    """``folder/im0.png``, ``im1.png`` (``(H, W, 3)`` uint8) and ``disp0.pfm`` (px, ``inf`` unknown)."""
+    from frsnet.io.pfm import write_pfm
+
+    folder.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(left).save(folder / "im0.png")
+    Image.fromarray(right).save(folder / "im1.png")
+    write_pfm(folder / "disp0.pfm", disp)
+
+
+def write_manifest(out: Path, columns: list[str], rows: list[tuple]) -> None:
+    """``out/MANIFEST.tsv``: a header of ``columns`` and one tab-separated line per row."""
+    with open(out / "MANIFEST.tsv", "w") as f:
+        for r in [columns, *rows]:
+            f.write("\t".join(str(x) for x in r) + "\n")
+
+
 def main() -> None:
     from frsnet.data.mix import default_stereo_dir
-    from frsnet.io.pfm import write_pfm
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=None,
@@ -138,20 +154,15 @@ def main() -> None:
             gt = read_gt(src / gf) * unit
             disp = np.where(gt > 0, gt, np.inf).astype(np.float32)
             sd = out / scene
-            sd.mkdir(parents=True, exist_ok=True)
-            Image.fromarray(left).save(sd / "im0.png")
-            Image.fromarray(right).save(sd / "im1.png")
-            write_pfm(sd / "disp0.pfm", disp)
+            save_pair(sd, left, right, disp)
             ok = np.isfinite(disp)
             err = photo_error(left, right, disp)
             rows.append((scene, package.split("==")[0], version, f"{folder}/{lf},{rf},{gf}", left.shape[1],
                          left.shape[0], f"{ok.mean():.3f}", f"{disp[ok].max():.0f}", f"{err:.1f}"))
             print(f"fetch_stereo: {scene} {left.shape[1]}x{left.shape[0]}, {ok.mean():.1%} valid, "
                   f"max {disp[ok].max():.0f} px, warped grey error {err:.1f} -> {sd}")
-        with open(out / "MANIFEST.tsv", "w") as f:
-            f.write("scene\tpackage\tversion\toriginal_paths\twidth\theight\tvalid\tmax_disp\tphoto_error\n")
-            for r in rows:
-                f.write("\t".join(str(x) for x in r) + "\n")
+        write_manifest(out, ["scene", "package", "version", "original_paths", "width", "height", "valid",
+                             "max_disp", "photo_error"], rows)
         print(f"fetch_stereo: {len(rows)} pair(s) in {out}")
     finally:
         if not args.keep_work and args.work is None:

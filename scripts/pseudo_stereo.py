@@ -44,7 +44,7 @@ import numpy as np
 from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fetch_stereo import photo_error  # noqa: E402
+from fetch_stereo import photo_error, save_pair, write_manifest  # noqa: E402
 
 PACKAGE, VERSION = "stereodemo", "0.7"
 FOLDER = "stereodemo/datasets/oak-d"
@@ -97,7 +97,6 @@ def label(left: np.ndarray, right: np.ndarray, weights: str, model: str | None, 
 
 def main() -> None:
     from frsnet.data.mix import default_pseudo_dir
-    from frsnet.io.pfm import write_pfm
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=None,
@@ -132,19 +131,13 @@ def main() -> None:
                                content_mask(left.shape[:2], calib["left_image_rect_normalized"]), args.min_confidence)
             gt = np.where(keep, disp, np.inf).astype(np.float32)
             sd = out / scene
-            sd.mkdir(parents=True, exist_ok=True)
-            Image.fromarray(left).save(sd / "im0.png")
-            Image.fromarray(right).save(sd / "im1.png")
-            write_pfm(sd / "disp0.pfm", gt)
+            save_pair(sd, left, right, gt)
             err = photo_error(left, right, gt)
             top = float(gt[keep].max()) if keep.any() else 0.0
             rows.append((scene, PACKAGE, VERSION, tag, f"{keep.mean():.3f}", f"{top:.0f}", f"{err:.1f}"))
             print(f"pseudo_stereo: {scene} {keep.mean():.1%} kept, max {top:.0f} px, "
                   f"warped grey error {err:.1f} -> {sd}")
-        with open(out / "MANIFEST.tsv", "w") as f:
-            f.write("scene\tpackage\tversion\tteacher\tvalid\tmax_disp\tphoto_error\n")
-            for r in rows:
-                f.write("\t".join(str(x) for x in r) + "\n")
+        write_manifest(out, ["scene", "package", "version", "teacher", "valid", "max_disp", "photo_error"], rows)
         print(f"pseudo_stereo: {len(rows)} pair(s) in {out}")
     finally:
         if not args.keep_work and args.work is None:

@@ -268,3 +268,24 @@ def test_pseudo_stereo_keeps_confident_pixels_matched_inside_the_content():
             ok = ok and x - d >= 0 and content[y, min(int(np.round(x - d)), w - 1)]
             assert keep[y, x] == ok, (y, x)
     assert 0 < keep.mean() < 1
+
+
+def test_saved_pairs_read_back_and_the_bundle_names_the_teacher(tmp_path, monkeypatch):
+    """fetch_stereo's writers give a folder real_pairs reads (inf = unknown) and a manifest that
+    bundle_weights records, the teacher column included."""
+    fetch, bundle = load_script("fetch_stereo"), load_script("bundle_weights")
+    left, right, disp, valid = _smooth_pair(h=30, w=50, shift=5.0)
+    l8, r8 = ((v * 255).round().astype(np.uint8) for v in (left, right))
+    gt = np.where(valid, disp, np.inf).astype(np.float32)
+    fetch.save_pair(tmp_path / "p" / "oakd_x", l8, r8, gt)
+    fetch.write_manifest(tmp_path / "p", ["scene", "package", "version", "teacher"],
+                         [("oakd_x", "stereodemo", "0.7", "w.safetensors sha256:abc")])
+    item = real_pairs([str(tmp_path / "p")])[0]
+    assert torch.equal(item["valid"][0], torch.from_numpy(valid))
+    assert torch.allclose(item["disp"][0][item["valid"][0]], torch.tensor(5.0))
+    assert np.array_equal((item["left"].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8), l8)
+    monkeypatch.setenv("FRSNET_PSEUDO_DIR", str(tmp_path / "p"))
+    rec = bundle._real_sources({"data": {"real": {"sources": ["pseudo"], "prob": 0.3}}})
+    assert rec["real_pairs"] == [{"scene": "oakd_x", "package": "stereodemo", "version": "0.7",
+                                  "teacher": "w.safetensors sha256:abc"}]
+    assert rec["real_pairs_mix"] == {"prob": 0.3}
