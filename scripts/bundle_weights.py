@@ -46,13 +46,13 @@ def _real_sources(meta: dict) -> dict:
     real = (meta.get("data") or {}).get("real")
     if not real:
         return {}
-    from frsnet.data.mix import default_pseudo_dir, default_stereo_dir
+    from frsnet.data.mix import NAMED_SOURCES
 
     pairs = []
     for src in real.get("sources") or ["auto"]:
-        manifest = {"auto": default_stereo_dir, "pseudo": default_pseudo_dir}.get(src, lambda: None)()
-        if manifest is not None and (manifest / "MANIFEST.tsv").is_file():
-            rows = [line.split("\t") for line in (manifest / "MANIFEST.tsv").read_text().splitlines()]
+        manifest = NAMED_SOURCES[src][0]() / "MANIFEST.tsv" if src in NAMED_SOURCES else None
+        if manifest is not None and manifest.is_file():
+            rows = [line.split("\t") for line in manifest.read_text().splitlines()]
             head = rows[0]
             col = {k: head.index(k) for k in ("scene", "package", "version", "teacher") if k in head}
             pairs += [{k: r[i] for k, i in col.items()} for r in rows[1:]]

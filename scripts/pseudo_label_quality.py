@@ -24,18 +24,10 @@ from devval_score import family  # noqa: E402
 from pseudo_stereo import label  # noqa: E402
 
 
-def bad(pred: np.ndarray, gt: np.ndarray, m: np.ndarray, kitti: bool) -> int:
-    """Pixels of ``m`` off by more than 3 px (KITTI D1: and more than 5 % of the true disparity)."""
-    e = np.abs(pred - gt)[m]
-    wrong = e > 3
-    if kitti:
-        wrong &= e > 0.05 * gt[m]
-    return int(wrong.sum())
-
-
 def main() -> None:
     import frsnet
     from frsnet.data.index import IndexDataset
+    from frsnet.eval.metrics import error_counts
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--root", default="../shared/devval")
@@ -63,18 +55,19 @@ def main() -> None:
             left, right = ((item[k].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8) for k in ("left", "right"))
             gt, valid = item["disp"][0].numpy(), item["valid"][0].numpy()
             f = family(item["group"])
-            kitti = f == "KITTI"
+            metric = "d1" if f == "KITTI" else "bad3"  # as the campaign pools them
             teacher, keep = label(left, right, weights, args.model, np.ones(gt.shape, bool), args.min_confidence)
             student = frsnet.predict(left, right, model=args.model, weights=weights, hybrid=None, check_layout=False)
             k = keep & valid
+            t_kept, s_kept = error_counts(teacher, gt, k), error_counts(student, gt, k)
             c = fams.setdefault(f, {"gt": 0, "kept": 0, "teacher_bad": 0, "student_bad_kept": 0, "student_bad_all": 0})
             c["gt"] += int(valid.sum())
-            c["kept"] += int(k.sum())
-            c["teacher_bad"] += bad(teacher, gt, k, kitti)
-            c["student_bad_kept"] += bad(student, gt, k, kitti)
-            c["student_bad_all"] += bad(student, gt, valid, kitti)
-            print(f"{item['name']}: kept {k.sum() / max(valid.sum(), 1):.1%}, teacher {bad(teacher, gt, k, kitti) / max(k.sum(), 1):.2%}"
-                  f" student {bad(student, gt, k, kitti) / max(k.sum(), 1):.2%} on kept", flush=True)
+            c["kept"] += t_kept.n
+            c["teacher_bad"] += getattr(t_kept, metric)
+            c["student_bad_kept"] += getattr(s_kept, metric)
+            c["student_bad_all"] += getattr(error_counts(student, gt, valid), metric)
+            print(f"{item['name']}: kept {t_kept.n / max(valid.sum(), 1):.1%}, teacher "
+                  f"{t_kept.metrics()[metric]:.2f} % student {s_kept.metrics()[metric]:.2f} % on kept", flush=True)
     summary = {f: {"kept": c["kept"] / c["gt"], "teacher_bad_on_kept": 100 * c["teacher_bad"] / c["kept"],
                    "student_bad_on_kept": 100 * c["student_bad_kept"] / c["kept"],
                    "student_bad_on_all": 100 * c["student_bad_all"] / c["gt"]} for f, c in fams.items()}

@@ -35,6 +35,10 @@ def default_pseudo_dir() -> Path:
     return Path(os.environ.get("FRSNET_PSEUDO_DIR") or Path.home() / ".cache" / "frsnet" / "stereo_pseudo")
 
 
+# the named sources of ``data.real``: name -> (its cache folder, the script that fills it)
+NAMED_SOURCES = {"auto": (default_stereo_dir, "fetch_stereo.py"), "pseudo": (default_pseudo_dir, "pseudo_stereo.py")}
+
+
 def real_pairs(sources) -> Dataset:
     """A dataset of real pairs with ground truth from ``sources``: a list whose entries are
     ``"auto"`` (every scene of :func:`default_stereo_dir`), ``"pseudo"`` (every scene of
@@ -49,11 +53,11 @@ def real_pairs(sources) -> Dataset:
         if str(src) == "motorcycle":
             parts.append(MotorcycleDataset())
             continue
-        named = {"auto": (default_stereo_dir, "fetch_stereo.py"), "pseudo": (default_pseudo_dir, "pseudo_stereo.py")}
-        root = named[str(src)][0]() if str(src) in named else Path(src)
+        named = NAMED_SOURCES.get(str(src))
+        root = named[0]() if named else Path(src)
         if not root.is_dir():
-            raise FileNotFoundError(f"data.real: no real pairs at {str(root)!r}" + (
-                f": run scripts/{named[str(src)][1]} first" if str(src) in named else ""))
+            raise FileNotFoundError(f"data.real: no real pairs at {str(root)!r}"
+                                    + (f": run scripts/{named[1]} first" if named else ""))
         parts.append(MiddleburyDataset(root, split="train"))
     if not parts:
         raise ValueError("data.real.sources is empty")
