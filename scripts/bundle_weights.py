@@ -42,7 +42,8 @@ def _photo_sources(meta: dict) -> dict:
 def _real_sources(meta: dict) -> dict:
     """The real pairs the last run mixed in (``data.real``): the manifest rows (scene, package,
     version; and the teacher for pseudo ground truth) of the fetch_stereo cache for ``auto`` and of
-    the pseudo_stereo cache for ``pseudo``, the folder or ``motorcycle`` otherwise."""
+    the pseudo_stereo cache for ``pseudo``, of the teacher_stereo cache for ``teacher``, the folder or
+    ``motorcycle`` otherwise."""
     real = (meta.get("data") or {}).get("real")
     if not real:
         return {}
@@ -61,7 +62,8 @@ def _real_sources(meta: dict) -> dict:
     return {"real_pairs": pairs, "real_pairs_mix": {k: v for k, v in real.items() if k != "sources"},
             "real_pairs_from": "windows of real pairs with ground truth mixed into the synthetic stream "
                                "(frsnet/data/mix.py), fetched outside the package by scripts/fetch_stereo.py "
-                               "(ground truth) and scripts/pseudo_stereo.py (a teacher's confident pixels); "
+                               "(ground truth), scripts/pseudo_stereo.py (our teacher's confident pixels) and "
+                               "scripts/teacher_stereo.py (a stronger matcher's labels); "
                                "none is bundled here"}
 
 

@@ -25,7 +25,13 @@ scenes, Middlebury 2001 *Map*, four KITTI and two ETH3D frames). Searched and fo
 pair with ground truth (session 39): Debian bookworm and trixie main (``apt-file``: tsukuba, teddy,
 cones, venus, middlebury, kitti, eth3d, disp*, ``*.pfm``, im0/im1 ...), and on PyPI stereodemo (OAK-D
 pairs, no ground truth), bob.ip.stereo, opencv-contrib-python's sources (only Aloe), pandora2d,
-imgviz and some thirty stereo-named packages.
+imgviz and some thirty stereo-named packages. Searched again in session 41, also without a new pair
+with ground truth: PyPI pandora 1.3.0 / 1.8.1 and mccnn 1.4.1 (Cones again), disparity-view 0.1.0 (a ZED
+frame and Middlebury 2014 PlaytableP, both with a *predicted* disparity only), pykitti, torch-kitti,
+kitti360scripts, semantic-kitti-api, mmdet3d (no test data in its sdists), av2, cars, s2p, stereo-mideval
+(downloads at run time), monodepth2 / manydepth / ptlflow and some twenty more; Debian bookworm's
+package contents (no kitti / velodyne / eth3d / middlebury / drivingstereo paths; mrpt-common's stereo
+pairs are calibration boards).
 """
 from __future__ import annotations
 

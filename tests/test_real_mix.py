@@ -214,6 +214,11 @@ def test_build_data_mixes_real_folders_and_refuses_bad_sections(tmp_path, monkey
         real_pairs(["pseudo"])
     monkeypatch.setenv("FRSNET_PSEUDO_DIR", str(root))
     assert len(real_pairs(["auto", "pseudo"])) == 4
+    monkeypatch.setenv("FRSNET_TEACHER_DIR", str(tmp_path / "missing"))
+    with pytest.raises(FileNotFoundError, match="teacher_stereo"):
+        real_pairs(["teacher"])
+    monkeypatch.setenv("FRSNET_TEACHER_DIR", str(root))
+    assert len(real_pairs(["auto", "teacher"])) == 4
 
 
 def test_trainer_trains_on_the_mix_and_a_resume_sees_the_same_batches(tmp_path, monkeypatch):
@@ -266,6 +271,26 @@ def test_pseudo_stereo_keeps_confident_pixels_matched_inside_the_content():
             d = disp[y, x]
             ok = np.isfinite(d) and d > 0 and conf[y, x] >= 0.4 and content[y, x]
             ok = ok and x - d >= 0 and content[y, min(int(np.round(x - d)), w - 1)]
+            assert keep[y, x] == ok, (y, x)
+    assert 0 < keep.mean() < 1
+
+
+def test_teacher_stereo_keeps_labelled_pixels_that_match_inside_the_view():
+    """scripts/teacher_stereo.py's mask against an explicit loop on random views and labels."""
+    mod = load_script("teacher_stereo")
+    g = np.random.default_rng(5)
+    h, w = 13, 31
+    left, right = (g.integers(0, 256, (h, w, 3)).astype(np.uint8) for _ in range(2))
+    disp = g.uniform(-3, 20, (h, w)).astype(np.float32)
+    disp[1, 2], disp[3, 4] = np.nan, np.inf
+    keep = mod.keep_mask(left, right, disp, 40.0)
+    for y in range(h):
+        for x in range(w):
+            d = float(disp[y, x])
+            ok = np.isfinite(d) and d > 0 and x - d >= 0
+            if ok:
+                xr = min(int(np.round(x - d)), w - 1)
+                ok = abs(left[y, x].astype(float).mean() - right[y, xr].astype(float).mean()) <= 40.0
             assert keep[y, x] == ok, (y, x)
     assert 0 < keep.mean() < 1
 

@@ -35,14 +35,22 @@ def default_pseudo_dir() -> Path:
     return Path(os.environ.get("FRSNET_PSEUDO_DIR") or Path.home() / ".cache" / "frsnet" / "stereo_pseudo")
 
 
+def default_teacher_dir() -> Path:
+    """``$FRSNET_TEACHER_DIR`` or ``~/.cache/frsnet/stereo_teacher``: real pairs labelled by a stronger
+    matcher's prediction (scripts/teacher_stereo.py fills it; neither ground truth nor our own labels)."""
+    return Path(os.environ.get("FRSNET_TEACHER_DIR") or Path.home() / ".cache" / "frsnet" / "stereo_teacher")
+
+
 # the named sources of ``data.real``: name -> (its cache folder, the script that fills it)
-NAMED_SOURCES = {"auto": (default_stereo_dir, "fetch_stereo.py"), "pseudo": (default_pseudo_dir, "pseudo_stereo.py")}
+NAMED_SOURCES = {"auto": (default_stereo_dir, "fetch_stereo.py"), "pseudo": (default_pseudo_dir, "pseudo_stereo.py"),
+                 "teacher": (default_teacher_dir, "teacher_stereo.py")}
 
 
 def real_pairs(sources) -> Dataset:
     """A dataset of real pairs with ground truth from ``sources``: a list whose entries are
     ``"auto"`` (every scene of :func:`default_stereo_dir`), ``"pseudo"`` (every scene of
-    :func:`default_pseudo_dir`: pseudo ground truth), ``"motorcycle"`` (scikit-image's pair)
+    :func:`default_pseudo_dir`: pseudo ground truth), ``"teacher"`` (every scene of
+    :func:`default_teacher_dir`: a stronger matcher's labels), ``"motorcycle"`` (scikit-image's pair)
     or a folder in the Middlebury layout (any depth; ``frsnet.data.datasets.MiddleburyDataset``)."""
     from .datasets import MiddleburyDataset, MotorcycleDataset
 
