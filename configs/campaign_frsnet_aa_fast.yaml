@@ -176,7 +176,10 @@
 # step 750, 15.68 / 5.85 % at the last) and runs/r40_b (the same two plus 12 real OAK-D pairs with a pseudo ground truth
 # from the bundled pipeline, scripts/pseudo_stereo.py, 30 %, scale [0.6, 1.0], 896 steps: 15.88 / 5.89 %); every file and
 # soup worse than the start on KITTI (5.70-5.89 vs 5.67 %): not bundled (docs/model-card.md, session 40).
-# Next round: data.seed 78.
+# Round 41 (session 41, seeds 78-80): runs/r41_a (Aloe and Cones, 15 %, top [52, 128], 995 steps: 15.23 / 5.75 % at the last
+# step), runs/r41_b (the same with loss.edge_weight=1.0, seed 79, 850 steps: 16.01 / 5.69 %) and runs/r41_c (seed 80, the two
+# plus the two real pairs labelled by a stronger matcher, scripts/teacher_stereo.py, data.real sources [auto, teacher],
+# 20 %); see docs/model-card.md, session 41. Next round: data.seed 81.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -186,7 +189,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 78             # a fresh seed per round: rounds 1-40 used 0-77 (round 38: 70-71, round 39: 72-75, round 40: 76-77)
+  seed: 81             # a fresh seed per round: rounds 1-41 used 0-80 (round 39: 72-75, round 40: 76-77, round 41: 78-80)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
