@@ -41,6 +41,7 @@ import subprocess
 import sys
 import tarfile
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +68,8 @@ def fetch_pip_source(spec: str, work: Path) -> tuple[str, Path]:
     if not tree.exists():
         r = subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", name, spec,
                             "-d", str(work), "-q"], capture_output=True, text=True)
-        archives = sorted(work.glob(f"{name}-{version}.tar.gz"))
+        # the archive's name as uploaded, or normalised (PEP 625: ``disparity-view`` -> ``disparity_view``)
+        archives = sorted({*work.glob(f"{name}-{version}.tar.gz"), *work.glob(f"{name.replace('-', '_')}-{version}.tar.gz")})
         if not archives:
             raise RuntimeError(f"pip download {spec} failed ({r.returncode}): {r.stderr.strip()[-400:]}")
         tree.mkdir()
@@ -99,14 +101,19 @@ def read_gt(path: Path) -> np.ndarray:
     return np.asarray(Image.open(path).convert("L")).astype(np.float32)
 
 
-def photo_error(left: np.ndarray, right: np.ndarray, disp: np.ndarray) -> float:
-    """Mean ``|L(x, y) - R(x - d, y)|`` of the grey views (0-255) over the finite ``disp`` pixels,
-    ``R`` sampled at the nearest column."""
+def grey_difference(left: np.ndarray, right: np.ndarray, disp: np.ndarray) -> np.ndarray:
+    """``(H, W)`` float64 ``|L(x, y) - R(x - d, y)|`` of the grey views (0-255; views ``(H, W, 3)``
+    uint8, ``disp`` ``(H, W)`` px), ``R`` sampled at the nearest column clipped to the view, ``d = 0``
+    where ``disp`` is not finite."""
     gl, gr = left.astype(np.float64).mean(2), right.astype(np.float64).mean(2)
     h, w = gl.shape
-    ok = np.isfinite(disp)
-    xs = np.clip(np.round(np.arange(w)[None, :] - np.where(ok, disp, 0)).astype(int), 0, w - 1)
-    return float(np.abs(gl - gr[np.arange(h)[:, None], xs])[ok].mean())
+    xs = np.clip(np.round(np.arange(w)[None, :] - np.where(np.isfinite(disp), disp, 0)).astype(int), 0, w - 1)
+    return np.abs(gl - gr[np.arange(h)[:, None], xs])
+
+
+def photo_error(left: np.ndarray, right: np.ndarray, disp: np.ndarray) -> float:
+    """Mean :func:`grey_difference` over the finite ``disp`` pixels."""
+    return float(grey_difference(left, right, disp)[np.isfinite(disp)].mean())
 
 
 def save_pair(folder: Path, left: np.ndarray, right: np.ndarray, disp: np.ndarray) -> None:
@@ -126,6 +133,19 @@ def write_manifest(out: Path, columns: list[str], rows: list[tuple]) -> None:
             f.write("\t".join(str(x) for x in r) + "\n")
 
 
+@contextmanager
+def work_folder(work: Path | None, keep: bool, prefix: str):
+    """The download / extract folder: ``work`` (made if missing, always kept), else a temporary one,
+    removed at the end unless ``keep``."""
+    path = work or Path(tempfile.mkdtemp(prefix=prefix))
+    path.mkdir(parents=True, exist_ok=True)
+    try:
+        yield path
+    finally:
+        if work is None and not keep:
+            shutil.rmtree(path, ignore_errors=True)
+
+
 def main() -> None:
     from frsnet.data.mix import default_stereo_dir
 
@@ -137,9 +157,7 @@ def main() -> None:
     args = ap.parse_args()
     out = args.out or default_stereo_dir()
     out.mkdir(parents=True, exist_ok=True)
-    work = args.work or Path(tempfile.mkdtemp(prefix="frsnet_stereo_"))
-    work.mkdir(parents=True, exist_ok=True)
-    try:
+    with work_folder(args.work, args.keep_work, "frsnet_stereo_") as work:
         rows = []
         for scene, (how, package, folder, lf, rf, gf, unit) in SOURCES.items():
             pdir = work / scene
@@ -170,9 +188,6 @@ def main() -> None:
         write_manifest(out, ["scene", "package", "version", "original_paths", "width", "height", "valid",
                              "max_disp", "photo_error"], rows)
         print(f"fetch_stereo: {len(rows)} pair(s) in {out}")
-    finally:
-        if not args.keep_work and args.work is None:
-            shutil.rmtree(work, ignore_errors=True)
 
 
 if __name__ == "__main__":

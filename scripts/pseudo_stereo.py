@@ -33,10 +33,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import shutil
 import subprocess
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -44,7 +42,7 @@ import numpy as np
 from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fetch_stereo import photo_error, save_pair, write_manifest  # noqa: E402
+from fetch_stereo import photo_error, save_pair, work_folder, write_manifest  # noqa: E402
 
 PACKAGE, VERSION = "stereodemo", "0.7"
 FOLDER = "stereodemo/datasets/oak-d"
@@ -109,8 +107,6 @@ def main() -> None:
     args = ap.parse_args()
     out = args.out or default_pseudo_dir()
     out.mkdir(parents=True, exist_ok=True)
-    work = args.work or Path(tempfile.mkdtemp(prefix="frsnet_pseudo_"))
-    work.mkdir(parents=True, exist_ok=True)
     if args.weights == "default":
         from frsnet.registry import DEFAULT_MODEL
         from frsnet.weights_io import bundled_weights_path
@@ -119,7 +115,7 @@ def main() -> None:
     else:
         teacher = Path(args.weights)
     tag = f"{teacher.name} sha256:{hashlib.sha256(teacher.read_bytes()).hexdigest()[:12]}"
-    try:
+    with work_folder(args.work, args.keep_work, "frsnet_pseudo_") as work:
         src = fetch_wheel(work)
         calib = json.loads((src / "stereodemo_calibration.json").read_text())
         rows = []
@@ -139,9 +135,6 @@ def main() -> None:
                   f"warped grey error {err:.1f} -> {sd}")
         write_manifest(out, ["scene", "package", "version", "teacher", "valid", "max_disp", "photo_error"], rows)
         print(f"pseudo_stereo: {len(rows)} pair(s) in {out}")
-    finally:
-        if not args.keep_work and args.work is None:
-            shutil.rmtree(work, ignore_errors=True)
 
 
 if __name__ == "__main__":

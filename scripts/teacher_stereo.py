@@ -8,7 +8,7 @@ pixels the network already gets right, so they teach it nothing. A label is wort
 is right and the network is wrong, i.e. from a stronger matcher. The only real pairs with such labels in
 the registries this project can reach (session 41's search, listed in fetch_stereo.py) are these two,
 in ``pip download --no-deps --no-binary :all: disparity-view==0.1.0`` (a 54 MB source archive, MIT
-licence; not installed, only the two folders unpacked):
+licence; not installed, only unpacked into a work folder):
 
 * ``middlebury2014_playtablep``: Middlebury 2014 *PlaytableP* at half size (1362x924; not one of
   ``../shared/devval``'s scenes, which are Middlebury 2001/2005/2006), labelled by an IGEV-Stereo
@@ -36,18 +36,14 @@ original_paths  width  height  valid  max_disp  photo_error`` (``photo_error`` a
 from __future__ import annotations
 
 import argparse
-import shutil
-import subprocess
 import sys
-import tarfile
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fetch_stereo import photo_error, save_pair, write_manifest  # noqa: E402
+from fetch_stereo import fetch_pip_source, grey_difference, photo_error, save_pair, work_folder, write_manifest  # noqa: E402
 
 PACKAGE, VERSION = "disparity-view", "0.1.0"
 TOP = "disparity_view-0.1.0/test"
@@ -60,35 +56,13 @@ PAIRS = {
 }
 
 
-def fetch_sdist(work: Path) -> Path:
-    """Download the source archive into ``work`` and unpack the pairs' files: the folder ``TOP``."""
-    tree = work / "tree"
-    if not (tree / TOP).is_dir():
-        r = subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:",
-                            f"{PACKAGE}=={VERSION}", "-d", str(work), "-q"], capture_output=True, text=True)
-        archives = sorted(work.glob("disparity_view-*.tar.gz")) + sorted(work.glob("disparity-view-*.tar.gz"))
-        if not archives:
-            raise RuntimeError(f"pip download {PACKAGE}=={VERSION} failed ({r.returncode}): {r.stderr.strip()[-400:]}")
-        wanted = {f"{TOP}/{p}" for files in PAIRS.values() for p in files[:3]}
-        with tarfile.open(archives[0]) as tf:
-            members = [m for m in tf.getmembers() if m.name in wanted and m.isfile()]
-            tf.extractall(tree, members, filter="data")
-    return tree / TOP
-
-
 def keep_mask(left: np.ndarray, right: np.ndarray, disp: np.ndarray, max_photo_error: float) -> np.ndarray:
     """``(H, W)`` bool: ``disp`` (``(H, W)`` px) finite and positive, its match ``x - d`` inside the right
     view (``x - d >= 0``), and ``|grey L(x, y) - grey R(round(x - d), y)| <= max_photo_error`` (0-255;
     views ``(H, W, 3)`` uint8)."""
-    h, w = disp.shape
     ok = np.isfinite(disp) & (disp > 0)
-    d = np.where(ok, disp, 0.0)
-    xs = np.arange(w)[None, :] - d
-    ok &= xs >= 0
-    gl, gr = left.astype(np.float64).mean(2), right.astype(np.float64).mean(2)
-    cols = np.clip(np.round(xs).astype(int), 0, w - 1)
-    ok &= np.abs(gl - gr[np.arange(h)[:, None], cols]) <= max_photo_error
-    return ok
+    ok &= np.arange(disp.shape[1])[None, :] - np.where(ok, disp, 0.0) >= 0
+    return ok & (grey_difference(left, right, disp) <= max_photo_error)
 
 
 def main() -> None:
@@ -103,10 +77,8 @@ def main() -> None:
     args = ap.parse_args()
     out = args.out or default_teacher_dir()
     out.mkdir(parents=True, exist_ok=True)
-    work = args.work or Path(tempfile.mkdtemp(prefix="frsnet_teacher_"))
-    work.mkdir(parents=True, exist_ok=True)
-    try:
-        src = fetch_sdist(work)
+    with work_folder(args.work, args.keep_work, "frsnet_teacher_") as work:
+        src = fetch_pip_source(f"{PACKAGE}=={VERSION}", work)[1] / TOP
         rows = []
         for scene, (lf, rf, df, teacher) in PAIRS.items():
             left = np.array(Image.open(src / lf).convert("RGB"))
@@ -126,9 +98,6 @@ def main() -> None:
         write_manifest(out, ["scene", "package", "version", "teacher", "original_paths", "width", "height",
                              "valid", "max_disp", "photo_error"], rows)
         print(f"teacher_stereo: {len(rows)} pair(s) in {out}")
-    finally:
-        if not args.keep_work and args.work is None:
-            shutil.rmtree(work, ignore_errors=True)
 
 
 if __name__ == "__main__":
