@@ -189,7 +189,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 81             # a fresh seed per round: rounds 1-41 used 0-80 (round 39: 72-75, round 40: 76-77, round 41: 78-80)
+  seed: 83             # a fresh seed per round: rounds 1-42 used 0-82 (round 40: 76-77, round 41: 78-80, round 42: 81-82)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
