@@ -179,7 +179,10 @@
 # Round 41 (session 41, seeds 78-80): runs/r41_a (Aloe and Cones, 15 %, top [52, 128], 995 steps: 15.23 / 5.75 % at the last
 # step), runs/r41_b (the same with loss.edge_weight=1.0, seed 79, 850 steps: 16.01 / 5.69 %) and runs/r41_c (seed 80, the two
 # plus the two real pairs labelled by a stronger matcher, scripts/teacher_stereo.py, data.real sources [auto, teacher],
-# 20 %); see docs/model-card.md, session 41. Next round: data.seed 81.
+# 20 %); see docs/model-card.md, session 41.
+# Round 42 (session 42, seeds 81-82): runs/r42_a (41c's recipe with the teacher-labelled pairs, 1,097 steps: 15.14 / 5.86 % at
+# the last step) and runs/r42_b (41a's, 1,090 steps: 16.05 / 5.92 %); every file and soup worse than the start on KITTI
+# (5.76-5.92 vs 5.67 %): not bundled (docs/model-card.md, session 42). Next round: data.seed 83.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
