@@ -183,6 +183,10 @@
 # Round 42 (session 42, seeds 81-82): runs/r42_a (41c's recipe with the teacher-labelled pairs, 1,097 steps: 15.14 / 5.86 % at
 # the last step) and runs/r42_b (41a's, 1,090 steps: 16.05 / 5.92 %); every file and soup worse than the start on KITTI
 # (5.76-5.92 vs 5.67 %): not bundled (docs/model-card.md, session 42). Next round: data.seed 83.
+# Round 43 (session 43, seeds 83-84): runs/r43_a (frsnet_aa from its transplant, refinement 4x, 42a's data, 626 steps:
+# 16.75 / 5.72 %) and runs/r43_b (42a's recipe at train.lr=1.25e-5, 1,200 steps: 15.02 / 5.70 %); the best soup (the start
+# and 43b twice: 15.13 / 5.66 %) is within the snapshot swing: not bundled (docs/model-card.md, session 43). Next round:
+# data.seed 85, lr 1.25e-5 again.
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -192,7 +196,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 83             # a fresh seed per round: rounds 1-42 used 0-82 (round 40: 76-77, round 41: 78-80, round 42: 81-82)
+  seed: 85             # a fresh seed per round: rounds 1-43 used 0-84 (round 41: 78-80, round 42: 81-82, round 43: 83-84)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
