@@ -186,7 +186,7 @@
 # Round 43 (session 43, seeds 83-84): runs/r43_a (frsnet_aa from its transplant, refinement 4x, 42a's data, 626 steps:
 # 16.75 / 5.72 %) and runs/r43_b (42a's recipe at train.lr=1.25e-5, 1,200 steps: 15.02 / 5.70 %); the best soup (the start
 # and 43b twice: 15.13 / 5.66 %) is within the snapshot swing: not bundled (docs/model-card.md, session 43). Next round:
-# data.seed 85, lr 1.25e-5 again.
+# data.seed 85 with train.lr=1.25e-5 on the command line (train.lr below stays 2.5e-5, the rate of rounds 24-42).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
