@@ -187,6 +187,10 @@
 # 16.75 / 5.72 %) and runs/r43_b (42a's recipe at train.lr=1.25e-5, 1,200 steps: 15.02 / 5.70 %); the best soup (the start
 # and 43b twice: 15.13 / 5.66 %) is within the snapshot swing: not bundled (docs/model-card.md, session 43). Next round:
 # data.seed 85 with train.lr=1.25e-5 on the command line (train.lr below stays 2.5e-5, the rate of rounds 24-42).
+# Round 44 (session 44, seeds 85-86, bf16 on an AVX-512 host): runs/r44_a and runs/r44_b, 43b's recipe (train.lr=1.25e-5)
+# with two new seeds, 2,000 steps each: 44a's tail (steps 1800-2000) holds Middlebury at 14.93-15.10 % but KITTI swings
+# 5.65-5.84 % (start 5.68 on this host); the tail's soup 14.96 / 5.69, the two legs' soup 14.97 / 5.67: Middlebury gains,
+# KITTI does not: not bundled (docs/model-card.md, session 44). Next round: data.seed 87 (and 88 for a second leg).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -196,7 +200,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 85             # a fresh seed per round: rounds 1-43 used 0-84 (round 41: 78-80, round 42: 81-82, round 43: 83-84)
+  seed: 87             # a fresh seed per round: rounds 1-44 used 0-86 (round 42: 81-82, round 43: 83-84, round 44: 85-86)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
