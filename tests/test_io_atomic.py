@@ -140,3 +140,39 @@ def test_temporary_names_and_stale_cleanup(tmp_path):
     keep.write_bytes(b"mine")
     assert clean_stale_temps(tmp_path) == [dead]
     assert t.exists() and keep.exists()  # a live process's temporary and other hidden files stay
+
+
+def test_remove_own_temps_sweeps_what_an_interrupt_left_untracked(tmp_path, monkeypatch):
+    """An interrupt between creating a temporary and the caller's own clean-up (the race a SIGTERM to
+    ``frsnet synth`` once hit: ``StagedOutputs.stage`` had created the file but not yet recorded it) leaves a
+    file only the module knows about: the sweep the CLI runs as it stops removes it, and nothing published,
+    removed, or created by another process."""
+    from frsnet.io import atomic
+
+    monkeypatch.setattr(atomic, "_LIVE", {})  # what other tests left registered is not this test's
+    orphan = atomic.temp_path_for(tmp_path / "a.png")  # created, never handed to any clean-up
+    with StagedOutputs() as out:  # published: the sweep must not touch it
+        out.stage(tmp_path / "b.png").write_bytes(b"b")
+    with atomic_path(tmp_path / "c.png") as tmp:
+        tmp.write_bytes(b"c")
+    removed_by_writer = atomic.temp_path_for(tmp_path / "d.png")
+    atomic._remove_quietly(removed_by_writer)
+    foreign = tmp_path / f".e.png{atomic.TMP_MARK}1-abcd.png"  # another process's, never in this registry
+    foreign.write_bytes(b"e")
+    assert orphan.exists()
+    assert atomic.remove_own_temps() == [orphan]
+    assert sorted(x.name for x in tmp_path.iterdir()) == sorted(["b.png", "c.png", foreign.name])
+    assert atomic.remove_own_temps() == []  # nothing left to sweep
+
+
+def test_remove_own_temps_leaves_a_parents_entries_alone(tmp_path, monkeypatch):
+    from frsnet.io import atomic
+
+    monkeypatch.setattr(atomic, "_LIVE", {})
+    parent_tmp = atomic.temp_path_for(tmp_path / "p.png")
+    real_getpid = os.getpid
+    monkeypatch.setattr(atomic.os, "getpid", lambda: -12345)  # as in a forked child: another process id
+    assert atomic.remove_own_temps() == []
+    assert parent_tmp.exists()
+    monkeypatch.setattr(atomic.os, "getpid", real_getpid)
+    assert atomic.remove_own_temps() == [parent_tmp] and not parent_tmp.exists()

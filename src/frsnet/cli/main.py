@@ -105,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     from frsnet.cli.common import CLIError, fail
+    from frsnet.io.atomic import remove_own_temps
 
     try:
         with _sigterm_raises(), _one_line_warnings():
@@ -112,9 +113,11 @@ def main(argv: list[str] | None = None) -> int:
     except CLIError as exc:  # user errors from any subcommand: one line on stderr, exit 2
         return fail(str(exc))
     except Terminated:
+        remove_own_temps()  # what a writer staged but had not yet put in its own clean-up (io/atomic.py)
         print("frsnet: terminated", file=sys.stderr)
         return 143
     except KeyboardInterrupt:
+        remove_own_temps()
         print("frsnet: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # a bug or an unforeseen failure: one line and a hint, not a traceback

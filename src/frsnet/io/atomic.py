@@ -9,7 +9,8 @@ put back). :class:`StagedOutputs` stages such a set and publishes it on success.
 Temporary files are named ``.NAME.frsnet-tmp-PID-XXXX.EXT`` (hidden, so the readers skip them; the
 suffix is kept so writers that look at the extension pick the right format) and get the permissions
 of the umask, like any other file the user creates (``mkstemp`` alone gives 0600). They are removed
-on any error, Ctrl-C or SIGTERM; those a SIGKILL leaves behind are removed by
+on any error, Ctrl-C or SIGTERM (by the writer's own clean-up, and whatever an interrupt caught between
+two of its lines by :func:`remove_own_temps`, which the CLI calls as it stops); those a SIGKILL leaves behind are removed by
 :func:`clean_stale_temps` the next time a command writes into the same folder.
 """
 from __future__ import annotations
@@ -18,7 +19,7 @@ import contextlib
 import errno
 import os
 import re
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
@@ -38,18 +39,56 @@ def is_temp_name(name: str) -> bool:
     return _TMP_RE.match(name) is not None
 
 
+# Every temporary file this process created and has not yet renamed or removed, by process id: the CLI
+# removes what is left of its own when a SIGTERM or Ctrl-C ends it (:func:`remove_own_temps`). A name is
+# recorded *before* the file is created, so an interrupt at any point between creating a file and the
+# caller's own clean-up (a ``try`` it had not yet entered) cannot leave a file nobody knows about.
+_LIVE: dict[str, int] = {}
+
+
+def _forget(path: str | os.PathLike) -> None:
+    _LIVE.pop(os.fspath(path), None)
+
+
+def remove_own_temps() -> list[Path]:
+    """Remove every temporary file this process created and still holds; returns the ones removed.
+
+    For the moment a process is being stopped (SIGTERM, Ctrl-C): whatever a writer had staged is
+    abandoned. Entries inherited from a parent through ``fork`` are left alone (they are the parent's).
+    """
+    pid, removed = os.getpid(), []
+    for name, owner in list(_LIVE.items()):
+        if owner != pid:
+            continue
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+            removed.append(Path(name))
+        _LIVE.pop(name, None)
+    return removed
+
+
 def temp_path_for(path: str | os.PathLike) -> Path:
     """Create (empty) and return a unique hidden temporary file next to ``path``.
 
     The name is ``.NAME.frsnet-tmp-PID-XXXX.EXT``; its mode follows the umask (0644 under 022).
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}{TMP_MARK}{os.getpid()}-", suffix=path.suffix, dir=path.parent)
-    try:
-        os.fchmod(fd, _umask_mode())
-    finally:
-        os.close(fd)
-    return Path(tmp)
+    pid = os.getpid()
+    for _ in range(1000):
+        token = secrets.token_hex(4)  # 8 random hex digits, as unguessable as mkstemp's
+        tmp = os.path.join(path.parent, f".{path.name}{TMP_MARK}{pid}-{token}{path.suffix}")
+        _LIVE[tmp] = pid  # recorded first: see _LIVE
+        try:
+            fd = os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+        except FileExistsError:
+            _forget(tmp)
+            continue
+        except BaseException:
+            _forget(tmp)
+            raise
+        os.close(fd)  # 0o666 less the umask, as for any file the user creates
+        return Path(tmp)
+    raise FileExistsError(errno.EEXIST, "no free temporary name", str(path.parent))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -88,6 +127,7 @@ def clean_stale_temps(directory: str | os.PathLike) -> list[Path]:
 def _remove_quietly(path: Path) -> None:
     with contextlib.suppress(OSError):
         path.unlink()
+    _forget(path)
 
 
 def check_destination(final: str | os.PathLike) -> None:
@@ -129,13 +169,16 @@ def publish_together(items: Iterable[tuple[str | os.PathLike, str | os.PathLike]
         for i, (tmp, final) in enumerate(items):
             os.chmod(tmp, mode)
             os.replace(tmp, final)
+            _forget(tmp)
             done.append(i)
     except BaseException:
         for i in reversed(done):
             final = items[i][1]
             with contextlib.suppress(OSError):
                 if i in backups:
-                    os.replace(backups.pop(i), final)
+                    backup = backups.pop(i)
+                    os.replace(backup, final)
+                    _forget(backup)
                 else:
                     final.unlink()
         raise
