@@ -9,9 +9,9 @@ put back). :class:`StagedOutputs` stages such a set and publishes it on success.
 Temporary files are named ``.NAME.frsnet-tmp-PID-XXXX.EXT`` (hidden, so the readers skip them; the
 suffix is kept so writers that look at the extension pick the right format) and get the permissions
 of the umask, like any other file the user creates (``mkstemp`` alone gives 0600). They are removed
-on any error, Ctrl-C or SIGTERM (by the writer's own clean-up, and whatever an interrupt caught between
-two of its lines by :func:`remove_own_temps`, which the CLI calls as it stops); those a SIGKILL leaves behind are removed by
-:func:`clean_stale_temps` the next time a command writes into the same folder.
+on any error, Ctrl-C or SIGTERM: by the writer's own clean-up, and what an interrupt caught between two
+of its lines by :func:`remove_own_temps`, which the CLI calls as it stops. Those a SIGKILL leaves behind
+are removed by :func:`clean_stale_temps` the next time a command writes into the same folder.
 """
 from __future__ import annotations
 
@@ -164,7 +164,7 @@ def publish_together(items: Iterable[tuple[str | os.PathLike, str | os.PathLike]
                     os.link(final, backup, follow_symlinks=False)
                     backups[i] = backup
                 except OSError:  # no hard links here: the old file cannot be restored, go on without
-                    pass
+                    _forget(backup)  # its name was unlinked above: nothing for the sweep to remove
         mode = _umask_mode()  # again here: a writer may have recreated the temporary file (0600)
         for i, (tmp, final) in enumerate(items):
             os.chmod(tmp, mode)
