@@ -190,7 +190,10 @@
 # Round 44 (session 44, seeds 85-86, bf16 on an AVX-512 host): runs/r44_a and runs/r44_b, 43b's recipe (train.lr=1.25e-5)
 # with two new seeds, 2,000 steps each: 44a's tail (steps 1800-2000) holds Middlebury at 14.93-15.10 % but KITTI swings
 # 5.65-5.84 % (start 5.68 on this host); the tail's soup 14.96 / 5.69, the two legs' soup 14.97 / 5.67: Middlebury gains,
-# KITTI does not: not bundled (docs/model-card.md, session 44). Next round: data.seed 87 (and 88 for a second leg).
+# KITTI does not: not bundled (docs/model-card.md, session 44).
+# Round 45 (session 45, seeds 87-88): runs/r45_a and runs/r45_b, round 44's recipe with street 0.6 instead of 0.3 on the
+# command line, 2,000 steps each: KITTI worse in every file (5.77-5.93 % against 5.68), Middlebury within the swing
+# (15.04-15.63 %): not bundled (docs/model-card.md, session 45); street stays 0.3. Next round: data.seed 89 (and 90).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -200,7 +203,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 87             # a fresh seed per round: rounds 1-44 used 0-86 (round 42: 81-82, round 43: 83-84, round 44: 85-86)
+  seed: 89             # a fresh seed per round: rounds 1-45 used 0-88 (round 43: 83-84, round 44: 85-86, round 45: 87-88)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
