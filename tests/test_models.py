@@ -144,6 +144,36 @@ def test_aa_head_starts_as_identity():
     assert outs[-1].abs().max() < 0.1  # the level the iCFR chain adds (D = 8)
 
 
+def test_zero_init_aggregation_starts_as_relu_of_its_volumes():
+    """``zero_init_residual``: each ISA block and cross-level term contributes nothing at the start, so an
+    aggregation module maps volumes ``x_l`` to ``LeakyReLU(ReLU(x_l)) = ReLU(x_l)``, level by level (train and eval
+    mode), and its residual branches still get gradients (their BatchNorm scales)."""
+    from frsnet.models.heads.aa import AdaptiveAggregation
+
+    dims = (8, 4, 2)
+    xs = [torch.randn(2, d, 12 // 2 ** l, 20 // 2 ** l, requires_grad=True) for l, d in enumerate(dims)]
+    for train in (True, False):
+        module = AdaptiveAggregation(dims, zero_init=True).train(train)
+        outs = module(xs)
+        for x, y in zip(xs, outs):
+            torch.testing.assert_close(y, x.relu(), rtol=0, atol=1e-6)
+    sum(y.square().sum() for y in outs).backward()
+    bn_scales = [m.weight for m in module.modules() if isinstance(m, torch.nn.BatchNorm2d) and not m.weight.any()]
+    assert len(bn_scales) == len(dims) + len(dims) * (len(dims) - 1)  # one per ISA block, one per cross term
+    assert all(w.grad is not None and w.grad.abs().sum() > 0 for w in bn_scales)
+    plain = AdaptiveAggregation(dims, zero_init=False).train()
+    assert not all(torch.allclose(y, x.relu()) for x, y in zip(xs, plain(xs)))
+
+
+def test_zero_init_residual_reaches_the_heads_through_model_overrides():
+    model = frsnet.create_model("frsnet_aa_fast_tiny", zero_init_residual=True)
+    for head in model.heads.values():
+        for module in head.aggregation:
+            assert not module.isa[0][0].conv3[1].weight.any()
+    fresh = frsnet.create_model("frsnet_aa_fast_tiny")
+    assert all(next(iter(h.aggregation)).isa[0][0].conv3[1].weight.all() for h in fresh.heads.values())
+
+
 def test_models_command_marks_the_default_and_says_which_weights_are_bundled(capsys):
     from frsnet.cli import main as M
     from frsnet.registry import DEFAULT_MODEL

@@ -48,6 +48,7 @@ def build_frsnet_aa(
     deformable_refinement_start: bool = False,
     upsample: str = "bilinear",
     propagate: Sequence[int] = (),
+    zero_init_residual: bool = False,
 ) -> FRSNet:
     """FRSNet with AAHeads (paper §3.6).
 
@@ -57,7 +58,8 @@ def build_frsnet_aa(
     or ``"guided"`` (a learnt convex combination of the coarse neighbours, frsnet/models/upsample.py).
     ``propagate``: scales (below the coarsest) that bring the coarser map to their grid by candidate
     propagation instead (no parameters, frsnet/models/propagation.py), e.g. ``(6, 3)``; with bilinear
-    up-sampling only.
+    up-sampling only. ``zero_init_residual``: the heads' aggregation modules start as (nearly) the
+    identity (:class:`~frsnet.models.heads.aa.AdaptiveAggregation`); only a fresh model's initial weights change.
     """
     if upsample not in UPSAMPLE_MODES:
         raise ValueError(f"upsample must be one of {UPSAMPLE_MODES}, got {upsample!r}")
@@ -66,7 +68,7 @@ def build_frsnet_aa(
     extractor = FeatureExtractor(tuple(channels), deformable=deformable_features)
     heads = {
         s: AAHead(extractor.channels[s], d, pyramid_channels=tuple(pyramid_channels), num_modules=num_modules,
-                  num_deformable=num_deformable, symmetric=symmetric)
+                  num_deformable=num_deformable, symmetric=symmetric, zero_init_residual=zero_init_residual)
         for s, d in zip(scales, ds)
     }
     ref = (

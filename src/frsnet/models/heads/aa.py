@@ -23,10 +23,13 @@ from ..blocks import conv_bn_act
 class Bottleneck(nn.Module):
     """ISA block: 1×1 → 3×3 (optionally modulated-deformable, dilated) → 1×1, BN, residual, ReLU.
 
-    ``(B, D, h, w) -> (B, D, h, w)``; the channels are the cost volume's hypotheses.
+    ``(B, D, h, w) -> (B, D, h, w)``; the channels are the cost volume's hypotheses. ``zero_init``: the
+    last BatchNorm's scale starts at 0, so the block starts as ``ReLU(x)`` (the residual branch learns
+    from there; timm's ``zero_init_last``).
     """
 
-    def __init__(self, channels: int, deformable: bool = False, dilation: int = 2, groups: int = 2) -> None:
+    def __init__(self, channels: int, deformable: bool = False, dilation: int = 2, groups: int = 2,
+                 zero_init: bool = False) -> None:
         super().__init__()
         self.conv1 = nn.Sequential(nn.Conv2d(channels, channels, 1, bias=False), nn.BatchNorm2d(channels), nn.ReLU(inplace=True))
         if deformable:
@@ -36,6 +39,8 @@ class Bottleneck(nn.Module):
             conv2 = nn.Conv2d(channels, channels, 3, 1, 1, bias=False)
         self.conv2 = nn.Sequential(conv2, nn.BatchNorm2d(channels), nn.ReLU(inplace=True))
         self.conv3 = nn.Sequential(nn.Conv2d(channels, channels, 1, bias=False), nn.BatchNorm2d(channels))
+        if zero_init:
+            nn.init.zeros_(self.conv3[1].weight)
         self.act = nn.ReLU(inplace=True)
 
     def forward(self, x: Tensor) -> Tensor:
@@ -47,13 +52,17 @@ class AdaptiveAggregation(nn.Module):
 
     CSA: output level ``i`` = LeakyReLU(Σ_j f_ij(x_j)) with ``f_ii`` identity, ``f_ij`` for a coarser
     ``j`` a 1×1 conv + BN then bilinear up-sampling, and for a finer ``j`` a chain of ``i − j``
-    stride-2 3×3 convs.
+    stride-2 3×3 convs. ``zero_init``: every ISA block and every cross-level term starts with its last
+    BatchNorm's scale at 0, so the module starts as level-wise ``LeakyReLU(ReLU(x_i))``: the volumes reach
+    the regression (and its gradients the features) through the identity paths first.
     """
 
-    def __init__(self, dims: tuple[int, ...], deformable: bool = False, blocks: int = 1) -> None:
+    def __init__(self, dims: tuple[int, ...], deformable: bool = False, blocks: int = 1,
+                 zero_init: bool = False) -> None:
         super().__init__()
         self.isa = nn.ModuleList(
-            nn.Sequential(*[Bottleneck(d, deformable=deformable) for _ in range(blocks)]) for d in dims
+            nn.Sequential(*[Bottleneck(d, deformable=deformable, zero_init=zero_init) for _ in range(blocks)])
+            for d in dims
         )
         self.csa = nn.ModuleList()
         for i, di in enumerate(dims):
@@ -67,6 +76,8 @@ class AdaptiveAggregation(nn.Module):
                     steps: list[nn.Module] = [conv_bn_act(dj, dj, 3, 2) for _ in range(i - j - 1)]
                     steps += [nn.Conv2d(dj, di, 3, 2, 1, bias=False), nn.BatchNorm2d(di)]
                     row.append(nn.Sequential(*steps))
+                if zero_init and i != j:
+                    nn.init.zeros_(row[-1][-1].weight)  # the term's last BatchNorm
             self.csa.append(row)
         self.act = nn.LeakyReLU(0.2, inplace=True)
 
@@ -96,6 +107,8 @@ class AAHead(nn.Module):
         pyramid_channels: feature channels per level (1×1 reduce, then 3×3 stride-2 convs).
         num_modules: adaptive aggregation modules; the last ``num_deformable`` use deformable ISA.
         symmetric: symmetric hypotheses ``−D/2 … D/2−1`` (paper §3.2.1) or ``0 … D−1``.
+        zero_init_residual: start every aggregation module as (nearly) the identity
+            (:class:`AdaptiveAggregation`); changes only a fresh model's initial weights.
 
     Forward: ``left, right (B, in_channels, h, w)`` (right already warped) → residuals
     ``[(B, 1, h/4, w/4), (B, 1, h/2, w/2), (B, 1, h, w)]`` in pixels of each level; with
@@ -114,6 +127,7 @@ class AAHead(nn.Module):
         num_modules: int = 6,
         num_deformable: int = 3,
         symmetric: bool = True,
+        zero_init_residual: bool = False,
     ) -> None:
         super().__init__()
         if num_disp % (2 ** (num_levels - 1)):
@@ -129,7 +143,8 @@ class AAHead(nn.Module):
         for l in range(1, num_levels):
             self.pyramid.append(conv_bn_act(pc[l - 1], pc[l], 3, 2))
         self.aggregation = nn.ModuleList(
-            AdaptiveAggregation(self.dims, deformable=m >= num_modules - num_deformable) for m in range(num_modules)
+            AdaptiveAggregation(self.dims, deformable=m >= num_modules - num_deformable, zero_init=zero_init_residual)
+            for m in range(num_modules)
         )
         self.final = nn.ModuleList(nn.Conv2d(d, d, 1) for d in self.dims)
         if symmetric:
