@@ -193,7 +193,8 @@
 # KITTI does not: not bundled (docs/model-card.md, session 44).
 # Round 45 (session 45, seeds 87-88): runs/r45_a and runs/r45_b, round 44's recipe with street 0.6 instead of 0.3 on the
 # command line, 2,000 steps each: KITTI worse in every file (5.77-5.93 % against 5.68), Middlebury within the swing
-# (15.04-15.63 %): not bundled (docs/model-card.md, session 45); street stays 0.3. Next round: data.seed 89 (and 90).
+# (15.04-15.63 %): not bundled (docs/model-card.md, session 45); street stays 0.3 (a 700-step control with street 0
+# and 0.3, seeds 89-90, differed by 0.1 point of KITTI). Next round: data.seed 91 (and 92).
 # Launch on one core (docs/training.md):
 #   OMP_NUM_THREADS=1 frsnet train --config configs/campaign_frsnet_aa_fast.yaml
 model: {name: frsnet_aa_fast}
@@ -203,7 +204,7 @@ data:
   size: [192, 384]
   mode: photo          # round 7c: single-photograph pairs only (mixed = 70 % procedural layers) held on devval
   length: 100000
-  seed: 89             # a fresh seed per round: rounds 1-45 used 0-88 (round 43: 83-84, round 44: 85-86, round 45: 87-88)
+  seed: 91             # a fresh seed per round: rounds 1-45 used 0-90 (round 43: 83-84, round 44: 85-86, round 45: 87-90)
   max_disp: [8, 128]   # per-pair maximum, px: with two-pass batches the half-size pass sees at most 64 px
                        # (one-pass batches beyond 64 px teach the heads a positive bias: round 9)
   options: {photos: auto, camera: none, supersample: 2, street: 0.3}  # camera off since round 12; supersampled
