@@ -171,7 +171,7 @@ def test_zero_init_residual_reaches_the_heads_through_model_overrides():
         for module in head.aggregation:
             assert not module.isa[0][0].conv3[1].weight.any()
     fresh = frsnet.create_model("frsnet_aa_fast_tiny")
-    assert all(next(iter(h.aggregation)).isa[0][0].conv3[1].weight.all() for h in fresh.heads.values())
+    assert all(h.aggregation[0].isa[0][0].conv3[1].weight.all() for h in fresh.heads.values())
 
 
 def test_models_command_marks_the_default_and_says_which_weights_are_bundled(capsys):

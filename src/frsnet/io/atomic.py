@@ -63,7 +63,7 @@ def remove_own_temps() -> list[Path]:
         with contextlib.suppress(OSError):
             os.unlink(name)
             removed.append(Path(name))
-        _LIVE.pop(name, None)
+        _forget(name)
     return removed
 
 
@@ -80,11 +80,10 @@ def temp_path_for(path: str | os.PathLike) -> Path:
         _LIVE[tmp] = pid  # recorded first: see _LIVE
         try:
             fd = os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
-        except FileExistsError:
+        except OSError as exc:  # not created: the name is not ours to sweep
             _forget(tmp)
-            continue
-        except BaseException:
-            _forget(tmp)
+            if isinstance(exc, FileExistsError):
+                continue
             raise
         os.close(fd)  # 0o666 less the umask, as for any file the user creates
         return Path(tmp)
